@@ -1,0 +1,496 @@
+"""Equations of motion of the bead model (numba kernels on plain arrays).
+
+Bodies in absolute ECI coordinates (paper, eq. 2.1): station S and payload P are rigid bodies
+(CM position, attitude quaternion, body angular velocity), the n beads are point masses.
+Segment j joins body j and j+1 (0 = station attachment point, n+1 = payload attachment
+point); it carries ``T = EA_T*eps + D_T*deps (+ F_act for j = 0)``, clipped at zero when
+``slack`` is on, with ``eps = (l - l0)/l0``.
+
+Gravity: point-mass Earth; the rigid bodies get the second-order (gravity-gradient)
+potential ``-(mu/2R^3)(tr I - 3 e.I.e)``, its torque *and* its (tiny) force, so that the
+total energy :func:`mechanical_energy` is exactly what the equations conserve.
+
+State and parameter layouts: :mod:`fmu_tether.layout`.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from . import layout as L
+
+# output indices as module constants (numba folds them): O_l_S, O_dl_S, ...
+for _name, _i in L.O.items():
+    globals()["O_" + _name] = _i
+
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@nb.njit(**_JIT)
+def quat_to_mat(q, R):
+    """Rotation matrix (body -> N) of the unit quaternion q = (w, x, y, z), written into R."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[0, 1] = 2.0 * (x * y - w * z)
+    R[0, 2] = 2.0 * (x * z + w * y)
+    R[1, 0] = 2.0 * (x * y + w * z)
+    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[1, 2] = 2.0 * (y * z - w * x)
+    R[2, 0] = 2.0 * (x * z - w * y)
+    R[2, 1] = 2.0 * (y * z + w * x)
+    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@nb.njit(**_JIT)
+def _rigid_body(y, p, n, iq, iw, ibody, iI, iA, R, att, vatt):
+    """Attitude matrix, attachment point position and velocity of one rigid body."""
+    quat_to_mat(y[iq:iq + 4], R)
+    ix = 3 * ibody
+    iv = L.off_v(n) + 3 * ibody
+    a0, a1, a2 = p[iA], p[iA + 1], p[iA + 2]
+    w0, w1, w2 = y[iw], y[iw + 1], y[iw + 2]
+    # omega x a (body), then to N
+    c0 = w1 * a2 - w2 * a1
+    c1 = w2 * a0 - w0 * a2
+    c2 = w0 * a1 - w1 * a0
+    for k in range(3):
+        att[k] = y[ix + k] + R[k, 0] * a0 + R[k, 1] * a1 + R[k, 2] * a2
+        vatt[k] = y[iv + k] + R[k, 0] * c0 + R[k, 1] * c1 + R[k, 2] * c2
+
+
+@nb.njit(**_JIT)
+def _rigid_gravity(y, p, n, ibody, iI, M, R, F, tau):
+    """Gravity on a rigid body to 2nd order: force (N frame) into F, torque (body) into tau."""
+    mu = p[L.P_MU]
+    ix = 3 * ibody
+    X0, X1, X2 = y[ix], y[ix + 1], y[ix + 2]
+    r2 = X0 * X0 + X1 * X1 + X2 * X2
+    r = math.sqrt(r2)
+    # position of the CM in body axes
+    b0 = R[0, 0] * X0 + R[1, 0] * X1 + R[2, 0] * X2
+    b1 = R[0, 1] * X0 + R[1, 1] * X1 + R[2, 1] * X2
+    b2 = R[0, 2] * X0 + R[1, 2] * X1 + R[2, 2] * X2
+    I0, I1, I2 = p[iI], p[iI + 1], p[iI + 2]
+    Ib0, Ib1, Ib2 = I0 * b0, I1 * b1, I2 * b2
+    trI = I0 + I1 + I2
+    bIb = b0 * Ib0 + b1 * Ib1 + b2 * Ib2
+    r5 = r2 * r2 * r
+    r7 = r5 * r2
+    # second-order force, body axes: (mu/2)(-3 trI b/r^5 - 6 I b/r^5 + 15 (b.I.b) b/r^7)
+    g = 0.5 * mu
+    f0 = g * (-3.0 * trI * b0 / r5 - 6.0 * Ib0 / r5 + 15.0 * bIb * b0 / r7)
+    f1 = g * (-3.0 * trI * b1 / r5 - 6.0 * Ib1 / r5 + 15.0 * bIb * b1 / r7)
+    f2 = g * (-3.0 * trI * b2 / r5 - 6.0 * Ib2 / r5 + 15.0 * bIb * b2 / r7)
+    k = -mu * M / (r2 * r)
+    for j in range(3):
+        F[j] += k * y[ix + j] + R[j, 0] * f0 + R[j, 1] * f1 + R[j, 2] * f2
+    # gravity-gradient torque 3 mu / r^5 (b x I b)
+    s = 3.0 * mu / r5
+    tau[0] += s * (b1 * Ib2 - b2 * Ib1)
+    tau[1] += s * (b2 * Ib0 - b0 * Ib2)
+    tau[2] += s * (b0 * Ib1 - b1 * Ib0)
+
+
+@nb.njit(**_JIT)
+def _rigid_rates(y, p, n, iq, iw, iI, tau, dy):
+    """Quaternion kinematics and Euler's equations of one rigid body."""
+    qw, qx, qy, qz = y[iq], y[iq + 1], y[iq + 2], y[iq + 3]
+    w0, w1, w2 = y[iw], y[iw + 1], y[iw + 2]
+    # dq = 0.5 q (x) (0, w)
+    dy[iq] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
+    dy[iq + 1] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
+    dy[iq + 2] = 0.5 * (qw * w1 + qz * w0 - qx * w2)
+    dy[iq + 3] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
+    I0, I1, I2 = p[iI], p[iI + 1], p[iI + 2]
+    dy[iw] = (tau[0] - (w1 * I2 * w2 - w2 * I1 * w1)) / I0
+    dy[iw + 1] = (tau[1] - (w2 * I0 * w0 - w0 * I2 * w2)) / I1
+    dy[iw + 2] = (tau[2] - (w0 * I1 * w1 - w1 * I0 * w0)) / I2
+
+
+@nb.njit(**_JIT)
+def _add_torque(R, a, iA, p, F, tau):
+    """Torque (body axes) of force F (N frame) at body point a: a x (R^T F)."""
+    a0, a1, a2 = p[iA], p[iA + 1], p[iA + 2]
+    fb0 = R[0, 0] * F[0] + R[1, 0] * F[1] + R[2, 0] * F[2]
+    fb1 = R[0, 1] * F[0] + R[1, 1] * F[1] + R[2, 1] * F[2]
+    fb2 = R[0, 2] * F[0] + R[1, 2] * F[1] + R[2, 2] * F[2]
+    tau[0] += a1 * fb2 - a2 * fb1
+    tau[1] += a2 * fb0 - a0 * fb2
+    tau[2] += a0 * fb1 - a1 * fb0
+
+
+@nb.njit(**_JIT)
+def segment_force(l, ldot, l0, EA, D, F_add, slack):
+    """Force carried by a segment of length l [m], rate ldot [m/s]: tension positive [N]."""
+    f = EA * (l - l0) / l0 + D * ldot / l0 + F_add
+    if slack > 0.5 and f < 0.0:
+        f = 0.0
+    return f
+
+
+@nb.njit(**_JIT)
+def deriv(y, p, F_act, n, dy, work):
+    """Time derivative dy of state y under winch force F_act [N]. ``work``: scratch, len >= 64."""
+    nb_ = n + 2
+    iv = L.off_v(n)
+    iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
+    mu = p[L.P_MU]
+    m_b = p[L.P_MB]
+    EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S = work[18:21], work[21:24]
+    att_P, vatt_P = work[24:27], work[27:30]
+    F_S, F_P = work[30:33], work[33:36]  # tether force at the attachment points (N frame)
+    tau_S, tau_P = work[36:39], work[39:42]
+    G_S, G_P = work[42:45], work[45:48]  # gravity forces on the rigid bodies
+    for k in range(30, 48):
+        work[k] = 0.0
+    _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+
+    # velocities -> position rates; accelerations accumulate forces first
+    for k in range(3 * nb_):
+        dy[k] = y[iv + k]
+        dy[iv + k] = 0.0
+
+    # tether segments
+    P_act = 0.0
+    P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
+    stretch = 0.0
+    for j in range(n + 1):
+        if j == 0:
+            ax, ay, az = att_S[0], att_S[1], att_S[2]
+            avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+        else:
+            b = 3 * j
+            ax, ay, az = y[b], y[b + 1], y[b + 2]
+            avx, avy, avz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        if j == n:
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
+        else:
+            b = 3 * (j + 1)
+            bx, by, bz = y[b], y[b + 1], y[b + 2]
+            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        ex, ey, ez = dx / l, dyy / l, dz / l
+        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        Fa = F_act if j == 0 else 0.0
+        f = segment_force(l, ldot, l0, EA, D, Fa, slack)
+        stretch += l - l0
+        # power bookkeeping: total = elastic (conservative) + actuator + rest
+        eps = (l - l0) / l0
+        f_el = EA * eps
+        if slack > 0.5 and f_el < 0.0:
+            f_el = 0.0
+        p_tot = -f * ldot
+        p_act = 0.0
+        if j == 0 and f > 0.0:
+            p_act = -F_act * ldot
+        P_act += p_act
+        P_rest += p_tot + f_el * ldot - p_act
+        fx, fy, fz = f * ex, f * ey, f * ez  # pulls A towards B and B towards A
+        if j == 0:
+            F_S[0] += fx
+            F_S[1] += fy
+            F_S[2] += fz
+        else:
+            b = iv + 3 * j
+            dy[b] += fx
+            dy[b + 1] += fy
+            dy[b + 2] += fz
+        if j == n:
+            F_P[0] -= fx
+            F_P[1] -= fy
+            F_P[2] -= fz
+        else:
+            b = iv + 3 * (j + 1)
+            dy[b] -= fx
+            dy[b + 1] -= fy
+            dy[b + 2] -= fz
+
+    # beads: gravity, then divide by mass
+    for i in range(1, n + 1):
+        b = 3 * i
+        x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+        r2 = x0 * x0 + x1 * x1 + x2 * x2
+        k = -mu / (r2 * math.sqrt(r2))
+        dy[iv + b] = dy[iv + b] / m_b + k * x0
+        dy[iv + b + 1] = dy[iv + b + 1] / m_b + k * x1
+        dy[iv + b + 2] = dy[iv + b + 2] / m_b + k * x2
+
+    # rigid bodies
+    M_S, M_P = p[L.P_MS], p[L.P_MP]
+    _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
+    _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
+    _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
+    _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
+    bS, bP = iv, iv + 3 * (n + 1)
+    for k in range(3):
+        dy[bS + k] = (F_S[k] + G_S[k]) / M_S
+        dy[bP + k] = (F_P[k] + G_P[k]) / M_P
+    _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
+    _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)
+
+    # integrals: criteria and energy bookkeeping
+    Om = p[L.P_OMEGA]
+    ixP = 3 * (n + 1)
+    XP0, XP1 = y[ixP], y[ixP + 1]
+    VP0, VP1, VP2 = y[iv + ixP], y[iv + ixP + 1], y[iv + ixP + 2]
+    # v_P - Omega e_Z x X_P
+    rv0 = VP0 + Om * XP1
+    rv1 = VP1 - Om * XP0
+    E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
+    W_T = 0.5 * (EA / p[L.P_LT]) * stretch * stretch
+    dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
+    dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
+    d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
+    ddot = (dd0 * dv0 + dd1 * dv1 + dd2 * dv2) / d
+    dy[ii + L.INT_J_E] = E_kin_rel + W_T
+    dy[ii + L.INT_J_L] = 0.5 * M_P * ddot * ddot + W_T
+    dy[ii + L.INT_W_ACT] = P_act
+    dy[ii + L.INT_W_DISS] = -P_rest
+
+
+@nb.njit(**_JIT)
+def _normalise_quaternions(y, n):
+    for iq in (L.off_q_s(n), L.off_q_p(n)):
+        s = math.sqrt(y[iq] ** 2 + y[iq + 1] ** 2 + y[iq + 2] ** 2 + y[iq + 3] ** 2)
+        for k in range(4):
+            y[iq + k] /= s
+
+
+@nb.njit(**_JIT)
+def rk4_advance(y, p, F_act, n, h, nsub, buf):
+    """Advance y in place by nsub RK4 steps of h/nsub with F_act held constant.
+
+    ``buf``: scratch of shape (6, len(y)) plus work, see :func:`make_buffers`. Returns 0 on
+    success, 1 if the state became non-finite (y is then undefined: keep a copy to roll back).
+    """
+    N = y.shape[0]
+    k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
+    work = buf[5]
+    dt = h / nsub
+    for _ in range(nsub):
+        deriv(y, p, F_act, n, k1, work)
+        for i in range(N):
+            yt[i] = y[i] + 0.5 * dt * k1[i]
+        deriv(yt, p, F_act, n, k2, work)
+        for i in range(N):
+            yt[i] = y[i] + 0.5 * dt * k2[i]
+        deriv(yt, p, F_act, n, k3, work)
+        for i in range(N):
+            yt[i] = y[i] + dt * k3[i]
+        deriv(yt, p, F_act, n, k4, work)
+        ok = True
+        for i in range(N):
+            y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not math.isfinite(y[i]):
+                ok = False
+        if not ok:
+            return 1
+        _normalise_quaternions(y, n)
+    return 0
+
+
+def make_buffers(n: int) -> np.ndarray:
+    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work)."""
+    return np.zeros((6, max(L.state_size(n), 64)))
+
+
+@nb.njit(**_JIT)
+def mechanical_energy(y, p, n):
+    """Total mechanical energy [J]: kinetic (translation + rotation), gravity incl. the
+    rigid bodies' second-order term, and tether elastic energy (taut segments only when slack)."""
+    nb_ = n + 2
+    iv = L.off_v(n)
+    mu = p[L.P_MU]
+    EA, l0, slack = p[L.P_EA], p[L.P_L0], p[L.P_SLACK]
+    work = np.zeros(64)
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+    E = 0.0
+    for i in range(nb_):
+        m = p[L.P_MB]
+        if i == 0:
+            m = p[L.P_MS]
+        elif i == n + 1:
+            m = p[L.P_MP]
+        b = 3 * i
+        v2 = y[iv + b] ** 2 + y[iv + b + 1] ** 2 + y[iv + b + 2] ** 2
+        r = math.sqrt(y[b] ** 2 + y[b + 1] ** 2 + y[b + 2] ** 2)
+        E += 0.5 * m * v2 - mu * m / r
+    for (iw, iI, R, ib) in ((L.off_w_s(n), L.P_IS, R_S, 0), (L.off_w_p(n), L.P_IP, R_P, n + 1)):
+        E += 0.5 * (p[iI] * y[iw] ** 2 + p[iI + 1] * y[iw + 1] ** 2 + p[iI + 2] * y[iw + 2] ** 2)
+        ix = 3 * ib
+        X0, X1, X2 = y[ix], y[ix + 1], y[ix + 2]
+        r = math.sqrt(X0 * X0 + X1 * X1 + X2 * X2)
+        b0 = (R[0, 0] * X0 + R[1, 0] * X1 + R[2, 0] * X2) / r
+        b1 = (R[0, 1] * X0 + R[1, 1] * X1 + R[2, 1] * X2) / r
+        b2 = (R[0, 2] * X0 + R[1, 2] * X1 + R[2, 2] * X2) / r
+        trI = p[iI] + p[iI + 1] + p[iI + 2]
+        eIe = p[iI] * b0 * b0 + p[iI + 1] * b1 * b1 + p[iI + 2] * b2 * b2
+        E += -mu / (2.0 * r ** 3) * (trI - 3.0 * eIe)
+    for j in range(n + 1):
+        if j == 0:
+            a = att_S
+        else:
+            a = y[3 * j:3 * j + 3]
+        if j == n:
+            b = att_P
+        else:
+            b = y[3 * (j + 1):3 * (j + 1) + 3]
+        l = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
+        dl = l - l0
+        if slack > 0.5 and dl < 0.0:
+            dl = 0.0
+        E += 0.5 * EA / l0 * dl * dl
+    return E
+
+
+@nb.njit(**_JIT)
+def compute_outputs(y, p, F_act, n, l_S_eq, out):
+    """Every FMU output into ``out`` (layout :func:`fmu_tether.layout.output_names`)."""
+    iv = L.off_v(n)
+    ii = L.off_int(n)
+    EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
+    work = np.zeros(64)
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+    # station orbital frame O: e_r, e_t = e_n x e_r, e_n = h/|h|; frame rate h/|R|^2 (about e_n)
+    XS = y[0:3]
+    VS = y[iv:iv + 3]
+    rS = math.sqrt(XS[0] ** 2 + XS[1] ** 2 + XS[2] ** 2)
+    er = XS / rS
+    h0 = XS[1] * VS[2] - XS[2] * VS[1]
+    h1 = XS[2] * VS[0] - XS[0] * VS[2]
+    h2 = XS[0] * VS[1] - XS[1] * VS[0]
+    hn = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    en = np.array([h0 / hn, h1 / hn, h2 / hn])
+    et = np.array([en[1] * er[2] - en[2] * er[1], en[2] * er[0] - en[0] * er[2], en[0] * er[1] - en[1] * er[0]])
+    wO = hn / (rS * rS)  # frame angular rate about e_n
+
+    # segment 0: station attachment -> bead 1 (or payload attachment when n = 0)
+    if n >= 1:
+        b1 = y[3:6]
+        vb1 = y[iv + 3:iv + 6]
+    else:
+        b1 = att_P
+        vb1 = vatt_P
+    s = b1 - att_S
+    sv = vb1 - vatt_S
+    l = math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
+    ldot = (s[0] * sv[0] + s[1] * sv[1] + s[2] * sv[2]) / l
+    # components in O and their rates relative to O: d/dt_O s = ds/dt - wO e_n x s
+    sd = -(s[0] * er[0] + s[1] * er[1] + s[2] * er[2])  # down
+    st = s[0] * et[0] + s[1] * et[1] + s[2] * et[2]
+    sn = s[0] * en[0] + s[1] * en[1] + s[2] * en[2]
+    # e_n x s in O components: e_n x e_r = e_t, e_n x e_t = -e_r ; s = -sd e_r + st e_t + sn e_n
+    #   -> e_n x s = -sd e_t - st e_r  => down component +st, along-track -sd
+    vd = -(sv[0] * er[0] + sv[1] * er[1] + sv[2] * er[2]) - wO * st
+    vt = sv[0] * et[0] + sv[1] * et[1] + sv[2] * et[2] + wO * sd
+    vn = sv[0] * en[0] + sv[1] * en[1] + sv[2] * en[2]
+    theta = math.atan2(st, sd)
+    dtheta = (sd * vt - st * vd) / (sd * sd + st * st)
+    rho = math.sqrt(sd * sd + st * st)
+    drho = (sd * vd + st * vt) / rho
+    phi = math.atan2(sn, rho)
+    dphi = (rho * vn - sn * drho) / (rho * rho + sn * sn)
+    T_S = segment_force(l, ldot, l0, EA, D, F_act, slack)
+
+    out[O_l_S] = l
+    out[O_dl_S] = ldot
+    out[O_l_S_eq] = l_S_eq
+    out[O_theta_S] = theta
+    out[O_dtheta_S] = dtheta
+    out[O_phi_S] = phi
+    out[O_dphi_S] = dphi
+    out[O_T_S] = T_S
+
+    # relative positions in O
+    ns = L.N_SCALAR_OUT
+    for i in range(1, n + 2):
+        b = 3 * i
+        dx0, dx1, dx2 = y[b] - XS[0], y[b + 1] - XS[1], y[b + 2] - XS[2]
+        r_ = -(dx0 * er[0] + dx1 * er[1] + dx2 * er[2])
+        u_ = dx0 * et[0] + dx1 * et[1] + dx2 * et[2]
+        w_ = dx0 * en[0] + dx1 * en[1] + dx2 * en[2]
+        if i == n + 1:
+            out[O_r_P] = r_
+            out[O_u_P] = u_
+            out[O_w_P] = w_
+        else:
+            out[ns + (i - 1)] = r_
+            out[ns + n + (i - 1)] = u_
+            out[ns + 2 * n + (i - 1)] = w_
+
+    # payload attitude: symmetry axis (body z) in O; pitch about e_n, roll about e_t
+    z0, z1, z2 = R_P[0, 2], R_P[1, 2], R_P[2, 2]
+    zr = z0 * er[0] + z1 * er[1] + z2 * er[2]
+    zt = z0 * et[0] + z1 * et[1] + z2 * et[2]
+    zn = z0 * en[0] + z1 * en[1] + z2 * en[2]
+    # right-handed rotations: about +e_n tilts the axis ahead (+e_t), about +e_t towards -e_n
+    out[O_beta_P] = math.atan2(zt, zr)
+    out[O_gamma_P] = math.atan2(-zn, math.sqrt(zr * zr + zt * zt))
+
+    # energies and integrals
+    Om = p[L.P_OMEGA]
+    M_P = p[L.P_MP]
+    ixP = 3 * (n + 1)
+    rv0 = y[iv + ixP] + Om * y[ixP + 1]
+    rv1 = y[iv + ixP + 1] - Om * y[ixP]
+    rv2 = y[iv + ixP + 2]
+    out[O_E_kin_rel] = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + rv2 * rv2)
+    stretch = 0.0
+    for j in range(n + 1):
+        if j == 0:
+            a = att_S
+        else:
+            a = y[3 * j:3 * j + 3]
+        if j == n:
+            b = att_P
+        else:
+            b = y[3 * (j + 1):3 * (j + 1) + 3]
+        stretch += math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2) - l0
+    out[O_W_T] = 0.5 * (EA / p[L.P_LT]) * stretch * stretch
+    out[O_dl_P] = stretch
+    out[O_J_E] = y[ii + L.INT_J_E]
+    out[O_J_L] = y[ii + L.INT_J_L]
+    out[O_W_act] = y[ii + L.INT_W_ACT]
+    out[O_W_diss] = y[ii + L.INT_W_DISS]
+    out[O_E_mech] = mechanical_energy(y, p, n)
+    dd = y[ixP:ixP + 3] - XS
+    out[O_d_SP] = math.sqrt(dd[0] ** 2 + dd[1] ** 2 + dd[2] ** 2)
+    out[O_Omega_orb] = Om
+
+
+def highest_rate(p: np.ndarray, n: int) -> float:
+    """Largest eigenvalue magnitude of the bead chain [1/s] (stiffness and damping of the
+    shortest wave: a bead between two segments moving against its neighbours)."""
+    m = p[L.P_MB]
+    c = p[L.P_EA] / p[L.P_L0]
+    d = p[L.P_D] / p[L.P_L0]
+    k, b = 4.0 * c / m, 4.0 * d / m  # lambda^2 + b lambda + k = 0
+    disc = b * b - 4.0 * k
+    if disc < 0.0:
+        return math.sqrt(k)
+    return 0.5 * (b + math.sqrt(disc))
+
+
+#: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.
+RK4_STEP_FACTOR = 1.0
+
+
+def auto_max_step(p: np.ndarray, n: int) -> float:
+    """Internal step [s] chosen from the highest model rate (used when ``max_step`` is 0)."""
+    return RK4_STEP_FACTOR / highest_rate(p, n)

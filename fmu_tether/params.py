@@ -1,0 +1,202 @@
+"""User parameters of the plant, the paper's scenarios, and their validation.
+
+One function, :func:`validate`, checks a parameter set; the FMU calls it in
+``exit_initialization_mode`` and the project's tools call it before a value ever reaches
+an FMU, so both give the same message.
+
+Units are SI throughout (``rho_T`` in kg/m: the paper's 5.76 kg/km is 5.76e-3 kg/m).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import layout as L
+
+MU_EARTH = 3.986004418e14  # m^3/s^2
+R_EARTH = 6371.0e3  # m
+
+# name: (default, unit, description, (lo, hi, lo_open, hi_open))
+#: The FMU's real-valued user parameters (and ``slack``, a boolean). Defaults are the
+#: ``backswing`` scenario, the FMU's default.
+PARAMETERS: dict[str, tuple] = {
+    "L_T": (20.0e3, "m", "unstretched tether length", (0.0, 1.0e7, True, False)),
+    "rho_T": (0.3e-3, "kg/m", "tether line density (paper: kg/km / 1000)", (0.0, 100.0, True, False)),
+    "EA_T": (3.15e4, "N", "tether axial stiffness E*A", (0.0, 1.0e12, True, False)),
+    "D_T": (2500.0, "N.s", "tether strain-rate damping (segment force D_T*d(strain)/dt)", (0.0, 1.0e9, False, False)),
+    "M_S": (415.0e3, "kg", "space station mass", (0.0, 1.0e12, True, False)),
+    "M_P": (170.0, "kg", "payload (reentry capsule) mass", (0.0, 1.0e9, True, False)),
+    "h_orbit": (400.0e3, "m", "station altitude above the 6371 km Earth radius", (0.0, 1.0e8, True, False)),
+    "theta_0": (0.6, "rad", "initial in-plane tether angle from the local vertical (positive ahead)", (-1.4, 1.4, False, False)),
+    "phi_0": (0.0, "rad", "initial out-of-plane tether angle from the local vertical", (-1.4, 1.4, False, False)),
+    "strain_0": (2.0e-4, "1", "initial extra uniform strain on top of the equilibrium stretch", (-0.5, 0.5, False, False)),
+    "max_step": (0.0, "s", "largest internal integration step; 0 = chosen from the highest model frequency", (0.0, 1.0e4, False, False)),
+}
+BOOL_PARAMETERS: dict[str, tuple] = {
+    "slack": (True, "segments carry tension only (a tether cannot push)"),
+}
+
+#: Rigid-body constants (not FMU parameters): station and capsule inertia, attachments.
+STATION_INERTIA = (8.76e7, 1.049e8, 1.645e8)  # kg m^2, body x = radial, y = along-track, z = normal
+PAYLOAD_INERTIA = (20.0, 20.0, 25.0)  # kg m^2, body z = symmetry axis (towards the station)
+STATION_ATTACH = (0.0, 0.0, 0.0)  # m, body axes (at the CM)
+PAYLOAD_ATTACH = (0.0, 0.0, 0.5)  # m, body axes (0.5 m from the CM on the axis)
+
+#: Scenario presets (the paper's cases); anything not listed keeps its default.
+SCENARIOS: dict[str, dict] = {
+    "stationkeeping": dict(
+        L_T=100.0e3, rho_T=5.76e-3, M_P=500.0, EA_T=2.8e5, D_T=2500.0,
+        theta_0=0.0, phi_0=0.0, strain_0=3.0e-4,
+        _n=50, _t_end=3, _t_end_unit="orbits",
+        _doc="station-keeping: vertical tether, large longitudinal vibration (extra strain 3e-4)",
+    ),
+    "swing3d": dict(
+        L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
+        theta_0=0.5, phi_0=0.3, strain_0=0.0,
+        _n=20, _t_end=2, _t_end_unit="orbits",
+        _doc="3-D swing: straight tether 0.5 rad ahead and 0.3 rad out of plane",
+    ),
+    "backswing": dict(
+        L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
+        theta_0=0.6, phi_0=0.0, strain_0=2.0e-4,
+        _n=20, _t_end=800.0, _t_end_unit="s",
+        _doc="back-swing of the dynamic release: 0.6 rad ahead plus extra strain 2e-4, cut-off at 800 s",
+    ),
+}
+DEFAULT_SCENARIO = "backswing"
+
+
+class ParameterError(ValueError):
+    """A plant parameter outside its valid range; the message names it and the range."""
+
+    def __init__(self, name: str, value, valid: str):
+        self.name, self.value, self.valid = name, value, valid
+        super().__init__(f"invalid parameter {name} = {value!r}: {valid}")
+
+
+def scenario_values(scenario: str) -> dict:
+    """The full parameter set of a scenario preset (user parameters only)."""
+    if scenario not in SCENARIOS:
+        raise ParameterError("scenario", scenario, "must be one of " + ", ".join(SCENARIOS))
+    values = {k: v[0] for k, v in PARAMETERS.items()}
+    values.update({k: v[0] for k, v in BOOL_PARAMETERS.items()})
+    values.update({k: v for k, v in SCENARIOS[scenario].items() if not k.startswith("_")})
+    return values
+
+
+def _range_text(lo, hi, lo_open, hi_open, unit):
+    return f"valid range {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'} {unit}".rstrip()
+
+
+def validate(values: dict, n: int) -> dict:
+    """Check a complete parameter set; return it with floats normalised.
+
+    Raises :class:`ParameterError` naming the first bad parameter and its valid range.
+    ``n`` is the number of beads (fixed per FMU build).
+    """
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1 or n > 2000:
+        raise ParameterError("n", n, "number of beads must be an integer in [1, 2000]")
+    out = dict(values)
+    for name in values:
+        if name not in PARAMETERS and name not in BOOL_PARAMETERS:
+            raise ParameterError(name, values[name], "unknown parameter; known: "
+                                 + ", ".join([*PARAMETERS, *BOOL_PARAMETERS]))
+    for name, (default, unit, _, (lo, hi, lo_open, hi_open)) in PARAMETERS.items():
+        v = values.get(name, default)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(name, v, "must be a number") from None
+        bad = (not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi))
+        if bad:
+            raise ParameterError(name, v, _range_text(lo, hi, lo_open, hi_open, unit))
+        out[name] = v
+    for name, (default, _) in BOOL_PARAMETERS.items():
+        out[name] = bool(values.get(name, default))
+    if out["L_T"] * (1.0 + max(out["strain_0"], 0.0)) >= out["h_orbit"]:
+        raise ParameterError("L_T", out["L_T"], "the payload would start below the Earth's surface: "
+                             f"need L_T < h_orbit = {out['h_orbit']:g} m")
+    return out
+
+
+def resolve(scenario: str = DEFAULT_SCENARIO, overrides: dict | None = None, n: int | None = None) -> dict:
+    """Scenario preset, then explicit overrides, validated. Returns the full parameter set."""
+    values = scenario_values(scenario)
+    values.update(overrides or {})
+    return validate(values, n if n is not None else SCENARIOS[scenario]["_n"])
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """Quasi-static vertical equilibrium of the rigidly rotating system."""
+
+    Omega: float  # orbital rate of the rigid rotation [rad/s]
+    rho: np.ndarray  # radii of S, beads 1..n, payload attachment point [m], length n+2
+    tension: np.ndarray  # segment tensions [N], length n+1
+    seg_len: np.ndarray  # stretched segment lengths [m], length n+1
+    R_P: float  # radius of the payload CM [m]
+
+
+def kernel_params(values: dict, n: int, Omega: float = 0.0) -> np.ndarray:
+    """The kernel's parameter vector (layout :data:`fmu_tether.layout.PARAM_NAMES`)."""
+    p = np.zeros(L.N_PARAM)
+    p[L.P_MU] = MU_EARTH
+    p[L.P_MS] = values["M_S"]
+    p[L.P_MP] = values["M_P"]
+    p[L.P_MB] = values["rho_T"] * values["L_T"] / n
+    p[L.P_EA] = values["EA_T"]
+    p[L.P_D] = values["D_T"]
+    p[L.P_L0] = values["L_T"] / (n + 1)
+    p[L.P_LT] = values["L_T"]
+    p[L.P_SLACK] = 1.0 if values["slack"] else 0.0
+    p[L.P_IS:L.P_IS + 3] = STATION_INERTIA
+    p[L.P_IP:L.P_IP + 3] = PAYLOAD_INERTIA
+    p[L.P_AS:L.P_AS + 3] = STATION_ATTACH
+    p[L.P_AP:L.P_AP + 3] = PAYLOAD_ATTACH
+    p[L.P_OMEGA] = Omega
+    return p
+
+
+def equilibrium(values: dict, n: int, iterations: int = 200) -> Equilibrium:
+    """Vertical relative equilibrium: every mass co-rotates at one rate Omega about +Z.
+
+    Radial balance of body i (0 = station ... n+1 = payload), radius rho_i:
+    ``m_i*(Omega^2*rho_i - mu/rho_i^2) + T_{i-1} - T_i = 0``; their sum fixes Omega, the
+    payload's balance fixes the lowest tension, and each segment is stretched by T/c.
+    Solved by fixed-point iteration (converges to machine precision in a few dozen steps).
+    """
+    mu = MU_EARTH
+    m = np.full(n + 2, values["rho_T"] * values["L_T"] / n)
+    m[0], m[-1] = values["M_S"], values["M_P"]
+    l0 = values["L_T"] / (n + 1)
+    c = values["EA_T"] / l0
+    a_p = PAYLOAD_ATTACH[2]
+    rho_s = R_EARTH + values["h_orbit"]
+    seg = np.full(n + 1, l0)
+    Omega = math.sqrt(mu / rho_s ** 3)
+    for _ in range(iterations):
+        rho = rho_s - np.concatenate(([0.0], np.cumsum(seg)))  # S, beads, payload attachment
+        r_cm = rho.copy()
+        r_cm[-1] -= a_p  # payload CM hangs a_p below its attachment point
+        Omega_new = math.sqrt(np.sum(m * mu / r_cm ** 2) / np.sum(m * r_cm))
+        net = m * (Omega_new ** 2 * r_cm - mu / r_cm ** 2)  # outward net specific force * m
+        # T_{i-1} = T_i - net_i, from the payload (T_{n+1} = 0) upwards
+        T = np.zeros(n + 1)
+        T[n] = -net[n + 1]
+        for i in range(n, 0, -1):
+            T[i - 1] = T[i] - net[i]
+        T = np.maximum(T, 0.0)
+        seg_new = l0 + T / c
+        done = abs(Omega_new - Omega) < 1e-16 and np.max(np.abs(seg_new - seg)) < 1e-10
+        Omega, seg = Omega_new, seg_new
+        if done:
+            break
+    rho = rho_s - np.concatenate(([0.0], np.cumsum(seg)))
+    return Equilibrium(Omega=Omega, rho=rho, tension=T, seg_len=seg, R_P=rho[-1] - a_p)
+
+
+def orbital_period(values: dict, n: int) -> float:
+    """Period of the equilibrium rigid rotation [s]."""
+    return 2.0 * math.pi / equilibrium(values, n).Omega

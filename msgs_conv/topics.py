@@ -1,0 +1,67 @@
+"""Topics, message types, joint names and QoS: the only place these are spelled.
+
+Everything here is plain data (no rclpy import), so the offline tools and the MCAP writer use
+exactly the same names and profiles as the live nodes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+CLOCK = "/clock"
+JOINT_STATES = "/tether/winch/joint_states"
+EFFORT_COMMAND = "/tether/winch/effort_command"
+PAYLOAD_POSE = "/tether/payload/pose"
+BEADS = "/tether/beads"
+PLANT_OUTPUTS = "/tether/plant/outputs"
+
+#: topic -> ROS message type (pkg/msg/Name)
+TOPIC_TYPES: dict[str, str] = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    EFFORT_COMMAND: "sensor_msgs/msg/JointState",
+    PAYLOAD_POSE: "geometry_msgs/msg/PoseStamped",
+    BEADS: "geometry_msgs/msg/PoseArray",
+    PLANT_OUTPUTS: "std_msgs/msg/Float64MultiArray",
+}
+
+#: Joints of /tether/winch/joint_states: (joint, position output, velocity output).
+#: The winch joint's effort is T_S.
+STATE_JOINTS = (
+    ("winch", "l_S", "dl_S"),
+    ("tether_pitch", "theta_S", "dtheta_S"),
+    ("tether_roll", "phi_S", "dphi_S"),
+)
+WINCH_EFFORT_OUTPUT = "T_S"
+#: /tether/winch/effort_command: one joint, effort = F_act [N]
+COMMAND_JOINT = "winch"
+
+#: frame of the relative pose topics (station orbital frame: x = depth r (down),
+#: y = in-plane transverse u (along-track), z = out-of-plane w (orbit normal))
+FRAME_ORBITAL = "station_orbital"
+
+#: FMU variable names used by the loop
+FMU_INPUT = "F_act"
+
+
+@dataclass(frozen=True)
+class QoS:
+    """A QoS profile as plain data (rclpy profile built from it by the nodes)."""
+
+    reliability: str = "reliable"  # reliable | best_effort
+    durability: str = "volatile"  # volatile | transient_local
+    history: str = "keep_last"
+    depth: int = 10
+
+
+LOCKSTEP_QOS = QoS(depth=10)
+CLOCK_QOS = QoS(reliability="best_effort", depth=1)  # what rclpy's /clock subscriber expects
+TELEMETRY_QOS = QoS(depth=10)
+
+TOPIC_QOS: dict[str, QoS] = {
+    CLOCK: CLOCK_QOS,
+    JOINT_STATES: LOCKSTEP_QOS,
+    EFFORT_COMMAND: LOCKSTEP_QOS,
+    PAYLOAD_POSE: TELEMETRY_QOS,
+    BEADS: TELEMETRY_QOS,
+    PLANT_OUTPUTS: TELEMETRY_QOS,
+}
