@@ -1,0 +1,180 @@
+"""One description of a closed-loop run, shared by ``tether run``, ``tether simulate``,
+``tether optimise`` and ``tether sweep`` (and written into every recording's metadata).
+
+:class:`RunConfig` is plain data; :func:`add_run_arguments` / :func:`config_from_args` are the
+command-line side. Gains may be given absolute (``--k1`` [N/m], ``--k2`` [N s/m]) or normalised
+as in the paper (``--k1n`` = k1/c1, ``--k2n`` = k2/d1 with c1 = EA_T/l0, d1 = D_T/l0,
+l0 = L_T/(n+1)).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+from fmu_tether import params as P
+
+LAWS = ("longitudinal", "lateral", "nonlinear", "off")
+GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
+#: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
+DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
+DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
+
+
+def segment_constants(values: dict, n: int) -> tuple[float, float]:
+    """(c1, d1): stiffness EA_T/l0 [N/m] and damping D_T/l0 [N s/m] of one segment."""
+    l0 = values["L_T"] / (n + 1)
+    return values["EA_T"] / l0, values["D_T"] / l0
+
+
+@dataclass
+class RunConfig:
+    """Everything needed to (re-)run one closed-loop case."""
+
+    scenario: str = P.DEFAULT_SCENARIO
+    overrides: dict = field(default_factory=dict)  # plant parameters over the scenario preset
+    n: int = 20  # beads (fixed per FMU build)
+    t_end: float | None = None  # s; None = the scenario's horizon
+    step: float = DEFAULT_STEP  # communication step [s]
+    law: str = "longitudinal"
+    gains: dict = field(default_factory=lambda: {k: 0.0 for k in GAIN_NAMES})  # absolute
+    tau: float = 1.0  # PT1 time constant [s]
+    f_min: float = -1.0e4  # N
+    f_max: float = 1.0e4  # N
+    l_ref: float | None = None  # m; None = l_S_eq of the plant (zero force at rest)
+    beads_every: int = 100  # record /tether/beads every this many steps
+    fmu: str | None = None  # path; None = build/cached TetherPlant.fmu for n
+
+    # ---- derived
+    def plant_values(self) -> dict:
+        """Validated plant parameters (scenario preset + overrides)."""
+        return P.resolve(self.scenario, self.overrides, self.n)
+
+    def horizon(self) -> float:
+        """t_end, or the scenario's horizon [s]."""
+        if self.t_end is not None:
+            return float(self.t_end)
+        sc = P.SCENARIOS[self.scenario]
+        if sc["_t_end_unit"] == "orbits":
+            return sc["_t_end"] * P.orbital_period(self.plant_values(), self.n)
+        return float(sc["_t_end"])
+
+    def n_steps(self) -> int:
+        return int(round(self.horizon() / self.step))
+
+    def reference_length(self) -> float:
+        """l_ref [m]: given, or the equilibrium length of segment 0 (what the FMU reports as l_S_eq)."""
+        if self.l_ref is not None:
+            return float(self.l_ref)
+        return float(P.equilibrium(self.plant_values(), self.n).seg_len[0])
+
+    def normalised_gains(self) -> tuple[float, float]:
+        c1, d1 = segment_constants(self.plant_values(), self.n)
+        return self.gains["k1"] / c1, (self.gains["k2"] / d1 if d1 > 0 else math.nan)
+
+    def with_normalised_gains(self, k1n: float, k2n: float) -> "RunConfig":
+        c1, d1 = segment_constants(self.plant_values(), self.n)
+        g = dict(self.gains, k1=k1n * c1, k2=k2n * d1)
+        return RunConfig(**{**asdict(self), "gains": g})
+
+    def validate(self) -> "RunConfig":
+        """Raise ValueError with a clear message for anything out of range."""
+        self.plant_values()
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {', '.join(LAWS)}, not {self.law!r}")
+        if not (self.step > 0 and math.isfinite(self.step)):
+            raise ValueError(f"--step must be > 0 s, not {self.step}")
+        if self.horizon() <= 0:
+            raise ValueError("--t-end must be > 0 s")
+        if not (self.tau > 0):
+            raise ValueError(f"tau must be > 0 s, not {self.tau}")
+        if not (self.f_min <= 0.0 <= self.f_max):
+            raise ValueError("need f_min <= 0 <= f_max")
+        for k, v in self.gains.items():
+            if k not in GAIN_NAMES or not math.isfinite(float(v)):
+                raise ValueError(f"gain {k} = {v!r} is not a finite number")
+        if self.beads_every < 1:
+            raise ValueError("--beads-every must be >= 1")
+        return self
+
+    # ---- metadata (recordings are self-describing)
+    def to_metadata(self) -> dict[str, str]:
+        d = asdict(self)
+        d["t_end"] = self.horizon()
+        d["l_ref"] = self.reference_length()
+        k1n, k2n = self.normalised_gains()
+        return {
+            "config": json.dumps(d, sort_keys=True),
+            "scenario": self.scenario,
+            "law": self.law,
+            "step": repr(self.step),
+            "gains": json.dumps(self.gains, sort_keys=True),
+            "gains_normalised": json.dumps({"k1/c1": k1n, "k2/d1": k2n}),
+            "plant_params": json.dumps(self.plant_values(), sort_keys=True),
+            "n": str(self.n),
+        }
+
+    @classmethod
+    def from_metadata(cls, md: dict[str, str]) -> "RunConfig":
+        d = json.loads(md["config"])
+        return cls(**d)
+
+
+def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = True) -> None:
+    """The options every closed-loop command shares."""
+    if scenario_positional:
+        p.add_argument("scenario", choices=sorted(P.SCENARIOS), help="the paper's case to run")
+    p.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's horizon)")
+    p.add_argument("--step", type=float, default=DEFAULT_STEP, help=f"communication step [s] (default {DEFAULT_STEP})")
+    p.add_argument("--law", choices=LAWS, default="longitudinal", help="winch control law (default longitudinal)")
+    g = p.add_argument_group("gains (absolute, or normalised as in the paper; default (k1/c1, k2/d1) = (0, 10))")
+    g.add_argument("--k1", type=float, help="longitudinal stiffness gain k1 [N/m]")
+    g.add_argument("--k2", type=float, help="longitudinal damping gain k2 [N s/m]")
+    g.add_argument("--k1n", type=float, help="k1/c1 (c1 = EA_T/l0); paper optimum -0.275")
+    g.add_argument("--k2n", type=float, help="k2/d1 (d1 = D_T/l0); paper optimum 101.08")
+    g.add_argument("--k3", type=float, default=0.0, help="lateral gain on theta [N/rad]")
+    g.add_argument("--k4", type=float, default=0.0, help="lateral gain on dtheta [N s/rad]")
+    g.add_argument("--ks", type=float, default=0.0, help="nonlinear gain on theta^2 [N/rad^2]")
+    p.add_argument("--tau", type=float, default=1.0, help="PT1 sensor filter time constant [s] (default 1)")
+    p.add_argument("--f-min", type=float, default=-1.0e4, help="winch force lower limit [N]")
+    p.add_argument("--f-max", type=float, default=1.0e4, help="winch force upper limit [N]")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a plant parameter (repeatable), e.g. --set D_T=0 --set M_P=200")
+    p.add_argument("--n", type=int, default=None, help="beads (default: the scenario's, 20 or 50)")
+    p.add_argument("--beads-every", type=int, default=100, help="record /tether/beads every N steps (default 100)")
+    p.add_argument("--fmu", default=None, help="TetherPlant.fmu to use (default: built on demand for --n)")
+
+
+def parse_overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        k = k.strip()
+        if k in P.BOOL_PARAMETERS:
+            out[k] = v.strip().lower() in ("1", "true", "yes", "on")
+        else:
+            try:
+                out[k] = float(v)
+            except ValueError:
+                raise ValueError(f"--set {k}: {v!r} is not a number") from None
+    return out
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    """Build and validate a RunConfig from parsed arguments (ValueError on bad input)."""
+    n = args.n if args.n is not None else P.SCENARIOS[args.scenario]["_n"]
+    cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
+                    step=args.step, law=args.law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
+                    beads_every=args.beads_every, fmu=args.fmu)
+    c1, d1 = segment_constants(cfg.plant_values(), n)
+    if args.k1 is not None and args.k1n is not None:
+        raise ValueError("give --k1 or --k1n, not both")
+    if args.k2 is not None and args.k2n is not None:
+        raise ValueError("give --k2 or --k2n, not both")
+    k1 = args.k1 if args.k1 is not None else (args.k1n if args.k1n is not None else DEFAULT_K1N) * c1
+    k2 = args.k2 if args.k2 is not None else (args.k2n if args.k2n is not None else DEFAULT_K2N) * d1
+    cfg.gains = {"k1": k1, "k2": k2, "k3": args.k3, "k4": args.k4, "ks": args.ks}
+    return cfg.validate()
