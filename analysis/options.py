@@ -22,10 +22,8 @@ DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
 
 
-def segment_constants(values: dict, n: int) -> tuple[float, float]:
-    """(c1, d1): stiffness EA_T/l0 [N/m] and damping D_T/l0 [N s/m] of one segment."""
-    l0 = values["L_T"] / (n + 1)
-    return values["EA_T"] / l0, values["D_T"] / l0
+# (c1, d1) of one segment: defined once, next to the control laws that use it
+from ros_nodes.control import segment_constants  # noqa: E402,F401
 
 
 @dataclass

@@ -1,0 +1,260 @@
+"""The winch controller as plain Python: PT1 sensor filter and the paper's control laws.
+
+No rclpy import: the ROS node (:mod:`ros_nodes.controller`), the offline closed loop and the
+gain optimiser all run exactly this code, so a live run and an offline run agree.
+
+Laws (Dignath & Schiehlen 2000, section 2), all on PT1-filtered signals, then saturated to
+``[f_min, f_max]``:
+
+* ``longitudinal``  F_act = k1*(l_S - l_ref) + k2*dl_S        (eq. 2.3, measured from l_ref)
+* ``lateral``       F_act = k3*theta_S + k4*dtheta_S
+* ``nonlinear``     F_act = ks*theta_S**2
+* ``off``           F_act = 0
+
+``l_ref`` [m] is the length of segment 0 at the quasi-static equilibrium (the FMU's ``l_S_eq``),
+so the winch force is zero at rest. Positive F_act pulls the first bead towards the station.
+
+PT1 filter (time constant ``tau`` [s]) with the exact discretisation of dy/dt = (u - y)/tau
+for an input held over the sample interval h: ``a = exp(-h/tau)``, ``y += (1 - a)*(u - y)``;
+the first sample initialises the state to the input (no start-up transient).
+
+Timing: :meth:`WinchController.update` takes the sample time ``t`` [s]; the interval h is the
+difference to the previous sample. The ROS node passes ``t = stamp_ns * 1e-9`` (use
+:func:`stamp_to_time`), and so must any offline loop that wants bit-identical forces.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+LAWS = ("longitudinal", "lateral", "nonlinear", "off")
+
+
+@dataclass(frozen=True)
+class Range:
+    """Valid range of a numeric controller parameter (closed unless ``lo_open``)."""
+
+    lo: float
+    hi: float
+    unit: str
+    description: str
+    lo_open: bool = False
+
+    def check(self, name: str, value) -> float:
+        """``value`` as float, or ValueError naming the parameter, the value and the range."""
+        if isinstance(value, bool):
+            raise ValueError(f"{name} must be a number, not {value!r}")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number, not {value!r}") from None
+        if not math.isfinite(v) or v < self.lo or v > self.hi or (self.lo_open and v == self.lo):
+            raise ValueError(f"{name} = {value!r} is out of range: valid {self.text()}")
+        return v
+
+    def text(self) -> str:
+        return f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}] {self.unit}".rstrip()
+
+
+#: The numeric parameters of the controller, their units and valid ranges (also the ranges of
+#: the ROS node's parameter descriptors).
+PARAM_RANGES: dict[str, Range] = {
+    "k1": Range(-1.0e4, 1.0e4, "N/m", "longitudinal stiffness gain: F += k1*(l_S - l_ref)"),
+    "k2": Range(0.0, 1.0e5, "N s/m", "longitudinal damping gain: F += k2*dl_S"),
+    "k3": Range(-1.0e6, 1.0e6, "N/rad", "lateral gain on theta_S: F += k3*theta_S"),
+    "k4": Range(-1.0e6, 1.0e6, "N s/rad", "lateral gain on dtheta_S: F += k4*dtheta_S"),
+    "ks": Range(-1.0e6, 1.0e6, "N/rad^2", "nonlinear gain: F = ks*theta_S^2"),
+    "tau": Range(0.0, 100.0, "s", "PT1 sensor filter time constant (> 0)", lo_open=True),
+    "f_min": Range(-1.0e6, 0.0, "N", "lower winch force limit (saturation)"),
+    "f_max": Range(0.0, 1.0e6, "N", "upper winch force limit (saturation)"),
+    "l_ref": Range(0.0, 1.0e7, "m", "reference length of segment 0 (equilibrium l_S_eq: zero force at rest)"),
+}
+LAW_DESCRIPTION = "control law: " + " | ".join(LAWS)
+
+#: default parameter values (the node's defaults; RunConfig's defaults agree)
+DEFAULTS: dict = dict(law="longitudinal", k1=0.0, k2=0.0, k3=0.0, k4=0.0, ks=0.0,
+                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0)
+PARAM_NAMES = tuple(DEFAULTS)
+
+
+def validate_params(current: dict | None = None, **kw) -> dict:
+    """Validate ``kw`` over ``current`` (default :data:`DEFAULTS`); return the merged set.
+
+    Raises ValueError with a reason (unknown name, wrong type, value out of range,
+    f_min > f_max) and leaves ``current`` untouched.
+    """
+    out = dict(DEFAULTS if current is None else current)
+    for name, value in kw.items():
+        if name == "law":
+            if value not in LAWS:
+                raise ValueError(f"law must be one of {', '.join(LAWS)}, not {value!r}")
+            out["law"] = value
+        elif name in PARAM_RANGES:
+            out[name] = PARAM_RANGES[name].check(name, value)
+        else:
+            raise ValueError(f"unknown controller parameter {name!r}; known: {', '.join(PARAM_NAMES)}")
+    if out["f_min"] > out["f_max"]:
+        raise ValueError(f"need f_min <= f_max, got f_min = {out['f_min']:g} N > f_max = {out['f_max']:g} N")
+    return out
+
+
+class Pt1:
+    """First-order lag y' = (u - y)/tau, exactly discretised for a sample-and-hold input.
+
+    ``update(u, h)``: ``a = exp(-h/tau)``, ``y += (1 - a)*(u - y)``. The first call after
+    construction or :meth:`reset` sets y = u. ``tau`` [s] may be changed between samples.
+    """
+
+    __slots__ = ("tau", "y", "_h", "_tau_a", "_b")
+
+    def __init__(self, tau: float):
+        if not (tau > 0 and math.isfinite(tau)):
+            raise ValueError(f"tau must be > 0 s, not {tau!r}")
+        self.tau = float(tau)
+        self.y: float | None = None
+        self._h = self._tau_a = None  # cache of (h, tau) -> b = 1 - exp(-h/tau)
+        self._b = 0.0
+
+    def reset(self) -> None:
+        self.y = None
+
+    def gain(self, h: float) -> float:
+        """1 - exp(-h/tau) for the interval h [s] (cached for a constant h and tau)."""
+        if h != self._h or self.tau != self._tau_a:
+            self._h, self._tau_a = h, self.tau
+            self._b = 1.0 - math.exp(-h / self.tau)
+        return self._b
+
+    def update(self, u: float, h: float | None) -> float:
+        """Feed input u held since the previous sample, h [s] ago; return the filtered value."""
+        if self.y is None or h is None:
+            self.y = float(u)
+        else:
+            self.y += self.gain(h) * (u - self.y)
+        return self.y
+
+
+def law_force(law: str, p: dict, l_S: float, dl_S: float, theta: float, dtheta: float) -> float:
+    """Unsaturated winch force [N] of ``law`` for (filtered) signals and parameters ``p``."""
+    if law == "longitudinal":
+        return p["k1"] * (l_S - p["l_ref"]) + p["k2"] * dl_S
+    if law == "lateral":
+        return p["k3"] * theta + p["k4"] * dtheta
+    if law == "nonlinear":
+        return p["ks"] * theta * theta
+    if law == "off":
+        return 0.0
+    raise ValueError(f"unknown law {law!r}")
+
+
+def saturate(F: float, f_min: float, f_max: float) -> float:
+    return f_min if F < f_min else (f_max if F > f_max else F)
+
+
+def stamp_to_time(stamp_ns: int) -> float:
+    """Sample time [s] from a header stamp [ns], as the controller node computes it."""
+    return stamp_ns * 1e-9
+
+
+class WinchController:
+    """PT1 filters on the six winch sensors, one control law, saturation.
+
+    ``update(t, l_S, dl_S, theta, dtheta, phi, dphi) -> F_act`` [N]: t [s] sample time, l_S [m]
+    length of segment 0, dl_S [m/s], theta/phi [rad] in-plane/out-of-plane inclination of
+    segment 0, dtheta/dphi [rad/s]. The interval h is taken from consecutive sample times.
+    A repeated sample time returns the previous force unchanged (no filter update); a time
+    earlier than the previous one starts a new run (filters re-initialised).
+    """
+
+    def __init__(self, **params):
+        self.p = validate_params(None, **params)
+        tau = self.p["tau"]
+        self.filters = [Pt1(tau) for _ in range(6)]  # l_S, dl_S, theta, dtheta, phi, dphi
+        self.t_prev: float | None = None
+        self.F_prev = 0.0
+        self.n_samples = 0
+
+    # ---- parameters
+    @classmethod
+    def from_config(cls, cfg) -> "WinchController":
+        """From an :class:`analysis.options.RunConfig` (law, gains, tau, limits, l_ref)."""
+        g = cfg.gains
+        return cls(law=cfg.law, k1=g.get("k1", 0.0), k2=g.get("k2", 0.0), k3=g.get("k3", 0.0),
+                   k4=g.get("k4", 0.0), ks=g.get("ks", 0.0), tau=cfg.tau, f_min=cfg.f_min,
+                   f_max=cfg.f_max, l_ref=cfg.reference_length())
+
+    def set_params(self, **kw) -> None:
+        """Change parameters (validated all together; ValueError with a reason, nothing changed).
+
+        Takes effect on the next sample; the filter states are kept (a new tau applies from
+        the next interval on).
+        """
+        self.p = validate_params(self.p, **kw)
+        for f in self.filters:
+            f.tau = self.p["tau"]
+
+    def params(self) -> dict:
+        return dict(self.p)
+
+    def reset(self) -> None:
+        for f in self.filters:
+            f.reset()
+        self.t_prev = None
+        self.F_prev = 0.0
+        self.n_samples = 0
+
+    # ---- the control step
+    def update(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
+               phi: float = 0.0, dphi: float = 0.0) -> float:
+        """Winch force F_act [N] for the sample at time t [s] (see the class docstring)."""
+        if not (math.isfinite(l_S) and math.isfinite(dl_S) and math.isfinite(theta)
+                and math.isfinite(dtheta) and math.isfinite(phi) and math.isfinite(dphi)):
+            raise ValueError(f"non-finite sensor sample at t = {t!r} s")
+        if self.t_prev is None or t < self.t_prev:
+            if self.t_prev is not None:
+                self.reset()
+            h = None
+        elif t == self.t_prev:
+            return self.F_prev
+        else:
+            h = t - self.t_prev
+        f = self.filters
+        lf = f[0].update(l_S, h)
+        dlf = f[1].update(dl_S, h)
+        thf = f[2].update(theta, h)
+        dthf = f[3].update(dtheta, h)
+        f[4].update(phi, h)
+        f[5].update(dphi, h)
+        p = self.p
+        F = saturate(law_force(p["law"], p, lf, dlf, thf, dthf), p["f_min"], p["f_max"])
+        self.t_prev = t
+        self.F_prev = F
+        self.n_samples += 1
+        return F
+
+    def filtered(self) -> tuple:
+        """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""
+        return tuple(f.y for f in self.filters)
+
+
+# ---- normalised gains (the paper's k1/c1, k2/d1)
+def segment_constants(values: dict, n: int) -> tuple[float, float]:
+    """(c1, d1): stiffness EA_T/l0 [N/m] and damping D_T/l0 [N s/m] of one tether segment.
+
+    ``values``: plant parameters (``L_T`` [m], ``EA_T`` [N], ``D_T`` [N s]); n beads, so
+    l0 = L_T/(n+1) is the unstretched segment length.
+    """
+    l0 = values["L_T"] / (n + 1)
+    return values["EA_T"] / l0, values["D_T"] / l0
+
+
+def normalised_to_absolute(k1n: float, k2n: float, values: dict, n: int) -> tuple[float, float]:
+    """(k1 [N/m], k2 [N s/m]) from the paper's normalised gains (k1/c1, k2/d1)."""
+    c1, d1 = segment_constants(values, n)
+    return k1n * c1, k2n * d1
+
+
+def absolute_to_normalised(k1: float, k2: float, values: dict, n: int) -> tuple[float, float]:
+    """(k1/c1, k2/d1) from absolute gains; k2/d1 is NaN for an undamped tether (D_T = 0)."""
+    c1, d1 = segment_constants(values, n)
+    return k1 / c1, (k2 / d1 if d1 > 0 else math.nan)
