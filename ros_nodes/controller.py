@@ -1,0 +1,188 @@
+"""ROS 2 winch controller node ``tether_controller`` (console script ``tether-controller``,
+``ros2 run tether_sim controller``).
+
+Event-driven: every sample on ``/tether/winch/joint_states`` (reliable, keep-last) is answered
+in the subscription callback by one ``/tether/winch/effort_command`` message whose
+``header.stamp`` is the sample's stamp (the bridge's lock-step handshake). The control code is
+:class:`ros_nodes.control.WinchController` (PT1 filter, law, saturation), called with
+``t = stamp_ns * 1e-9``.
+
+Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
+``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
+change nothing): ``law`` (longitudinal | lateral | nonlinear | off), ``k1`` [N/m], ``k2``
+[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m].
+A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
+``tether_controller``). ``use_sim_time`` is true unless set otherwise.
+
+Exit: 0 on SIGINT/SIGTERM (no traceback), 1 on invalid start-up parameters.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+
+import rclpy
+import rclpy.exceptions
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from msgs_conv import topics as T
+from ros_nodes import control as C
+from ros_nodes.qos import profile
+
+NODE_NAME = "tether_controller"
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    if name == "law":
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING,
+                                   description=C.LAW_DESCRIPTION,
+                                   additional_constraints="one of: " + ", ".join(C.LAWS),
+                                   read_only=False)
+    r = C.PARAM_RANGES[name]
+    return ParameterDescriptor(
+        name=name, type=ParameterType.PARAMETER_DOUBLE, description=f"{r.description} [{r.unit}]",
+        additional_constraints=f"valid {r.text()}", read_only=False,
+        floating_point_range=[FloatingPointRange(from_value=r.lo, to_value=r.hi, step=0.0)])
+
+
+class TetherController(Node):
+    """The controller node: one :class:`WinchController` behind a joint-state subscription."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        # use_sim_time defaults to true (the bridge publishes /clock), unless given explicitly
+        if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
+            self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        for name in C.PARAM_NAMES:
+            default = C.DEFAULTS[name]
+            self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))
+        values = {n: self.get_parameter(n).value for n in C.PARAM_NAMES}
+        self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
+        self.add_pre_set_parameters_callback(self._coerce_ints)
+        self.add_on_set_parameters_callback(self._check_params)
+        self.add_post_set_parameters_callback(self._apply_params)
+
+        self._pub = self.create_publisher(self._cmd_type(), T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
+        self._sub = self.create_subscription(self._cmd_type(), T.JOINT_STATES, self._on_sample,
+                                             profile(T.JOINT_STATES))
+        self._order = None  # joint name order of the last sample -> index of (winch, pitch, roll)
+        self.n_answered = 0
+        self.get_logger().info(f"ready: {self._describe()}")
+
+    @staticmethod
+    def _cmd_type():
+        from sensor_msgs.msg import JointState
+        return JointState
+
+    def _describe(self) -> str:
+        p = self.ctrl.params()
+        return ", ".join(f"{k}={p[k]!r}" if k == "law" else f"{k}={p[k]:g}" for k in C.PARAM_NAMES)
+
+    # ---- parameters
+    def _coerce_ints(self, params: list[Parameter]) -> list[Parameter]:
+        """Accept `ros2 param set ... k1 5` (an integer) for the double-valued parameters."""
+        out = []
+        for p in params:
+            if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
+
+    def _changes(self, params: list[Parameter]) -> dict:
+        return {p.name: p.value for p in params if p.name in C.PARAM_NAMES}
+
+    def _check_params(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            C.validate_params(self.ctrl.params(), **self._changes(params))
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def _apply_params(self, params: list[Parameter]) -> None:
+        changes = self._changes(params)
+        if changes:
+            self.ctrl.set_params(**changes)
+            self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
+
+    # ---- the control step
+    def _on_sample(self, msg) -> None:
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        names = msg.name
+        if self._order is None or self._order[0] != names:
+            try:
+                idx = tuple(names.index(j) for j, _, _ in T.STATE_JOINTS)
+            except ValueError:
+                self.get_logger().error(f"sample at {stamp_ns} ns lacks joints {[j for j, _, _ in T.STATE_JOINTS]}: "
+                                        f"got {list(names)}; not answered")
+                return
+            self._order = (list(names), idx)
+        iw, ip, ir = self._order[1]
+        pos, vel = msg.position, msg.velocity
+        try:
+            F = self.ctrl.update(C.stamp_to_time(stamp_ns), pos[iw], vel[iw], pos[ip], vel[ip], pos[ir], vel[ir])
+        except (ValueError, IndexError) as e:
+            self.get_logger().error(f"sample at {stamp_ns} ns not answered: {e}")
+            return
+        out = self._cmd_type()()
+        out.header.stamp = msg.header.stamp
+        out.name = [T.COMMAND_JOINT]
+        out.effort = [F]
+        self._pub.publish(out)
+        self.n_answered += 1
+
+
+class _Stop:
+    """SIGINT/SIGTERM set a flag; the spin loop polls it (rclpy's own handlers are off, so a
+    signal never lands inside rclpy's wait and the node always shuts down the same way)."""
+
+    def __init__(self):
+        self.signum = None
+        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handler(self, signum, frame):
+        self.signum = signum
+
+    def restore(self):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def spin_until_signal(node: Node, stop: _Stop, poll: float = 0.1) -> None:
+    """Serve ``node``'s callbacks until SIGINT/SIGTERM (checked every ``poll`` s)."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while stop.signum is None and rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=poll)
+    finally:
+        executor.shutdown(timeout_sec=0.0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    stop = _Stop()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        try:
+            node = TetherController()
+        except (ValueError, rclpy.exceptions.ParameterException, TypeError) as e:
+            print(f"tether-controller: invalid parameters: {e}", file=sys.stderr)
+            return 1
+        spin_until_signal(node, stop)
+        node.get_logger().info(f"shutting down after {node.n_answered} samples"
+                               + (f" ({signal.Signals(stop.signum).name})" if stop.signum else ""))
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        stop.restore()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""The controller node as a real process over DDS (the test process is the other end)."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from msgs_conv import topics as T  # noqa: E402
+from ros_nodes import control as C  # noqa: E402
+from ros_nodes.qos import profile  # noqa: E402
+
+YAML = """\
+tether_controller:
+  ros__parameters:
+    law: longitudinal
+    k1: -9.1
+    k2: 265.0
+    tau: 0.5
+    l_ref: 952.0
+    f_min: -500.0
+    f_max: 500.0
+"""
+
+
+def start_controller(*ros_args, stderr=subprocess.PIPE):
+    cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", *ros_args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=stderr, text=True, start_new_session=True)
+
+
+def stop(proc, sig=signal.SIGINT, timeout=10.0):
+    """Stop a child on every path; return (rc, stdout, stderr)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    return proc.returncode, out, err
+
+
+class Probe:
+    """The bridge's side of the handshake, in the test process (own rclpy context)."""
+
+    def __init__(self):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("probe", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.got = []
+        self.node.create_subscription(JointState, T.EFFORT_COMMAND, self.got.append, profile(T.EFFORT_COMMAND))
+        self.pub = self.node.create_publisher(JointState, T.JOINT_STATES, profile(T.JOINT_STATES))
+
+    def wait(self, cond, timeout):
+        t0 = time.monotonic()
+        while not cond():
+            if time.monotonic() - t0 > timeout:
+                return False
+            self.ex.spin_once(timeout_sec=0.02)
+        return True
+
+    def wait_matched(self, timeout=20.0):
+        assert self.wait(lambda: self.pub.get_subscription_count() > 0
+                         and self.node.count_publishers(T.EFFORT_COMMAND) > 0, timeout), "controller not discovered"
+
+    def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=5.0):
+        m = JointState()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        m.name = [j for j, _, _ in T.STATE_JOINTS]
+        m.position, m.velocity, m.effort = [l_S, theta, phi], [dl_S, dtheta, dphi], [100.0, 0.0, 0.0]
+        n0 = len(self.got)
+        self.pub.publish(m)
+        assert self.wait(lambda: len(self.got) > n0, timeout), f"no command for the sample at {stamp_ns} ns"
+        assert len(self.got) == n0 + 1
+        return self.got[-1]
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def probe():
+    p = Probe()
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+@pytest.fixture
+def params_yaml(tmp_path):
+    path = tmp_path / "controller.yaml"
+    path.write_text(YAML)
+    return path
+
+
+def expected_controller():
+    return C.WinchController(law="longitudinal", k1=-9.1, k2=265.0, tau=0.5, l_ref=952.0, f_min=-500.0, f_max=500.0)
+
+
+def test_commands_answer_samples_with_their_stamp_and_yaml_gains(probe, params_yaml):
+    proc = start_controller("--params-file", str(params_yaml))
+    try:
+        probe.wait_matched()
+        ref = expected_controller()
+        h_ns = 10_000_000
+        for k in range(30):
+            stamp = 5 * 1_000_000_000 + k * h_ns  # crosses no second boundary issue: also test sec+nanosec
+            l_S, dl_S = 953.0 + 0.1 * k, 0.02 * (k % 7) - 0.05
+            cmd = probe.sample(stamp, l_S, dl_S, theta=0.1, dtheta=0.001)
+            assert cmd.header.stamp.sec * 1_000_000_000 + cmd.header.stamp.nanosec == stamp
+            assert list(cmd.name) == [T.COMMAND_JOINT]
+            F = ref.update(C.stamp_to_time(stamp), l_S, dl_S, 0.1, 0.001)
+            assert cmd.effort[0] == F  # the same code, bit for bit
+        assert any(abs(c.effort[0]) > 1.0 for c in probe.got)
+    finally:
+        rc, out, err = stop(proc)
+    assert rc == 0, err
+    assert "Traceback" not in err
+
+
+def test_runtime_parameter_change_and_rejection(probe, params_yaml):
+    proc = start_controller("--params-file", str(params_yaml))
+    try:
+        probe.wait_matched()
+        client = AsyncParameterClient(probe.node, "tether_controller")
+        assert client.wait_for_services(timeout_sec=20.0)
+        got = client.get_parameters(["k2", "tau", "use_sim_time"])
+        assert probe.wait(got.done, 10.0)
+        assert [v.double_value for v in got.result().values[:2]] == [265.0, 0.5]
+        assert got.result().values[2].bool_value is True  # use_sim_time defaults to true
+
+        ref = expected_controller()
+        for k in range(3):
+            cmd = probe.sample(k * 10_000_000, 953.0, 0.01)
+            assert cmd.effort[0] == ref.update(k * 0.01, 953.0, 0.01, 0, 0)
+
+        fut = client.set_parameters([Parameter("k2", Parameter.Type.DOUBLE, 100.0),
+                                     Parameter("law", Parameter.Type.STRING, "longitudinal")])
+        assert probe.wait(fut.done, 10.0)
+        assert all(r.successful for r in fut.result().results)
+        ref.set_params(k2=100.0)
+        cmd = probe.sample(3 * 10_000_000, 953.0, 0.01)
+        assert cmd.effort[0] == ref.update(0.03, 953.0, 0.01, 0, 0)  # took effect on the next sample
+
+        # out of range (descriptor range and the controller's own checks) and wrong type: rejected
+        for bad, word in [(Parameter("k2", Parameter.Type.DOUBLE, -5.0), "k2"),
+                          (Parameter("tau", Parameter.Type.DOUBLE, 0.0), "tau"),
+                          (Parameter("law", Parameter.Type.STRING, "pid"), "law"),
+                          (Parameter("k1", Parameter.Type.STRING, "abc"), "type")]:
+            fut = client.set_parameters([bad])
+            assert probe.wait(fut.done, 10.0)
+            res = fut.result().results[0]
+            assert not res.successful and res.reason, bad
+            assert word in res.reason.lower() or "range" in res.reason.lower(), res.reason
+        # an integer for a double parameter is accepted (ros2 param set ... k1 -5)
+        fut = client.set_parameters([Parameter("k1", Parameter.Type.INTEGER, -5)])
+        assert probe.wait(fut.done, 10.0)
+        assert fut.result().results[0].successful, fut.result().results[0].reason
+        ref.set_params(k1=-5.0)
+        cmd = probe.sample(4 * 10_000_000, 953.0, 0.01)
+        assert cmd.effort[0] == ref.update(0.04, 953.0, 0.01, 0, 0)  # rejected values changed nothing
+    finally:
+        rc, out, err = stop(proc, signal.SIGTERM)
+    assert rc == 0, err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("text,word", [
+    ("tether_controller:\n  ros__parameters:\n    tau: 0.0\n", "tau"),
+    ("tether_controller:\n  ros__parameters:\n    k2: -3.0\n", "k2"),
+    ("tether_controller:\n  ros__parameters:\n    law: bang_bang\n", "law"),
+])
+def test_invalid_params_file_is_a_clear_error(tmp_path, text, word):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    proc = start_controller("--params-file", str(path))
+    try:
+        out, err = proc.communicate(timeout=30)
+    finally:
+        stop(proc, signal.SIGKILL)
+    assert proc.returncode == 1
+    assert "invalid parameters" in err and word in err
+    assert "Traceback" not in err
