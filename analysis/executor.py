@@ -1,0 +1,311 @@
+"""One interface for running many closed-loop evaluations: local processes or a Dask cluster.
+
+    ex = make_executor(workers=2)                 # local process pool (default: all cores)
+    ex = make_executor(scheduler="tcp://host:8786")   # a running dask.distributed scheduler
+    results = ex.map(evaluate_config, [cfg.to_item() ...])   # order preserved
+    ex.close()
+
+Work items and results are plain data (dicts of str/float/bool/None built from
+:class:`analysis.options.RunConfig`), so nothing read from a file is ever unpickled and a
+worker on another machine needs only this package installed.
+
+Each worker process keeps its loaded plants (``PlantFMU`` instances, one per distinct plant
+parameter set and concurrently running evaluation) in a module-level cache: the FMU is extracted, instantiated and its
+numba kernel compiled once per worker, and every later evaluation is a rewind to t = 0 plus a
+run (:func:`analysis.closedloop.simulate` with ``plant=``). The local pool warms this cache in
+its initializer; on Dask the cache fills on a worker's first task (or through ``warm``).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing as mp
+import os
+import threading
+import time
+from collections import OrderedDict
+from contextlib import contextmanager
+from dataclasses import asdict
+from typing import Any, Callable, Iterable
+
+from analysis.options import RunConfig
+
+#: at most this many plants (distinct parameter sets) stay loaded per worker thread
+PLANT_CACHE_SIZE = 16
+
+# ----------------------------------------------------------------------------- work items
+def config_to_item(cfg: RunConfig) -> dict:
+    """A RunConfig as a plain dict (the work item sent to a worker)."""
+    return asdict(cfg)
+
+
+def item_to_config(item: dict) -> RunConfig:
+    """Rebuild (and validate) a RunConfig from a work item; unknown keys are an error."""
+    if isinstance(item, RunConfig):
+        return item
+    if not isinstance(item, dict):
+        raise TypeError(f"work item must be a dict, not {type(item).__name__}")
+    return RunConfig(**item).validate()
+
+
+def _plant_key(cfg: RunConfig) -> str:
+    return json.dumps([cfg.fmu, cfg.scenario, cfg.overrides, cfg.n], sort_keys=True)
+
+
+def _load_plant(cfg: RunConfig):
+    from fmu_tether.host import PlantFMU, ensure_fmu
+
+    path = cfg.fmu if cfg.fmu else ensure_fmu(n=cfg.n)
+    return PlantFMU(path, cfg.scenario, dict(cfg.overrides), instance_name="optimise")
+
+
+class _PlantCache:
+    """Loaded plants of this process, keyed by plant parameters; thread-safe checkout so that
+    each concurrently running evaluation (Dask worker threads) gets its own instance."""
+
+    def __init__(self, size: int = PLANT_CACHE_SIZE):
+        self.size = size
+        self.lock = threading.Lock()
+        self.free: OrderedDict[str, list] = OrderedDict()  # key -> idle plants
+        self.busy = 0
+
+    def count(self) -> int:
+        with self.lock:
+            return sum(len(v) for v in self.free.values()) + self.busy
+
+    @contextmanager
+    def borrow(self, cfg: RunConfig):
+        key = _plant_key(cfg)
+        with self.lock:
+            idle = self.free.get(key)
+            plant = idle.pop() if idle else None
+            if idle is not None:
+                self.free.move_to_end(key)
+            self.busy += 1
+        try:
+            if plant is None:
+                plant = _load_plant(cfg)
+            yield plant
+        except BaseException:
+            # a plant whose run raised may be in any state: drop it
+            if plant is not None:
+                _close_quietly(plant)
+            plant = None
+            raise
+        finally:
+            with self.lock:
+                self.busy -= 1
+                if plant is not None:
+                    self.free.setdefault(key, []).append(plant)
+                    self.free.move_to_end(key)
+                stale = []
+                while sum(len(v) for v in self.free.values()) > self.size:
+                    k, lst = next(iter(self.free.items()))
+                    stale.append(lst.pop(0))
+                    if not lst:
+                        del self.free[k]
+            for p in stale:
+                _close_quietly(p)
+
+
+def _close_quietly(plant) -> None:
+    try:
+        plant.close()
+    except Exception:  # pragma: no cover - closing a stale instance must not fail a run
+        pass
+
+
+_PLANTS = _PlantCache()
+
+
+def loaded_plants() -> int:
+    """Number of plants loaded in this worker process (for tests and diagnostics)."""
+    return _PLANTS.count()
+
+
+def worker_info(_: Any = None) -> dict:
+    """pid and number of loaded plants of the worker that runs this (tests, diagnostics)."""
+    return {"pid": os.getpid(), "plants": loaded_plants()}
+
+
+# ----------------------------------------------------------------------------- the evaluation
+def evaluate_config(item: dict) -> dict:
+    """Run one closed-loop case and return its criteria as plain data.
+
+    ``item`` is a :func:`config_to_item` dict. Returns ``{"J_E", "J_L", "diverged",
+    "diverged_at", "message", "steps", "wall", "pid"}``; criteria of a diverged run are NaN
+    (the optimiser turns them into a penalty). Bad input raises ValueError in the caller.
+    """
+    from analysis.closedloop import simulate
+
+    cfg = item_to_config(item)
+    t0 = time.perf_counter()
+    with _PLANTS.borrow(cfg) as plant:
+        res = simulate(cfg, plant=plant)
+    diverged = bool(res.diverged)
+    J_E, J_L = float(res.J_E), float(res.J_L)
+    if not (math.isfinite(J_E) and math.isfinite(J_L)):
+        diverged = True
+    at = getattr(res, "diverged_at", None)
+    return {
+        "J_E": J_E if not diverged else math.nan,
+        "J_L": J_L if not diverged else math.nan,
+        "diverged": diverged,
+        "diverged_at": (float(at) if at is not None else None),
+        "message": str(getattr(res, "message", "") or ""),
+        "steps": int(getattr(res, "steps", 0) or 0),
+        "wall": time.perf_counter() - t0,
+        "pid": os.getpid(),
+    }
+
+
+def _init_worker(warm_items: list[dict]) -> None:
+    """Pool initializer: load (and JIT) the plants of ``warm_items`` once in this worker."""
+    for item in warm_items:
+        with _PLANTS.borrow(item_to_config(item)):
+            pass
+
+
+def warm(item: dict) -> dict:
+    """Load the plant of ``item`` in the worker that runs this; returns :func:`worker_info`."""
+    with _PLANTS.borrow(item_to_config(item)):
+        pass
+    return worker_info()
+
+
+# ----------------------------------------------------------------------------- executors
+class Executor:
+    """``map(fn, items) -> list`` (order preserved) and ``close()``; a context manager."""
+
+    kind = "abstract"
+    workers = 1
+
+    def map(self, fn: Callable, items: Iterable) -> list:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def close(self) -> None:  # pragma: no cover - interface
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def describe(self) -> str:
+        return f"{self.kind} ({self.workers} worker{'s' if self.workers != 1 else ''})"
+
+
+class SerialExecutor(Executor):
+    """In this process, one item after the other (``workers=0``): debugging and baselines."""
+
+    kind = "serial"
+
+    def __init__(self, warm_items: list[dict] | None = None):
+        self.workers = 1
+        _init_worker(list(warm_items or []))
+
+    def map(self, fn, items):
+        return [fn(it) for it in items]
+
+    def close(self):
+        pass
+
+
+class LocalExecutor(Executor):
+    """A pool of local worker processes (spawned: a clean interpreter with no inherited FMU,
+    DDS or thread state); each keeps its loaded plants between evaluations."""
+
+    kind = "local"
+
+    def __init__(self, workers: int | None = None, warm_items: list[dict] | None = None):
+        n = workers if workers else (os.cpu_count() or 1)
+        if n < 1:
+            raise ValueError(f"workers must be >= 1, not {n}")
+        self.workers = n
+        self._pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                                            initializer=_init_worker, initargs=(list(warm_items or []),))
+
+    def map(self, fn, items):
+        items = list(items)
+        if not items:
+            return []
+        futures = [self._pool.submit(fn, it) for it in items]
+        try:
+            return [f.result() for f in futures]
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+class DaskExecutor(Executor):
+    """Evaluations on a dask.distributed cluster given by its scheduler address (or a Client).
+
+    Tasks are submitted with ``pure=False`` (every evaluation runs) and gathered in order. Each
+    Dask worker process keeps its plants in this module's cache, like a local worker.
+    """
+
+    kind = "dask"
+
+    def __init__(self, scheduler: Any, warm_items: list[dict] | None = None, timeout: float = 30.0):
+        try:
+            from distributed import Client
+        except ImportError as e:  # pragma: no cover - dask is an optional extra
+            raise RuntimeError("--scheduler needs dask.distributed: pip install 'tether-sim[dask]'") from e
+        if isinstance(scheduler, Client):
+            self.client, self._own = scheduler, False
+        else:
+            try:
+                self.client, self._own = Client(scheduler, timeout=timeout), True
+            except OSError as e:
+                raise RuntimeError(f"cannot connect to the Dask scheduler at {scheduler}: {e}") from None
+        info = self.client.scheduler_info()
+        self.workers = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+        self.address = self.client.scheduler.address
+        for item in warm_items or []:
+            self.client.run(warm, item)
+
+    def describe(self) -> str:
+        return f"dask {self.address} ({self.workers} worker threads)"
+
+    def map(self, fn, items):
+        items = list(items)
+        if not items:
+            return []
+        futures = [self.client.submit(fn, it, pure=False) for it in items]
+        try:
+            return self.client.gather(futures)
+        finally:
+            for f in futures:
+                f.release()
+
+    def close(self):
+        if self._own and self.client is not None:
+            self.client.close()
+        self.client = None
+
+
+def make_executor(workers: int | None = None, scheduler: Any = None,
+                  warm: RunConfig | list | None = None) -> Executor:
+    """The executor for ``--workers N`` (local processes; 0 = in this process, None = all
+    cores) or ``--scheduler ADDRESS`` (a Dask scheduler, e.g. ``tcp://10.0.0.5:8786``, or a
+    ``distributed.Client``). ``warm``: RunConfig(s) whose plants every worker loads up front."""
+    if scheduler is not None and workers is not None:
+        raise ValueError("give --workers or --scheduler, not both")
+    if isinstance(warm, RunConfig):
+        warm = [warm]
+    items = [config_to_item(c) if isinstance(c, RunConfig) else c for c in (warm or [])]
+    if scheduler is not None:
+        return DaskExecutor(scheduler, warm_items=items)
+    if workers == 0:
+        return SerialExecutor(warm_items=items)
+    if workers is not None and workers < 0:
+        raise ValueError(f"--workers must be >= 0, not {workers}")
+    return LocalExecutor(workers, warm_items=items)
