@@ -358,6 +358,13 @@ def mechanical_energy(y, p, n):
 @nb.njit(**_JIT)
 def compute_outputs(y, p, F_act, n, l_S_eq, out):
     """Every FMU output into ``out`` (layout :func:`fmu_tether.layout.output_names`)."""
+    compute_outputs_partial(y, p, F_act, n, l_S_eq, out, True)
+
+
+@nb.njit(**_JIT)
+def compute_outputs_partial(y, p, F_act, n, l_S_eq, out, with_energy):
+    """Like :func:`compute_outputs`; ``E_mech`` (the costliest output) only if ``with_energy``.
+    ``out`` may be longer than the output array (only its first ``n_outputs(n)`` are written)."""
     iv = L.off_v(n)
     ii = L.off_int(n)
     EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
@@ -468,7 +475,8 @@ def compute_outputs(y, p, F_act, n, l_S_eq, out):
     out[O_J_L] = y[ii + L.INT_J_L]
     out[O_W_act] = y[ii + L.INT_W_ACT]
     out[O_W_diss] = y[ii + L.INT_W_DISS]
-    out[O_E_mech] = mechanical_energy(y, p, n)
+    if with_energy:
+        out[O_E_mech] = mechanical_energy(y, p, n)
     dd = y[ixP:ixP + 3] - XS
     out[O_d_SP] = math.sqrt(dd[0] ** 2 + dd[1] ** 2 + dd[2] ** 2)
     out[O_Omega_orb] = Om

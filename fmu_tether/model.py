@@ -73,6 +73,20 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
 
 
 _STATE_MAGIC = b"TPS1"
+_STATE_HEAD = "<4sidd"
+
+
+def snapshot_header(blob: bytes) -> tuple[int, float, float]:
+    """(n, time [s], F_act [N]) of a :meth:`TetherModel.snapshot` blob; ValueError if it is not one."""
+    hs = struct.calcsize(_STATE_HEAD)
+    if len(blob) < hs:
+        raise ValueError("FMU state blob too short")
+    magic, n, t, F = struct.unpack(_STATE_HEAD, blob[:hs])
+    if magic != _STATE_MAGIC:
+        raise ValueError("not a TetherPlant FMU state (bad magic)")
+    if len(blob) != hs + 8 * L.state_size(n):
+        raise ValueError("FMU state blob has the wrong size")
+    return n, t, F
 
 
 class TetherModel:
@@ -135,6 +149,8 @@ class TetherModel:
         y = np.frombuffer(blob[hs:], dtype="<f8")
         if y.shape[0] != self.y.shape[0]:
             raise ValueError("FMU state blob has the wrong size")
+        if not (np.all(np.isfinite(y)) and math.isfinite(t) and math.isfinite(F)):
+            raise ValueError("FMU state blob contains non-finite values")
         self.y[:] = y
         self.time, self.F_act = t, F
         self.refresh_outputs()

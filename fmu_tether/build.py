@@ -1,0 +1,196 @@
+"""Build ``TetherPlant.fmu`` (FMI 2.0 co-simulation, pythonfmu runtime) and cache builds.
+
+The FMU bundles a copy of the model code under a unique, content-hashed package name
+``tether_fmu_<hash>`` (a module name already in ``sys.modules`` would shadow the bundled
+one, and every host of this project imports ``fmu_tether``), an entry module that pins the
+number of beads, pythonfmu's Python sources and its prebuilt binaries.
+
+The model description is pythonfmu's, post-processed so that ``fmpy validate`` reports no
+problem: ``<UnitDefinitions>`` directly after ``<CoSimulation>``, a unit on every variable,
+``<DefaultExperiment>`` (backswing: 0..800 s, step 0.1 s), ``<InitialUnknowns>`` listing the
+(calculated) outputs, and a GUID derived from the sources and n (same sources -> same GUID).
+
+:func:`ensure_fmu` returns a cached build for n (``<cache>/fmu/n<n>-<hash>/TetherPlant.fmu``,
+``<cache>`` from :func:`fmu_tether.numba_cache.cache_root`) and builds it if missing; the
+build goes to a temporary name and is renamed into place, so concurrent callers are safe.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+from . import params as P
+from .numba_cache import cache_root
+
+HERE = Path(__file__).resolve().parent
+MODEL_IDENTIFIER = "TetherPlant"
+#: model sources bundled into the FMU (the package's __init__ is generated)
+SOURCES = ("layout.py", "params.py", "dynamics.py", "model.py", "slave.py", "numba_cache.py")
+FMU_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+               "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
+_GUID_NAMESPACE = uuid.UUID("5a0d8f2e-7c1b-4e2a-9d3f-1b6c0e4a7f21")
+
+# SI base-unit exponents of every unit the FMU declares
+_UNITS = {
+    "m": dict(m=1), "m/s": dict(m=1, s=-1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
+    "N": dict(kg=1, m=1, s=-2), "N.s": dict(kg=1, m=1, s=-1), "J": dict(kg=1, m=2, s=-2),
+    "J.s": dict(kg=1, m=2, s=-1), "kg": dict(kg=1), "kg/m": dict(kg=1, m=-1), "s": dict(s=1),
+    "1": dict(),
+}
+
+
+def _pythonfmu_dir() -> Path:
+    import pythonfmu
+    return Path(pythonfmu.__file__).resolve().parent
+
+
+def source_hash() -> str:
+    """Hash of everything that goes into an FMU: bundled sources, this builder, pythonfmu."""
+    h = hashlib.sha256()
+    for name in (*SOURCES, "build.py"):
+        h.update(name.encode() + b"\0" + (HERE / name).read_bytes() + b"\0")
+    pf = _pythonfmu_dir()
+    for f in sorted(pf.glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def check_n(n) -> int:
+    """n as an int, or :class:`fmu_tether.params.ParameterError` naming its valid range."""
+    P.validate(P.scenario_values(P.DEFAULT_SCENARIO), n)
+    return int(n)
+
+
+def package_name(digest: str | None = None) -> str:
+    return f"tether_fmu_{digest or source_hash()}"
+
+
+def fmu_guid(n: int, digest: str | None = None) -> str:
+    return "{" + str(uuid.uuid5(_GUID_NAMESPACE, f"{digest or source_hash()}-n{n}")) + "}"
+
+
+# ---------------------------------------------------------------------- model description
+def model_description(n: int, digest: str | None = None) -> bytes:
+    """The post-processed modelDescription.xml of an n-bead build."""
+    from .slave import TetherPlantBase
+
+    cls = type("TetherPlant", (TetherPlantBase,), {"N_BEADS": n})
+    inst = cls(instance_name="build")
+    root = inst.to_xml({k: v for k, v in FMU_OPTIONS.items()})
+    root.set("guid", fmu_guid(n, digest))
+    root.set("modelName", MODEL_IDENTIFIER)
+    root.set("numberOfEventIndicators", "0")
+    cosim = root.find("CoSimulation")
+    cosim.set("modelIdentifier", MODEL_IDENTIFIER)
+
+    # units, directly after <CoSimulation>
+    used = sorted({u for u in inst.units.values() if u and u != "1"})
+    unit_defs = Element("UnitDefinitions")
+    for u in used:
+        ue = SubElement(unit_defs, "Unit", name=u)
+        SubElement(ue, "BaseUnit", {k: str(v) for k, v in _UNITS[u].items()})
+    root.insert(list(root).index(cosim) + 1, unit_defs)
+
+    outputs = []
+    for idx, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        unit = inst.units.get(name)
+        real = sv.find("Real")
+        if real is not None and unit and unit != "1":
+            real.set("unit", unit)
+        if sv.get("causality") == "output":
+            outputs.append(idx)
+    structure = root.find("ModelStructure")
+    if structure.find("Outputs") is None:  # pragma: no cover - pythonfmu always writes it
+        o = SubElement(structure, "Outputs")
+        for i in outputs:
+            SubElement(o, "Unknown", index=str(i))
+    init = SubElement(structure, "InitialUnknowns")
+    for i in outputs:
+        SubElement(init, "Unknown", index=str(i))
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+# ---------------------------------------------------------------------- bundle
+def _bundle_init(pkg: str, digest: str) -> str:
+    return (
+        f'"""tether-sim model code bundled into {MODEL_IDENTIFIER}.fmu (sources hash {digest})."""\n'
+        "KEEPALIVE = []  # references the entry module keeps alive (see there)\n"
+        "from . import numba_cache as _numba_cache\n\n"
+        "_numba_cache.install(__path__[0], __name__)  # before any @njit(cache=True) module\n"
+    )
+
+
+def _entry_module(pkg: str, n: int) -> str:
+    return (
+        f'"""Entry module of {MODEL_IDENTIFIER}.fmu: pythonfmu loads it by name (slavemodule.txt)."""\n'
+        f"from {pkg} import KEEPALIVE as _KEEPALIVE\n"
+        f"from {pkg}.slave import TetherPlantBase as _TetherPlantBase\n\n"
+        "# pythonfmu 0.7.0 re-executes this file for every instance with the module's dict as\n"
+        "# globals and then DECREFs that borrowed dict: one extra reference per execution.\n"
+        "_KEEPALIVE.append(globals())\n\n\n"
+        f"class {MODEL_IDENTIFIER}(_TetherPlantBase):\n"
+        f'    """{MODEL_IDENTIFIER} with n = {n} beads."""\n\n'
+        f"    N_BEADS = {n}\n"
+    )
+
+
+def build_fmu(n: int = 20, out_dir: str | os.PathLike = ".", filename: str | None = None) -> Path:
+    """Build ``TetherPlant.fmu`` for n beads into ``out_dir``; returns its path.
+
+    Raises :class:`fmu_tether.params.ParameterError` for an invalid n (an integer >= 1).
+    """
+    n = check_n(n)
+    digest = source_hash()
+    pkg = package_name(digest)
+    entry = f"tetherplant_{digest}_n{n}"
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / (filename or f"{MODEL_IDENTIFIER}.fmu")
+    xml = model_description(n, digest)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", xml)
+        bins = _pythonfmu_dir() / "resources" / "binaries"
+        for lib in sorted([*bins.rglob("*.so"), *bins.rglob("*.dll"), *bins.rglob("*.dylib")]):
+            rel = lib.relative_to(bins)
+            z.write(lib, f"binaries/{rel.parent.as_posix()}/{MODEL_IDENTIFIER}{lib.suffix}")
+        z.writestr("resources/slavemodule.txt", entry)
+        z.writestr(f"resources/{entry}.py", _entry_module(pkg, n))
+        z.writestr(f"resources/{pkg}/__init__.py", _bundle_init(pkg, digest))
+        for name in SOURCES:
+            z.write(HERE / name, f"resources/{pkg}/{name}")
+        for f in sorted(_pythonfmu_dir().glob("*.py")):
+            z.write(f, f"resources/pythonfmu/{f.name}")
+    # write to a temporary name, then rename: readers never see a partial file
+    fd, tmp = tempfile.mkstemp(prefix=".TetherPlant-", suffix=".fmu.part", dir=out_dir)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return dest
+
+
+def cached_fmu_path(n: int = 20) -> Path:
+    """Where :func:`ensure_fmu` keeps the build for n (it may not exist yet)."""
+    return cache_root() / "fmu" / f"n{int(n)}-{source_hash()}" / f"{MODEL_IDENTIFIER}.fmu"
+
+
+def ensure_fmu(n: int = 20) -> Path:
+    """A cached ``TetherPlant.fmu`` for n beads, built if missing (concurrent-safe)."""
+    n = check_n(n)
+    path = cached_fmu_path(n)
+    if not path.is_file():
+        build_fmu(n, path.parent)
+    return path

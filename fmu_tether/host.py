@@ -1,0 +1,378 @@
+"""Host side of TetherPlant.fmu: :class:`PlantFMU`, a thin, fast wrapper over fmpy's
+low-level ``FMU2Slave`` used by the ROS bridge and the offline closed loop.
+
+::
+
+    from fmu_tether.host import PlantFMU, PlantError, ensure_fmu
+    with PlantFMU(ensure_fmu(20), scenario="backswing", overrides={"D_T": 0.0}) as plant:
+        while plant.time < 800.0 - 1e-9:
+            l_S, dl_S, theta_S, dtheta_S, phi_S, dphi_S, T_S = plant.sensors()
+            if not plant.step(F_act, 0.01):
+                ...  # fmi2Discard: diverged, state unchanged
+
+Parameters are validated with :func:`fmu_tether.params.resolve` before the FMU is touched
+(:class:`~fmu_tether.params.ParameterError`); a missing/invalid FMU file or an FMI error
+status raises :class:`PlantError` with the FMU's own messages. The hot path (``step``,
+``sensors``) calls the FMI functions through pre-built ctypes arrays, and the simulation time
+of step k is exactly ``t0 + k*h`` (``t0`` = 0 unless h changed or a state was restored), so a
+ROS run and an offline run see identical floats.
+
+pythonfmu instances are freed with ``fmi2FreeInstance`` but the shared library stays loaded
+for the life of the process (unloading and reloading it is not safe); an instance that
+reported ``fmi2Error``/``fmi2Fatal`` is abandoned, never freed.
+"""
+from __future__ import annotations
+
+import atexit
+import collections
+import ctypes
+import math
+import os
+import shutil
+import struct
+import tempfile
+import zipfile
+from ctypes import POINTER, byref, c_double
+from pathlib import Path
+
+import numpy as np
+
+from . import layout as L
+from . import params as P
+from .build import ensure_fmu  # noqa: F401  (re-exported: part of this module's interface)
+from .model import snapshot_header
+
+__all__ = ["PlantFMU", "PlantError", "PlantState", "ensure_fmu"]
+
+SENSOR_NAMES = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+_HOST_MAGIC = b"TPH1"
+_HOST_HEAD = "<4sddq"
+
+
+class PlantError(RuntimeError):
+    """The FMU could not be loaded, or an FMI call returned fmi2Error / fmi2Fatal."""
+
+
+class PlantState:
+    """An FMU state taken by :meth:`PlantFMU.get_state` (valid until the plant is closed)."""
+
+    __slots__ = ("handle", "t0", "h", "k")
+
+    def __init__(self, handle, t0, h, k):
+        self.handle, self.t0, self.h, self.k = handle, t0, h, k
+
+
+_EXTRACTED: dict[tuple, str] = {}
+
+
+def _cleanup_extracted() -> None:
+    for d in _EXTRACTED.values():
+        shutil.rmtree(d, ignore_errors=True)
+
+
+atexit.register(_cleanup_extracted)
+
+
+def _extract(path: Path) -> str:
+    """Extract an FMU once per process (pythonfmu keeps the bundled modules imported)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    d = _EXTRACTED.get(key)
+    if d is None:
+        d = tempfile.mkdtemp(prefix="tetherplant_")
+        with zipfile.ZipFile(path) as z:
+            z.extractall(d)
+        _EXTRACTED[key] = d
+    return d
+
+
+def _status_text(st: int) -> str:
+    return _STATUS[st] if 0 <= st < len(_STATUS) else f"illegal status {st}"
+
+
+class PlantFMU:
+    """One TetherPlant FMU instance, initialised and ready to step. See the module doc."""
+
+    def __init__(self, fmu_path, scenario: str = P.DEFAULT_SCENARIO, overrides: dict | None = None,
+                 instance_name: str = "plant"):
+        from fmpy import read_model_description
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy import calloc, free
+
+        self._fmu = None
+        self._alive = False
+        self._states: list[PlantState] = []
+        self.messages: collections.deque = collections.deque(maxlen=100)  # (status, text) from the FMU
+        path = Path(fmu_path)
+        if not path.is_file():
+            raise PlantError(f"FMU file not found: {path}")
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as exc:
+            raise PlantError(f"{path} is not a valid FMU: {exc}") from None
+        variables = {v.name: v for v in md.modelVariables}
+        if md.coSimulation is None or "n" not in variables or "F_act" not in variables:
+            raise PlantError(f"{path} is not a TetherPlant co-simulation FMU")
+        n = int(variables["n"].start)
+        self.n = n
+        self.guid = md.guid
+        self.scenario = scenario
+        self.params = P.resolve(scenario, overrides, n)  # ParameterError before touching the FMU
+        self.output_names = L.output_names(n)
+        missing = [name for name in self.output_names if name not in variables]
+        if missing:
+            raise PlantError(f"{path} lacks the outputs {missing[:5]}... of an n = {n} TetherPlant")
+        vr = {name: v.valueReference for name, v in variables.items()}
+        self._vr = vr
+
+        def arr(names):
+            return (ctypes.c_uint * len(names))(*[vr[nm] for nm in names])
+
+        self._vr_out = arr(self.output_names)
+        self._vr_scal = arr(L.SCALAR_NAMES)
+        self._vr_beads = arr(self.output_names[L.N_SCALAR_OUT:])
+        self._vr_sens = arr(SENSOR_NAMES)
+        self._vr_F = arr(["F_act"])
+        self._F = (c_double * 1)()
+        self._sens = (c_double * len(SENSOR_NAMES))()
+        self._out = np.zeros(len(self.output_names))
+        self._scal = np.zeros(L.N_SCALAR_OUT)
+        self._beads = np.zeros(3 * n)
+
+        unzip = _extract(path)
+
+        def logger(env, instance, status, category, message):
+            try:
+                self.messages.append((int(status), message.decode("utf-8", "replace")))
+            except Exception:
+                pass
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(cb))
+        except Exception:  # pragma: no cover - proxy library missing: plain callback
+            pass
+        self._callbacks = cb  # keep alive
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=instance_name)
+        self._fmu = fmu
+        try:
+            fmu.instantiate(callbacks=cb, loggingOn=True)
+        except Exception as exc:
+            raise PlantError(self._with_messages(f"cannot instantiate {path}: {exc}")) from None
+        self._c = fmu.component
+        self._alive = True
+        f = fmu._functions
+        self._fSetReal, self._fGetReal, self._fDoStep = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2DoStep"]
+        try:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            self._set_start_values(scenario, variables)
+            fmu.exitInitializationMode()
+        except Exception as exc:
+            self._alive = False
+            raise PlantError(self._with_messages(f"initialisation failed: {exc}")) from None
+        self._initialised = True
+        self._t0, self._h, self._k = 0.0, None, 0
+        self._check_parameters()
+        sc = self.scalars()
+        self.orbital_rate = float(sc[L.O["Omega_orb"]])
+        self.l_S_eq = float(sc[L.O["l_S_eq"]])
+
+    # ------------------------------------------------------------------ set-up
+    def _set_start_values(self, scenario: str, variables: dict) -> None:
+        """Scenario, then every parameter that differs from the preset. The FMU ignores a
+        value equal to its declared start; if such a value is needed, start from the
+        default scenario (whose preset is the declared start) instead."""
+        declared = {k: variables[k].start for k in [*P.PARAMETERS, *P.BOOL_PARAMETERS]}
+        declared = {k: (float(v) if k in P.PARAMETERS else str(v).lower() in ("true", "1")) for k, v in declared.items()}
+        preset = P.scenario_values(scenario)
+        explicit = {k: v for k, v in self.params.items() if v != preset[k]}
+        if any(v == declared[k] for k, v in explicit.items()):
+            scenario = P.DEFAULT_SCENARIO
+            explicit = {k: v for k, v in self.params.items() if v != declared[k]}
+        fmu = self._fmu
+        fmu.setString([self._vr["scenario"]], [scenario])
+        reals = [k for k in explicit if k in P.PARAMETERS]
+        if reals:
+            fmu.setReal([self._vr[k] for k in reals], [float(explicit[k]) for k in reals])
+        if "slack" in explicit:
+            fmu.setBoolean([self._vr["slack"]], [bool(explicit["slack"])])
+
+    def _check_parameters(self) -> None:
+        names = list(P.PARAMETERS)
+        got = self._fmu.getReal([self._vr[k] for k in names])
+        bad = {k: (g, self.params[k]) for k, g in zip(names, got) if g != self.params[k]}
+        if bad:
+            raise PlantError(f"the FMU initialised with other parameters than requested: {bad}")
+
+    def _with_messages(self, text: str) -> str:
+        msgs = [m for s, m in self.messages if s >= 2]
+        return text + ("\n  FMU: " + "\n  FMU: ".join(msgs[-5:]) if msgs else "")
+
+    def _fail(self, fname: str, st: int):
+        if st >= 3:
+            self._alive = False
+        raise PlantError(self._with_messages(f"{fname} returned {_status_text(st)} at t = {self.time:g} s"))
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def time(self) -> float:
+        """Current simulation time [s] (exactly t0 + k*h)."""
+        return self._t0 + self._k * self._h if self._h is not None else self._t0
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, F_act: float, h: float) -> bool:
+        """Hold F_act [N] over [t, t+h] and advance. False: fmi2Discard (diverged, state unchanged)."""
+        if not self._alive:
+            raise PlantError("the FMU instance is closed or failed")
+        if h != self._h:
+            self._t0 = self.time
+            self._k = 0
+            self._h = h
+        self._F[0] = F_act
+        st = self._fSetReal(self._c, self._vr_F, 1, self._F)
+        if st > 1:
+            self._fail("fmi2SetReal", st)
+        k = self._k
+        st = self._fDoStep(self._c, self._t0 + k * h, h, 1)
+        if st <= 1:
+            self._k = k + 1
+            return True
+        if st == 2:
+            return False
+        self._fail("fmi2DoStep", st)
+
+    # ------------------------------------------------------------------ outputs
+    def _get(self, vrs, buf) -> None:
+        st = self._fGetReal(self._c, vrs, len(vrs), buf.ctypes.data_as(POINTER(c_double)))
+        if st > 1:
+            self._fail("fmi2GetReal", st)
+
+    def sensors(self) -> tuple:
+        """(l_S, dl_S, theta_S, dtheta_S, phi_S, dphi_S, T_S): the winch sensors (cheapest)."""
+        st = self._fGetReal(self._c, self._vr_sens, 7, self._sens)
+        if st > 1:
+            self._fail("fmi2GetReal", st)
+        return tuple(self._sens)
+
+    def scalars(self) -> np.ndarray:
+        """The :data:`fmu_tether.layout.SCALAR_NAMES` outputs."""
+        self._get(self._vr_scal, self._scal)
+        return self._scal.copy()
+
+    def outputs(self) -> np.ndarray:
+        """All outputs in :attr:`output_names` (layout) order."""
+        self._get(self._vr_out, self._out)
+        return self._out.copy()
+
+    def beads(self) -> np.ndarray:
+        """Shape (3, n): r, u, w [m] of beads 1..n."""
+        self._get(self._vr_beads, self._beads)
+        return self._beads.reshape(3, self.n).copy()
+
+    # ------------------------------------------------------------------ FMU state
+    def get_state(self) -> PlantState:
+        """Take an FMU state (fmi2GetFMUstate); restore with :meth:`set_state`."""
+        from fmpy.fmi2 import fmi2FMUstate
+        handle = fmi2FMUstate()
+        try:
+            self._fmu.fmi2GetFMUstate(self._c, byref(handle))
+        except Exception as exc:
+            raise PlantError(self._with_messages(f"fmi2GetFMUstate failed: {exc}")) from None
+        s = PlantState(handle, self._t0, self._h, self._k)
+        self._states.append(s)
+        return s
+
+    def set_state(self, s: PlantState) -> None:
+        try:
+            self._fmu.fmi2SetFMUstate(self._c, s.handle)
+        except Exception as exc:
+            raise PlantError(self._with_messages(f"fmi2SetFMUstate failed: {exc}")) from None
+        self._t0, self._h, self._k = s.t0, s.h, s.k
+
+    def serialize_state(self) -> bytes:
+        """The current state as bytes (host time bookkeeping + the FMU's raw serialisation)."""
+        s = self.get_state()
+        try:
+            blob = self._fmu.serializeFMUstate(s.handle)
+        except Exception as exc:
+            raise PlantError(self._with_messages(f"fmi2SerializeFMUstate failed: {exc}")) from None
+        finally:
+            self._free_state(s)
+        h = self._h if self._h is not None else math.nan
+        return struct.pack(_HOST_HEAD, _HOST_MAGIC, self._t0, h, self._k) + blob
+
+    def deserialize_state(self, data: bytes) -> None:
+        """Restore a state from :meth:`serialize_state` bytes (or a raw FMU serialisation).
+        Raises ValueError for bytes that are not a state of this plant (nothing changes)."""
+        data = bytes(data)
+        hs = struct.calcsize(_HOST_HEAD)
+        if data[:4] == _HOST_MAGIC:
+            if len(data) < hs:
+                raise ValueError("state bytes too short")
+            _, t0, h, k = struct.unpack(_HOST_HEAD, data[:hs])
+            blob = data[hs:]
+        else:
+            blob, t0, h, k = data, None, None, 0
+        n, t, _F = snapshot_header(blob)  # ValueError on garbage
+        if n != self.n:
+            raise ValueError(f"state of an n = {n} plant, this FMU has n = {self.n}")
+        if t0 is None:
+            t0, h = t, None
+        if h is not None and math.isnan(h):
+            h = None
+        try:
+            handle = self._fmu.deSerializeFMUstate(blob)
+        except Exception as exc:
+            raise PlantError(self._with_messages(f"fmi2DeSerializeFMUstate failed: {exc}")) from None
+        s = PlantState(handle, t0, h, k)
+        self._states.append(s)
+        try:
+            self.set_state(s)
+        finally:
+            self._free_state(s)
+
+    def _free_state(self, s: PlantState) -> None:
+        if s in self._states:
+            self._states.remove(s)
+            if self._alive:
+                try:
+                    self._fmu.fmi2FreeFMUstate(self._c, byref(s.handle))
+                except Exception:
+                    pass
+
+    # ------------------------------------------------------------------ life cycle
+    def close(self) -> None:
+        """Terminate and free the instance (the shared library stays loaded)."""
+        fmu, self._fmu = self._fmu, None
+        if fmu is None:
+            return
+        if self._alive:
+            for s in list(self._states):
+                self._free_state(s)
+            try:
+                if getattr(self, "_initialised", False):
+                    fmu.fmi2Terminate(self._c)
+                fmu.fmi2FreeInstance(self._c)
+            except Exception:
+                pass
+        self._alive = False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

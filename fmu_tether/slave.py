@@ -1,0 +1,341 @@
+"""The FMI 2.0 co-simulation slave (pythonfmu): a thin layer over :class:`TetherModel`.
+
+Variables and value references (VR), in registration order so that a VR is an array index:
+
+* outputs ``layout.output_names(n)`` -> VR 0 .. n_out-1 (they index the output array);
+* input ``F_act`` [N];
+* real parameters ``params.PARAMETERS`` (``D_T`` and ``max_step`` tunable, the rest fixed);
+* ``scenario`` (String), ``slack`` (Boolean) parameters, ``n`` (Integer constant).
+
+Start values. The scenario preset is applied first, then every parameter the importer set
+to a value *different from its declared start value* overrides it. A value equal to the
+declared start (the ``backswing`` value) therefore counts as "not set", so importers that
+write every start value before initialisation (as some do) still get the scenario they
+asked for. After initialisation ``getReal`` on a parameter returns the value in effect.
+
+Errors. A bad parameter raises in ``exit_initialization_mode`` (pythonfmu ignores a False
+return there) after writing the reason (the parameter and its valid range) to stderr and
+to the FMU log: the importer sees ``fmi2Fatal`` and, with logging on, the message.
+pythonfmu 0.7.0 drops its references to the Python instance on any exception and drops
+them again when the instance is freed; :func:`_survive_exception` adds the missing
+references so that the host can free the instance and carry on.
+
+A diverging ``do_step`` returns False (``fmi2Discard``) with a logged + stderr message;
+the state is committed only on success, so outputs are never NaN.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import sys
+
+import numpy as np
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from . import dynamics as dyn
+from . import layout as L
+from . import params as P
+from .model import TetherModel
+
+#: parameters that may change during the simulation (all others are fixed after init)
+TUNABLE = ("D_T", "max_step")
+DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=800.0, step_size=0.1)
+
+
+def _survive_exception(slave) -> None:
+    """Compensate pythonfmu's extra DECREF of class, instance and log queue on an exception
+    (``handle_py_exception`` -> ``cleanPyObject``, repeated by the instance's destructor)."""
+    incref = ctypes.pythonapi.Py_IncRef
+    incref.argtypes = [ctypes.py_object]
+    for obj in (type(slave), slave, slave.log_queue):
+        incref(obj)
+
+
+class TetherPlantBase(Fmi2Slave):
+    """Tethered satellite system (Dignath & Schiehlen 2000): station, bead-model tether,
+    payload; winch force input. ``N_BEADS`` is fixed per build (see :mod:`fmu_tether.build`)."""
+
+    N_BEADS = 20
+    author = "tether-sim"
+    description = ("Tethered satellite system (Dignath & Schiehlen 2000): space station, "
+                   "n-bead tether, reentry capsule; winch force input F_act")
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(**DEFAULT_EXPERIMENT)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = "TetherPlant"
+        n = int(self.N_BEADS)
+        self.n = n
+        self._n_out = L.n_outputs(n)
+        self._vr_F = self._n_out
+        self._real_names = list(L.output_names(n)) + ["F_act"] + list(P.PARAMETERS)
+        self._vr_param = {name: self._vr_F + 1 + i for i, name in enumerate(P.PARAMETERS)}
+        self._vr_E = L.O["E_mech"]
+        self._reals = np.zeros(len(self._real_names))
+        for name, (default, *_rest) in P.PARAMETERS.items():
+            self._reals[self._vr_param[name]] = default
+        self._scenario = P.DEFAULT_SCENARIO
+        self._slack = P.BOOL_PARAMETERS["slack"][0]
+        self._explicit: dict = {}  # parameters set to a value different from the declared start
+        self._model: TetherModel | None = None
+        self._initialising = False
+        self._dirty = False  # outputs (without E_mech) out of date
+        self._dirty_E = False  # E_mech out of date
+        self._register(n)
+        self._vr_scenario = self._vr_string
+        self._vr_slack = self._vr_bool
+        self._vr_n = self._vr_int
+
+    # ------------------------------------------------------------------ variables
+    def _register(self, n: int) -> None:
+        def reg(var):
+            var.getter = lambda: None  # values come from get_real/... below, never getattr
+            self.register_variable(var, nested=False)
+
+        units = {name: (unit, desc) for name, unit, desc in L.SCALAR_OUTPUTS}
+        for q, unit, desc in L.BEAD_QUANTITIES:
+            for i in range(1, n + 1):
+                units[f"{q}[{i}]"] = (unit, desc.format(i=i))
+        self.units = {}
+        for name in L.output_names(n):
+            unit, desc = units[name]
+            reg(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                     description=desc))
+            self.units[name] = unit
+        reg(Real("F_act", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                 description="winch force, positive pulls bead 1 towards the station (acts in parallel with segment 0)"))
+        self.units["F_act"] = "N"
+        for name, (default, unit, desc, _rng) in P.PARAMETERS.items():
+            var = Fmi2Variability.tunable if name in TUNABLE else Fmi2Variability.fixed
+            reg(Real(name, causality=Fmi2Causality.parameter, variability=var, description=desc))
+            self.units[name] = unit
+        self._vr_string = len(self.vars)
+        reg(String("scenario", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                   description="scenario preset applied before the explicitly set parameters: "
+                   + ", ".join(P.SCENARIOS)))
+        self._vr_bool = len(self.vars)
+        reg(Boolean("slack", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                    description=P.BOOL_PARAMETERS["slack"][1]))
+        self._vr_int = len(self.vars)
+        reg(Integer("n", causality=Fmi2Causality.local, variability=Fmi2Variability.constant,
+                    description="number of tether beads (fixed per build: tether build-fmu --n N)"))
+
+    # ------------------------------------------------------------------ reporting
+    def _report(self, msg: str, status: Fmi2Status) -> None:
+        text = f"TetherPlant[{self.instance_name}]: {msg}"
+        try:
+            print(text, file=sys.stderr, flush=True)
+        except Exception:
+            pass
+        self.log(msg, status)
+
+    def _fatal(self, where: str, exc: BaseException) -> None:
+        """Report an exception that is about to reach pythonfmu (-> fmi2Fatal)."""
+        self._report(f"{where}: {exc}", Fmi2Status.error)
+        _survive_exception(self)
+
+    # ------------------------------------------------------------------ life cycle
+    def enter_initialization_mode(self):
+        self._initialising = True
+
+    def exit_initialization_mode(self):
+        try:
+            self._build_model()
+        except Exception as exc:
+            self._fatal("exitInitializationMode", exc)
+            raise
+        self._initialising = False
+
+    def _effective_values(self) -> dict:
+        values = P.scenario_values(self._scenario)  # ParameterError for an unknown scenario
+        values.update(self._explicit)
+        return values
+
+    def _build_model(self) -> None:
+        if self._model is not None:
+            return
+        model = TetherModel(self._effective_values(), self.n)  # validates (ParameterError)
+        self._model = model
+        for name in P.PARAMETERS:
+            self._reals[self._vr_param[name]] = model.values[name]
+        self._slack = model.values["slack"]
+        model.F_act = float(self._reals[self._vr_F])
+        self._refresh(True)
+
+    def _refresh(self, energy: bool) -> None:
+        m = self._model
+        dyn.compute_outputs_partial(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, energy)
+        self._dirty = False
+        if energy:
+            self._dirty_E = False
+
+    def do_step(self, current_time, step_size):
+        m = self._model
+        try:
+            if m is None:
+                raise RuntimeError("doStep before initialisation")
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                self._report(f"doStep at t = {current_time:g} s: invalid communication step {step_size!r}",
+                             Fmi2Status.discard)
+                return False
+            if m.advance(step_size, self._reals[self._vr_F]):
+                m.time = current_time + step_size
+                self._dirty = self._dirty_E = True
+                return True
+        except Exception as exc:
+            self._fatal("doStep", exc)
+            raise
+        self._report(
+            f"doStep diverged over [{current_time:g}, {current_time + step_size:g}] s "
+            f"(F_act = {m.F_act:g} N, internal step {m.max_step:g} s x {m.substeps(step_size)}): "
+            "the state became non-finite and was not committed; reduce max_step or the input",
+            Fmi2Status.discard)
+        return False
+
+    def terminate(self):
+        pass
+
+    # ------------------------------------------------------------------ getters
+    def get_real(self, vrs):
+        if self._dirty:
+            if self._model is not None:
+                self._refresh(False)
+        if self._dirty_E and self._vr_E in vrs:
+            m = self._model
+            self._reals[self._vr_E] = dyn.mechanical_energy(m.y, m.p, self.n)
+            self._dirty_E = False
+        try:
+            if self._initialising and self._model is None and min(vrs) < self._vr_F:
+                self._build_model()  # outputs asked in initialisation mode
+            return self._reals[vrs].tolist()
+        except Exception as exc:
+            self._fatal("getReal", exc if not isinstance(exc, IndexError)
+                        else TypeError(f"value references {vrs} include a non-Real variable"))
+            raise
+
+    def get_integer(self, vrs):
+        if any(vr != self._vr_n for vr in vrs):
+            exc = TypeError(f"value references {vrs} include a non-Integer variable")
+            self._fatal("getInteger", exc)
+            raise exc
+        return [self.n] * len(vrs)
+
+    def get_boolean(self, vrs):
+        if any(vr != self._vr_slack for vr in vrs):
+            exc = TypeError(f"value references {vrs} include a non-Boolean variable")
+            self._fatal("getBoolean", exc)
+            raise exc
+        return [bool(self._slack)] * len(vrs)
+
+    def get_string(self, vrs):
+        if any(vr != self._vr_scenario for vr in vrs):
+            exc = TypeError(f"value references {vrs} include a non-String variable")
+            self._fatal("getString", exc)
+            raise exc
+        return [self._scenario] * len(vrs)
+
+    # ------------------------------------------------------------------ setters
+    def set_real(self, vrs, values):
+        vr_F = self._vr_F
+        for vr, v in zip(vrs, values):
+            if vr == vr_F:
+                self._reals[vr_F] = v
+                m = self._model
+                if m is not None:
+                    m.F_act = v
+                continue
+            try:
+                self._set_param(self._real_names[vr], vr, float(v))
+            except Exception as exc:
+                self._fatal("setReal", exc)
+                raise
+
+    def _set_param(self, name: str, vr: int, v: float) -> None:
+        if name not in P.PARAMETERS:
+            raise TypeError(f"{name} (value reference {vr}) is an output and cannot be set")
+        if self._model is None:
+            default, unit, _, _ = P.PARAMETERS[name]
+            self._reals[vr] = v
+            if v != default:
+                self._explicit[name] = v
+            else:
+                self._explicit.pop(name, None)
+            return
+        if name not in TUNABLE:
+            raise P.ParameterError(name, v, "fixed after initialisation (variability fixed); "
+                                   "tunable during the simulation: " + ", ".join(TUNABLE))
+        m = self._model
+        values = dict(m.values, **{name: v})
+        P.validate(values, self.n)  # ParameterError naming the range
+        m.values[name] = v
+        if name == "D_T":
+            m.p[L.P_D] = v
+        ms = m.values["max_step"]
+        m.max_step = ms if ms > 0.0 else dyn.auto_max_step(m.p, self.n)
+        self._reals[vr] = v
+        self._dirty = self._dirty_E = True
+
+    def set_string(self, vrs, values):
+        for vr, v in zip(vrs, values):
+            try:
+                if vr != self._vr_scenario:
+                    raise TypeError(f"value reference {vr} is not a String variable")
+                if self._model is not None:
+                    raise P.ParameterError("scenario", v, "fixed after initialisation")
+                self._scenario = str(v)
+            except Exception as exc:
+                self._fatal("setString", exc)
+                raise
+
+    def set_boolean(self, vrs, values):
+        for vr, v in zip(vrs, values):
+            try:
+                if vr != self._vr_slack:
+                    raise TypeError(f"value reference {vr} is not a Boolean variable")
+                if self._model is not None:
+                    raise P.ParameterError("slack", v, "fixed after initialisation")
+                self._slack = bool(v)
+                if self._slack != P.BOOL_PARAMETERS["slack"][0]:
+                    self._explicit["slack"] = self._slack
+                else:
+                    self._explicit.pop("slack", None)
+            except Exception as exc:
+                self._fatal("setBoolean", exc)
+                raise
+
+    def set_integer(self, vrs, values):
+        exc = P.ParameterError("n", list(values), f"n is a constant of this build (n = {self.n}); "
+                               "rebuild with tether build-fmu --n N")
+        self._fatal("setInteger", exc)
+        raise exc
+
+    # ------------------------------------------------------------------ FMU state
+    # The state is the model's raw snapshot (bytes: header + float64 state), never pickle.
+    def _get_fmu_state(self):
+        if self._model is None:
+            exc = RuntimeError("getFMUstate before initialisation")
+            self._fatal("getFMUstate", exc)
+            raise exc
+        return self._model.snapshot()
+
+    def _set_fmu_state(self, state):
+        try:
+            if self._model is None:
+                raise RuntimeError("setFMUstate before initialisation")
+            self._model.restore(bytes(state))
+            self._reals[self._vr_F] = self._model.F_act
+            self._dirty = self._dirty_E = True
+        except Exception as exc:
+            self._fatal("setFMUstate", exc)
+            raise
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        # validated in _set_fmu_state (an exception here would have no instance to report to)
+        return bytes(state)
