@@ -121,13 +121,13 @@ class DecayFit:
 
 
 def _moving_average(x: np.ndarray, m: int) -> np.ndarray:
+    """Centred moving average over m samples (fewer at the ends)."""
     if m <= 1:
         return x.copy()
     c = np.cumsum(np.concatenate(([0.0], x)))
     k = np.arange(x.size)
-    lo = np.clip(k - m // 2, 0, x.size)
-    hi = np.clip(lo + m, 0, x.size)
-    lo = np.clip(hi - m, 0, x.size)
+    lo = np.clip(k - m // 2, 0, x.size)  # centred, truncated at the ends
+    hi = np.clip(k - m // 2 + m, 0, x.size)
     return (c[hi] - c[lo]) / (hi - lo)
 
 

@@ -1,0 +1,333 @@
+"""``tether analyse REC.mcap [more.mcap] [--plots DIR] [--json]``: criteria, frequencies,
+extremes and the paper's figures from MCAP recordings.
+
+Library side (usable from Python): :func:`load_run` reads a recording into a :class:`RunData`,
+:func:`summarise` computes every metric as a plain dict, :func:`format_summary` makes the
+table. Bad input -- a missing file, a file that is not MCAP, a recording without the topics
+the analysis needs -- is a one-line error and exit code 2; a truncated recording (its writer
+died before ``finish()``) is analysed as far as it goes, with a warning.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from analysis import metrics as M
+
+#: topics the analysis needs; beads are optional (string mode, bead curves)
+REQUIRED_TOPICS = ("/tether/plant/outputs",)
+OUTPUTS_TOPIC = "/tether/plant/outputs"
+BEADS_TOPIC = "/tether/beads"
+REQUIRED_OUTPUTS = ("r_P", "u_P", "w_P", "beta_P", "gamma_P", "T_S", "E_kin_rel", "W_T", "J_E", "J_L")
+
+#: search bands of the modal frequencies, normalised by the orbital rate
+BAND_LONGITUDINAL = (10.0, 1000.0)
+BAND_LIBRATION = (0.3, 5.0)
+BAND_STRING = (2.0, 30.0)
+
+
+class AnalysisError(Exception):
+    """Input the analysis cannot use; the message is one line for the user."""
+
+
+@dataclass
+class RunData:
+    """One recorded run as arrays: ``outputs`` (``t`` [s] + scalar FMU outputs), ``beads``
+    (``t``, ``r``, ``u``, ``w`` of shape (samples, n)) or None, ``metadata`` (str -> str)."""
+
+    outputs: dict
+    beads: dict | None
+    metadata: dict
+    omega_orb: float  # rad/s
+    label: str = ""
+    stem: str = ""
+    complete: bool = True
+    warnings: list = field(default_factory=list)
+
+    @property
+    def scenario(self) -> str:
+        return self.metadata.get("scenario", "unknown")
+
+    def param(self, name: str, default=math.nan) -> float:
+        try:
+            return float(json.loads(self.metadata["plant_params"])[name])
+        except (KeyError, ValueError, TypeError):
+            return default
+
+
+def _omega_from(metadata: dict, outputs: dict) -> float:
+    try:
+        om = float(metadata["orbital_rate"])
+        if om > 0 and math.isfinite(om):
+            return om
+    except (KeyError, ValueError):
+        pass
+    if "Omega_orb" in outputs and len(outputs["Omega_orb"]):
+        return float(np.asarray(outputs["Omega_orb"])[0])
+    raise AnalysisError("recording has no orbital rate (metadata 'orbital_rate' or output Omega_orb)")
+
+
+def load_run(path, label: str | None = None) -> RunData:
+    """Read a recording (raises :class:`AnalysisError` with a one-line reason)."""
+    from analysis.recording import RecordingError, read_recording
+
+    p = Path(path)
+    if not p.exists():
+        raise AnalysisError(f"{p}: no such file")
+    if not p.is_file():
+        raise AnalysisError(f"{p}: not a file")
+    try:
+        rec = read_recording(p)
+    except RecordingError as e:
+        raise AnalysisError(f"{p}: {e}") from None
+    except (OSError, ValueError, EOFError) as e:
+        raise AnalysisError(f"{p}: cannot read as an MCAP recording ({type(e).__name__}: {e})") from None
+    warnings = list(getattr(rec, "warnings", []) or [])
+    try:
+        outputs = rec.series(OUTPUTS_TOPIC)
+    except (RecordingError, KeyError) as e:
+        raise AnalysisError(f"{p}: recording has no usable {OUTPUTS_TOPIC} ({e})") from None
+    if outputs is None or len(outputs.get("t", ())) == 0:
+        raise AnalysisError(f"{p}: recording has no messages on {OUTPUTS_TOPIC}")
+    missing = [k for k in REQUIRED_OUTPUTS if k not in outputs]
+    if missing:
+        raise AnalysisError(f"{p}: {OUTPUTS_TOPIC} lacks the outputs {', '.join(missing)}")
+    if len(outputs["t"]) < 16:
+        raise AnalysisError(f"{p}: only {len(outputs['t'])} samples on {OUTPUTS_TOPIC}; need at least 16")
+    beads = None
+    try:
+        beads = rec.series(BEADS_TOPIC)
+        if beads is not None and len(beads.get("t", ())) == 0:
+            beads = None
+    except (RecordingError, KeyError):
+        beads = None
+    md = dict(rec.metadata or {})
+    complete = bool(getattr(rec, "complete", True))
+    if not complete and not any("truncat" in w.lower() or "incomplete" in w.lower() for w in warnings):
+        warnings.append("recording is incomplete (its writer did not finish): analysed up to the last readable sample")
+    return RunData(outputs={k: np.asarray(v) for k, v in outputs.items()},
+                   beads=({k: np.asarray(v) for k, v in beads.items()} if beads is not None else None),
+                   metadata=md, omega_orb=_omega_from(md, outputs), label=label or p.stem, stem=p.stem,
+                   complete=complete, warnings=warnings)
+
+
+# ------------------------------------------------------------------ metrics
+def _freq(t, x, om, band, min_ptp=1e-6):
+    x = np.asarray(x, float)
+    if x.size < 16 or not np.all(np.isfinite(x)) or np.ptp(x) < min_ptp:
+        return None
+    try:
+        return M.dominant_frequency(t, x, om, band).as_dict()
+    except ValueError:
+        return None
+
+
+def frequencies(run: RunData, string_bead: int | None = None) -> dict:
+    """Dominant modal frequencies normalised by the orbital rate (None where not measurable):
+
+    * ``longitudinal``: depth r_P, band 10-1000, over the first orbit (the initial longitudinal
+      vibration is a clean free decay there; later its energy exchange with transverse string
+      motion splits the peak);
+    * ``libration_in_plane``: u_P, band 0.3-5, whole record;
+    * ``libration_out_of_plane``: w_P, band 0.3-5, whole record;
+    * ``string``: bead minus straight chord (middle bead unless given), band 2-30, whole record.
+    """
+    o = run.outputs
+    t = np.asarray(o["t"], float)
+    om = run.omega_orb
+    T_orb = 2 * math.pi / om
+    first = t <= t[0] + T_orb
+    out = {
+        "longitudinal": _freq(t[first], np.asarray(o["r_P"])[first], om, BAND_LONGITUDINAL),
+        "libration_in_plane": _freq(t, o["u_P"], om, BAND_LIBRATION),
+        "libration_out_of_plane": _freq(t, o["w_P"], om, BAND_LIBRATION),
+        "string": None,
+    }
+    b = run.beads
+    if b is not None and all(k in b for k in ("t", "r", "u")) and np.asarray(b["r"]).ndim == 2 and len(b["t"]) >= 16:
+        tb = np.asarray(b["t"], float)
+        n = np.asarray(b["r"]).shape[1]
+        bead = string_bead or max(1, n // 2)
+        rP = np.interp(tb, t, np.asarray(o["r_P"], float))
+        uP = np.interp(tb, t, np.asarray(o["u_P"], float))
+        s = M.string_motion(b["r"], b["u"], rP, uP, bead)
+        f = _freq(tb, s, om, BAND_STRING)
+        if f is not None:
+            f["bead"] = bead
+        out["string"] = f
+    return out
+
+
+def summarise(run: RunData) -> dict:
+    """Every metric of a run as a plain dict (floats, bools, strings, nested dicts)."""
+    o = run.outputs
+    t = np.asarray(o["t"], float)
+    md = run.metadata
+    J_E_fmu = M.integral_between(t, o["J_E"])
+    J_L_fmu = M.integral_between(t, o["J_L"])
+    J_E_trap = M.J_E(t, o["E_kin_rel"], o["W_T"])
+    M_P = run.param("M_P")
+    J_L_trap = M.J_L(t, o["d_SP"], o["W_T"], M_P) if ("d_SP" in o and math.isfinite(M_P)) else math.nan
+    try:
+        gains = json.loads(md.get("gains", "{}"))
+    except ValueError:
+        gains = {}
+    try:
+        gains_n = json.loads(md.get("gains_normalised", "{}"))
+    except ValueError:
+        gains_n = {}
+    try:
+        decay = M.W_T_decay(t, o["W_T"]).as_dict()
+    except ValueError:
+        decay = None
+    s = {
+        "file": run.stem,
+        "label": run.label,
+        "scenario": run.scenario,
+        "source": md.get("source", ""),
+        "law": md.get("law", ""),
+        "step": float(md["step"]) if "step" in md else float(np.median(np.diff(t))),
+        "n": int(md["n"]) if md.get("n", "").isdigit() else None,
+        "gains": gains,
+        "gains_normalised": gains_n,
+        "complete": run.complete,
+        "warnings": list(run.warnings),
+        "samples": int(t.size),
+        "t_start": float(t[0]),
+        "t_end": float(t[-1]),
+        "orbits": float((t[-1] - t[0]) * run.omega_orb / (2 * math.pi)),
+        "omega_orb": run.omega_orb,
+        "J_E": float(np.asarray(o["J_E"])[-1]),
+        "J_L": float(np.asarray(o["J_L"])[-1]),
+        "J_E_window_fmu": J_E_fmu,
+        "J_E_window_trapezoid": J_E_trap,
+        "J_E_rel_diff": M.relative_difference(J_E_fmu, J_E_trap),
+        "J_L_window_fmu": J_L_fmu,
+        "J_L_window_trapezoid": J_L_trap,
+        "J_L_rel_diff": M.relative_difference(J_L_fmu, J_L_trap) if math.isfinite(J_L_trap) else math.nan,
+        "W_T": decay,
+        "frequencies": frequencies(run),
+        "attitude": M.attitude_excursions(t, o["beta_P"], o["gamma_P"]),
+        "tension": M.tension_extremes(t, o["T_S"]),
+        "slack": M.slack_time(t, o["T_S"]),
+        "payload": {"r_P_min": float(np.min(o["r_P"])), "r_P_max": float(np.max(o["r_P"])),
+                    "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
+    }
+    return s
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None  # JSON has no inf/nan: null
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _g(x, fmt=".6g"):
+    if x is None:
+        return "-"
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return format(x, fmt)
+
+
+def format_summary(summaries: list[dict]) -> str:
+    """A readable table: one column per recording."""
+    def nu(s, key):
+        f = s["frequencies"].get(key)
+        return "-" if f is None else f"{f['nu']:.4f}"
+
+    def gn(s, key):
+        v = s["gains_normalised"].get(key)
+        return "-" if v is None else _g(v, ".4g")
+
+    rows = [
+        ("recording", lambda s: s["file"]),
+        ("scenario", lambda s: s["scenario"]),
+        ("source", lambda s: s["source"] or "-"),
+        ("law", lambda s: s["law"] or "-"),
+        ("step [s]", lambda s: _g(s["step"])),
+        ("k1/c1, k2/d1", lambda s: f"{gn(s, 'k1/c1')}, {gn(s, 'k2/d1')}"),
+        ("k1 [N/m], k2 [N s/m]", lambda s: f"{_g(s['gains'].get('k1'), '.4g')}, {_g(s['gains'].get('k2'), '.4g')}"),
+        ("time [s] (orbits)", lambda s: f"{s['t_end']:.6g} ({s['orbits']:.3f})"),
+        ("complete", lambda s: "yes" if s["complete"] else "NO (truncated)"),
+        ("J_E [J s] (FMU)", lambda s: _g(s["J_E"])),
+        ("J_L [J s] (FMU)", lambda s: _g(s["J_L"])),
+        ("J_E trapezoid / FMU", lambda s: f"{_g(s['J_E_window_trapezoid'])} ({s['J_E_rel_diff'] * 100:.3g} %)"),
+        ("W_T peak, final [J]", lambda s: "-" if s["W_T"] is None else f"{_g(s['W_T']['peak'], '.5g')}, {_g(s['W_T']['final'], '.5g')}"),
+        ("W_T vib. decay [1/s]", lambda s: "-" if s["W_T"] is None else _g(s["W_T"]["rate"], ".4g")),
+        ("nu longitudinal (r_P)", lambda s: nu(s, "longitudinal")),
+        ("nu libration (u_P)", lambda s: nu(s, "libration_in_plane")),
+        ("nu out-of-plane (w_P)", lambda s: nu(s, "libration_out_of_plane")),
+        ("nu string (bead-chord)", lambda s: nu(s, "string")),
+        ("r_P min..max [m]", lambda s: f"{s['payload']['r_P_min']:.6g}..{s['payload']['r_P_max']:.6g}"),
+        ("max |u_P|, |w_P| [m]", lambda s: f"{s['payload']['max_abs_u_P']:.5g}, {s['payload']['max_abs_w_P']:.5g}"),
+        ("max |beta_P|, |gamma_P|", lambda s: f"{s['attitude']['max_abs_beta_P']:.4g}, {s['attitude']['max_abs_gamma_P']:.4g} rad"),
+        ("payload tumbling", lambda s: (f"YES (from t = {s['attitude']['t_tumble']:.5g} s)" if s["attitude"]["tumbling"] else "no")),
+        ("T_S min..max [N]", lambda s: f"{s['tension']['T_S_min']:.4g}..{s['tension']['T_S_max']:.4g}"),
+        ("slack time [s]", lambda s: f"{s['slack']['slack_time']:.4g} ({s['slack']['slack_episodes']} episodes)"),
+    ]
+    cells = [[name] + [f(s) for s in summaries] for name, f in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("recordings", nargs="+", metavar="REC.mcap", help="MCAP recordings of tether run/simulate")
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR (with two recordings also an "
+                                                  "initial-vs-optimised overlay)")
+    p.add_argument("--labels", nargs="+", help="labels of the recordings in figures (default: file stems)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    labels = args.labels or []
+    if labels and len(labels) != len(args.recordings):
+        print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
+        return 2
+    runs = []
+    for i, path in enumerate(args.recordings):
+        try:
+            r = load_run(path, labels[i] if labels else None)
+        except AnalysisError as e:
+            print(f"tether analyse: error: {e}", file=sys.stderr)
+            return 2
+        for w in r.warnings:
+            print(f"tether analyse: warning: {path}: {w}", file=sys.stderr)
+        runs.append(r)
+    summaries = [summarise(r) for r in runs]
+    figures = []
+    if args.plots:
+        from analysis import plots
+
+        out = Path(args.plots)
+        for r in runs:
+            figures += [str(p) for p in plots.plot_run(r, out)]
+        if len(runs) == 2:
+            p = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png"
+            plots.plot_overlay(runs[0], runs[1], p, labels=(runs[0].label, runs[1].label))
+            figures.append(str(p))
+    if args.json:
+        doc = {"recordings": summaries, "figures": figures}
+        print(json.dumps(_jsonable(doc), indent=2, sort_keys=False, allow_nan=False))
+    else:
+        print(format_summary(summaries))
+        for f in figures:
+            print(f"figure: {f}")
+    return 0
