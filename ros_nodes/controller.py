@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from msgs_conv import cdr
 from msgs_conv import topics as T
 from ros_nodes import control as C
 from ros_nodes.qos import profile
@@ -66,17 +67,14 @@ class TetherController(Node):
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
 
-        self._pub = self.create_publisher(self._cmd_type(), T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
-        self._sub = self.create_subscription(self._cmd_type(), T.JOINT_STATES, self._on_sample,
-                                             profile(T.JOINT_STATES))
-        self._order = None  # joint name order of the last sample -> index of (winch, pitch, roll)
+        from sensor_msgs.msg import JointState
+
+        # raw CDR in and out (msgs_conv.cdr): no message objects on the hot path
+        self._pub = self.create_publisher(JointState, T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
+        self._sub = self.create_subscription(JointState, T.JOINT_STATES, self._on_sample,
+                                             profile(T.JOINT_STATES), raw=True)
         self.n_answered = 0
         self.get_logger().info(f"ready: {self._describe()}")
-
-    @staticmethod
-    def _cmd_type():
-        from sensor_msgs.msg import JointState
-        return JointState
 
     def _describe(self) -> str:
         p = self.ctrl.params()
@@ -109,29 +107,15 @@ class TetherController(Node):
             self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
     # ---- the control step
-    def _on_sample(self, msg) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        names = msg.name
-        if self._order is None or self._order[0] != names:
-            try:
-                idx = tuple(names.index(j) for j, _, _ in T.STATE_JOINTS)
-            except ValueError:
-                self.get_logger().error(f"sample at {stamp_ns} ns lacks joints {[j for j, _, _ in T.STATE_JOINTS]}: "
-                                        f"got {list(names)}; not answered")
-                return
-            self._order = (list(names), idx)
-        iw, ip, ir = self._order[1]
-        pos, vel = msg.position, msg.velocity
+    def _on_sample(self, data: bytes) -> None:
         try:
-            F = self.ctrl.update(C.stamp_to_time(stamp_ns), pos[iw], vel[iw], pos[ip], vel[ip], pos[ir], vel[ir])
-        except (ValueError, IndexError) as e:
-            self.get_logger().error(f"sample at {stamp_ns} ns not answered: {e}")
+            stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
+            F = self.ctrl.update(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
+                                 float(vel[1]), float(pos[2]), float(vel[2]))
+        except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
+            self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        out = self._cmd_type()()
-        out.header.stamp = msg.header.stamp
-        out.name = [T.COMMAND_JOINT]
-        out.effort = [F]
-        self._pub.publish(out)
+        self._pub.publish(cdr.encode_effort_command(stamp_ns, F))
         self.n_answered += 1
 
 

@@ -1,0 +1,50 @@
+"""``tether run SCENARIO``: the live system -- controller and bridge as separate ROS 2
+processes over DDS, lock-stepped, recording every topic to an MCAP file.
+
+A thin layer over :func:`analysis.live.run_live`. The recording defaults to
+``<scenario>_live.mcap`` in the current directory (never overwritten unless ``--overwrite``).
+Exit code: the bridge's (0 done, 1 error, 3 plant diverged, 130 Ctrl-C).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from analysis.options import add_run_arguments, config_from_args
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_run_arguments(p)
+    p.add_argument("-o", "--output", help="MCAP recording to write (default <scenario>_live.mcap)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
+    p.add_argument("--no-record", action="store_true", help="do not write a recording (benchmarks)")
+    p.add_argument("--timeout", type=float, default=5.0,
+                   help="seconds the bridge waits for each command before it gives up (default 5)")
+    p.add_argument("--discovery-timeout", type=float, default=30.0,
+                   help="seconds to wait for the controller to appear (default 30)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--controller-log-level", default="warn", choices=["debug", "info", "warn", "error"],
+                   help="log level of the controller process (default warn)")
+    p.epilog = ("The nodes run on a free ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+                "unless those are set. Exit codes: 0 done, 1 error, 3 plant diverged, 130 interrupted.")
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.live import run_live
+
+    try:
+        cfg = config_from_args(args)
+        if not (args.timeout > 0 and args.discovery_timeout > 0):
+            raise ValueError("--timeout and --discovery-timeout must be > 0 s")
+        output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
+        res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
+                       progress=not args.no_progress, overwrite=args.overwrite,
+                       controller_log_level=args.controller_log_level)
+    except ValueError as e:
+        print(f"tether run: error: {e}", file=sys.stderr)
+        return 1
+    h = cfg.step
+    print(f"tether run: {res.message}: {res.steps}/{res.n_steps} steps of {h:g} s "
+          f"({res.steps * h:g} s simulated) in {res.wall:.1f} s wall"
+          + (f"; recording {res.output}" if res.output else "") + f" [exit {res.rc}]", file=sys.stderr)
+    return res.rc

@@ -1,0 +1,240 @@
+"""The live closed loop behind ``tether run``: controller and bridge as two ROS 2 processes.
+
+:func:`run_live` starts ``ros_nodes.controller`` (parameters from a generated YAML file:
+law, gains, ``tau``, limits and ``l_ref = RunConfig.reference_length()``) and
+``ros_nodes.bridge`` (the run as a RunConfig JSON file), each in its own process group, on an
+isolated DDS domain: a free ``ROS_DOMAIN_ID`` unless the caller's environment sets one, and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set. It follows the bridge's ``PROGRESS``
+lines (a tqdm bar over simulation time), returns the bridge's exit code, and stops both
+children on every path: SIGINT/SIGTERM to the launcher are forwarded to both (then 130/143),
+a second Ctrl-C kills them; a controller that exits before the run started ends the run with
+exit 1. Children are killed if they do not stop within a grace period.
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import yaml
+
+from analysis.options import RunConfig
+
+#: Fast DDS ports of domain d: 7400 + 250*d .. +249 (discovery and user traffic, RTPS spec)
+_PB, _DG = 7400, 250
+DOMAIN_RANGE = (1, 101)  # domain ids safe on Linux with the default port mapping
+
+EXIT_OK, EXIT_ERROR, EXIT_DIVERGED, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 3, 130, 143
+
+
+def _udp_ports_in_use() -> set[int]:
+    ports = set()
+    for name in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(name) as f:
+                next(f)
+                for line in f:
+                    local = line.split()[1]
+                    ports.add(int(local.rsplit(":", 1)[1], 16))
+        except (OSError, StopIteration, ValueError, IndexError):
+            continue
+    return ports
+
+
+def free_domain_id(rng: random.Random | None = None) -> int:
+    """A ROS_DOMAIN_ID in 1..101 whose DDS port range no process on this machine uses."""
+    rng = rng or random.Random()
+    used = _udp_ports_in_use()
+    ids = list(range(DOMAIN_RANGE[0], DOMAIN_RANGE[1] + 1))
+    rng.shuffle(ids)
+    for d in ids:
+        base = _PB + _DG * d
+        if not any(base <= p < base + _DG for p in used):
+            return d
+    raise RuntimeError("no free ROS_DOMAIN_ID in 1..101 (every DDS port range is in use)")
+
+
+def run_environment(env: dict | None = None) -> dict:
+    """The children's environment: the caller's, plus a free ROS_DOMAIN_ID and localhost
+    discovery unless already set."""
+    env = dict(os.environ if env is None else env)
+    if not env.get("ROS_DOMAIN_ID"):
+        env["ROS_DOMAIN_ID"] = str(free_domain_id())
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def controller_parameters(cfg: RunConfig) -> dict:
+    """The controller's ROS parameters for a run (``l_ref`` = the plant's equilibrium length)."""
+    g = cfg.gains
+    return {"law": cfg.law, "k1": float(g.get("k1", 0.0)), "k2": float(g.get("k2", 0.0)),
+            "k3": float(g.get("k3", 0.0)), "k4": float(g.get("k4", 0.0)), "ks": float(g.get("ks", 0.0)),
+            "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
+            "l_ref": float(cfg.reference_length()), "use_sim_time": True}
+
+
+def write_controller_yaml(cfg: RunConfig, path) -> Path:
+    """A ``--params-file`` for ``tether_controller`` with the run's law, gains and l_ref."""
+    path = Path(path)
+    path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": controller_parameters(cfg)}},
+                                   sort_keys=False))
+    return path
+
+
+def write_config_json(cfg: RunConfig, path) -> Path:
+    path = Path(path)
+    path.write_text(json.dumps(asdict(cfg), sort_keys=True))
+    return path
+
+
+@dataclass
+class LiveResult:
+    rc: int
+    steps: int  # steps reported done by the bridge
+    n_steps: int
+    wall: float  # s, wall time of the whole run (start-up included)
+    output: str | None
+    message: str
+
+
+def _kill_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _stop(proc: subprocess.Popen | None, grace: float, sig: int = signal.SIGINT) -> int | None:
+    """Signal proc (its process group), wait up to grace s, then SIGKILL; return its exit code."""
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        _kill_group(proc, sig)
+        try:
+            proc.wait(grace)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc, signal.SIGKILL)
+            proc.wait()
+    # stray grandchildren in the group, if any
+    _kill_group(proc, signal.SIGKILL)
+    return proc.returncode
+
+
+def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float = 5.0,
+             discovery_timeout: float = 30.0, progress: bool = True, overwrite: bool = False,
+             env: dict | None = None, controller_log_level: str = "warn", grace: float = 10.0,
+             out=sys.stdout, err=sys.stderr) -> LiveResult:
+    """Run ``cfg`` live (module docstring); ``output`` None = no recording (benchmarks).
+
+    Returns a LiveResult whose ``rc`` is the bridge's exit code (0 ok, 1 error, 3 diverged,
+    130/143 interrupted). Raises ValueError for an invalid configuration before anything starts.
+    """
+    cfg.validate()
+    n_steps = cfg.n_steps()
+    h = float(cfg.step)
+    env = run_environment(env)
+    if output is not None:
+        output = str(output)
+        if Path(output).exists() and not overwrite:
+            raise ValueError(f"{output} exists; choose another -o/--output or pass --overwrite")
+        if not Path(output).resolve().parent.is_dir():
+            raise ValueError(f"the directory of {output} does not exist")
+    signals_seen: list[int] = []
+    ctl = br = None
+    bar = None
+    t_start = time.monotonic()
+    steps = 0
+    message = ""
+    old = {}
+
+    def forward(signum):
+        for p in (br, ctl):
+            if p is not None and p.poll() is None:
+                _kill_group(p, signal.SIGKILL if len(signals_seen) > 1 else signum)
+
+    def on_signal(signum, frame):
+        signals_seen.append(signum)
+        forward(signum)
+
+    with tempfile.TemporaryDirectory(prefix="tether_run_") as tmp:
+        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml")
+        config = write_config_json(cfg, Path(tmp) / "run.json")
+        ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
+                   "--log-level", controller_log_level]
+        br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
+                  "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout))]
+        br_cmd += ["-o", output, "--overwrite"] if output is not None else ["--no-record"]
+        try:
+            for s in (signal.SIGINT, signal.SIGTERM):
+                old[s] = signal.signal(s, on_signal)
+            ctl = subprocess.Popen(ctl_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL)
+            br = subprocess.Popen(br_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.PIPE, text=True, bufsize=1)
+            lines: queue.Queue = queue.Queue()
+
+            def reader():
+                for line in br.stdout:
+                    lines.put(line)
+                lines.put(None)
+
+            threading.Thread(target=reader, daemon=True).start()
+            if signals_seen:  # arrived while the children were starting
+                forward(signals_seen[0])
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=round(n_steps * h, 6), unit="s", desc=f"run {cfg.scenario}", file=err,
+                           mininterval=0.3, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}<{remaining}]")
+            ctl_dead = False
+            eof = False
+            while not eof:
+                try:
+                    line = lines.get(timeout=0.2)
+                except queue.Empty:
+                    line = ""
+                if line is None:
+                    eof = True
+                elif line.startswith("PROGRESS "):
+                    try:
+                        steps = int(line.split()[1])
+                    except (IndexError, ValueError):
+                        pass
+                    if bar is not None:
+                        bar.n = round(steps * h, 6)
+                        bar.refresh()
+                elif line:
+                    print(line, end="", file=out, flush=True)
+                if not ctl_dead and ctl.poll() is not None and not signals_seen:
+                    ctl_dead = True
+                    if steps == 0 and br.poll() is None:
+                        message = (f"the controller exited with code {ctl.returncode} before the run started")
+                        _stop(br, grace, signal.SIGTERM)
+            rc = br.wait()
+            if message and rc in (EXIT_SIGTERM, -signal.SIGTERM):
+                rc = EXIT_ERROR
+            if signals_seen:
+                rc = EXIT_SIGINT if signals_seen[0] == signal.SIGINT else EXIT_SIGTERM
+        finally:
+            if bar is not None:
+                bar.close()
+            _stop(br, grace)
+            _stop(ctl, grace)
+            for s, hdl in old.items():
+                signal.signal(s, hdl)
+    if rc < 0:  # killed by a signal
+        rc = 128 - rc
+    if not message:
+        message = {EXIT_OK: "completed", EXIT_DIVERGED: "the plant diverged", EXIT_SIGINT: "interrupted",
+                   EXIT_SIGTERM: "terminated"}.get(rc, "failed (see the bridge's message above)")
+    return LiveResult(rc=rc, steps=steps, n_steps=n_steps, wall=time.monotonic() - t_start,
+                      output=output, message=message)
