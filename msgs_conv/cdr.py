@@ -1,0 +1,611 @@
+"""Hand-written CDR encoders/decoders for exactly the messages of the tether-sim topics.
+
+Encoding: XCDR1 little-endian, i.e. the 4-byte encapsulation header ``00 01 00 00`` followed by
+the plain CDR body, every primitive aligned to its size relative to the start of the body (as
+Fast-CDR / rmw_fastrtps and rosbag2 produce it). Padding bytes are written as zeros.
+
+All names and frame ids are constant, so every message except ``PoseArray`` and
+``Float64MultiArray`` has a fixed layout: it is compiled once, at import, into one
+``struct.Struct`` whose constant runs (encapsulation header, string lengths, names, sequence
+counts, padding) are passed as pre-encoded ``bytes``. An encode is then one ``divmod`` and one
+``Struct.pack`` (about 1 us for a JointState). The same layouts give the byte offsets of every
+variable field (:data:`LAYOUTS`), which the recording reader uses to decode many messages at once
+with numpy.
+
+Messages (see DESIGN.md, "ROS 2 interface"):
+
+* ``rosgraph_msgs/Clock``: :func:`encode_clock`
+* ``sensor_msgs/JointState`` state, joints ``winch`` (position ``l_S`` [m], velocity ``dl_S``
+  [m/s], effort ``T_S`` [N]), ``tether_pitch`` (``theta_S`` [rad], ``dtheta_S`` [rad/s], effort 0),
+  ``tether_roll`` (``phi_S`` [rad], ``dphi_S`` [rad/s], effort 0): :func:`encode_joint_states`
+  (the pitch/roll joints are free pivots, so their effort is exactly zero, and JointState wants
+  equally long arrays)
+* ``sensor_msgs/JointState`` command: joint ``winch``, effort ``F_act`` [N], empty position and
+  velocity: :func:`encode_effort_command`
+* ``geometry_msgs/PoseStamped`` payload pose in frame ``station_orbital``:
+  :func:`encode_payload_pose`
+* ``geometry_msgs/PoseArray`` bead positions in ``station_orbital``: :func:`encode_beads`
+* ``std_msgs/Float64MultiArray`` every scalar FMU output, names in the single dimension's label:
+  :class:`OutputsEncoder`
+
+Attitude convention of the payload pose: the quaternion (x, y, z, w) is
+``q = q_z(beta) * q_y(gamma)`` (Hamilton product, intrinsic: first the pitch ``beta`` about the
+frame's z axis = orbit normal, then the roll ``gamma`` about the rotated y axis = along-track),
+i.e. the rotation matrix ``R = R_z(beta) R_y(gamma)``; ``beta = gamma = 0`` is the identity (the
+capsule's symmetry axis along the local vertical). :func:`quaternion_to_pitch_roll` inverts it.
+These are exactly the FMU's ``beta_P`` / ``gamma_P`` angles (right-handed rotations about
+``e_n`` and ``e_t``): the quaternion is a container for the two angles; note that the position
+axes of ``station_orbital`` (x = depth r *down*, y = u, z = w) form a left-handed triple, so a
+3-D viewer shows the attitude mirrored in x.
+
+Time: ``stamp_ns(k, h) = k * round(h * 1e9)`` integer nanoseconds for step k; the header stamp
+is ``(sec, nanosec) = divmod(stamp_ns, 10**9)`` (:func:`ns_to_msg_time`).
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
+NS_PER_S = 1_000_000_000
+
+STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll")
+COMMAND_JOINT_NAME = "winch"
+FRAME_ORBITAL = "station_orbital"
+JOINT_STATES_FRAME = ""  # joint states carry no spatial frame
+
+
+class CdrError(ValueError):
+    """A buffer that is not a valid CDR message of the expected type."""
+
+
+# ------------------------------------------------------------------ time helpers
+def stamp_ns(k: int, h: float) -> int:
+    """Integer sample time [ns] of communication step k with step h [s]: ``k * round(h*1e9)``."""
+    return int(k) * int(round(h * 1e9))
+
+
+def ns_to_msg_time(t_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time for t_ns [ns] (floor division, nanosec >= 0)."""
+    return divmod(int(t_ns), NS_PER_S)
+
+
+def msg_time_to_ns(sec: int, nanosec: int) -> int:
+    """Inverse of :func:`ns_to_msg_time`."""
+    return int(sec) * NS_PER_S + int(nanosec)
+
+
+# ------------------------------------------------------------- layout compiler
+def _cdr_string(s: str) -> bytes:
+    b = s.encode("utf-8") + b"\x00"
+    return struct.pack("<I", len(b)) + b
+
+
+@dataclass
+class FixedLayout:
+    """A fixed CDR layout compiled into one ``struct.Struct``.
+
+    ``offsets`` maps each variable field to its byte offset in the full buffer (encapsulation
+    header included), ``formats`` to its struct code; ``padding`` lists the offsets of padding
+    bytes; ``consts`` are the constant runs in pack order.
+    """
+
+    name: str
+    tokens: list = field(default_factory=list)  # ("c", bytes) | ("v", code, field name)
+    body: int = 0  # current offset in the CDR body (after the encapsulation header)
+    padding: list = field(default_factory=list)
+    offsets: dict = field(default_factory=dict)
+    formats: dict = field(default_factory=dict)
+
+    def const(self, b: bytes) -> "FixedLayout":
+        if self.tokens and self.tokens[-1][0] == "c":
+            self.tokens[-1] = ("c", self.tokens[-1][1] + b)
+        else:
+            self.tokens.append(("c", b))
+        self.body += len(b)
+        return self
+
+    def align(self, n: int) -> "FixedLayout":
+        pad = (-self.body) % n
+        if pad:
+            self.padding += [4 + self.body + i for i in range(pad)]
+            self.const(b"\x00" * pad)
+        return self
+
+    def var(self, code: str, name: str) -> "FixedLayout":
+        size = struct.calcsize("<" + code)
+        self.align(size)
+        self.offsets[name] = 4 + self.body
+        self.formats[name] = code
+        self.tokens.append(("v", code, name))
+        self.body += size
+        return self
+
+    def u32(self, value: int) -> "FixedLayout":
+        self.align(4)
+        return self.const(struct.pack("<I", value))
+
+    def string(self, s: str) -> "FixedLayout":
+        self.align(4)
+        return self.const(_cdr_string(s))
+
+    def string_seq(self, names) -> "FixedLayout":
+        self.u32(len(names))
+        for s in names:
+            self.string(s)
+        return self
+
+    def f64_seq(self, names) -> "FixedLayout":
+        self.u32(len(names))
+        for nm in names:  # an empty sequence adds no alignment (Fast-CDR)
+            self.var("d", nm)
+        return self
+
+    def header(self, frame_id: str) -> "FixedLayout":
+        self.var("i", "sec").var("I", "nanosec")
+        return self.string(frame_id)
+
+    # compiled artefacts
+    @property
+    def size(self) -> int:
+        return 4 + self.body
+
+    def compile(self):
+        fmt = "<4s" + "".join(f"{len(t[1])}s" if t[0] == "c" else t[1] for t in self.tokens)
+        consts = tuple(t[1] for t in self.tokens if t[0] == "c")
+        st = struct.Struct(fmt)
+        assert st.size == self.size, (self.name, st.size, self.size)
+        return st, consts
+
+    def pack_order(self) -> list[str]:
+        """Argument order of the compiled Struct: 'HDR', constant indices 'C<i>', field names."""
+        order, ci = ["HDR"], 0
+        for t in self.tokens:
+            if t[0] == "c":
+                order.append(f"C{ci}")
+                ci += 1
+            else:
+                order.append(t[2])
+        return order
+
+    def dtype(self) -> np.dtype:
+        """numpy structured dtype of the variable fields (itemsize = message size)."""
+        names = list(self.offsets)
+        return np.dtype({
+            "names": names,
+            "formats": ["<" + {"d": "f8", "i": "i4", "I": "u4"}[self.formats[n]] for n in names],
+            "offsets": [self.offsets[n] for n in names],
+            "itemsize": self.size,
+        })
+
+    def const_mask(self) -> np.ndarray:
+        """Boolean mask of the constant non-padding bytes (what must match in every message)."""
+        mask = np.zeros(self.size, bool)
+        mask[:4] = True
+        body = 0
+        for t in self.tokens:
+            n = len(t[1]) if t[0] == "c" else struct.calcsize("<" + t[1])
+            if t[0] == "c":
+                mask[4 + body: 4 + body + n] = True
+            body += n
+        mask[self.padding] = False
+        return mask
+
+    def template(self) -> bytes:
+        """A message of this layout with every variable field zero."""
+        st, consts = self.compile()
+        args, ci = [ENCAPSULATION], 0
+        for t in self.tokens:
+            if t[0] == "c":
+                args.append(consts[ci])
+                ci += 1
+            else:
+                args.append(0 if t[1] in "iI" else 0.0)
+        return st.pack(*args)
+
+
+def _clock_layout() -> FixedLayout:
+    return FixedLayout("rosgraph_msgs/msg/Clock").var("i", "sec").var("I", "nanosec")
+
+
+def _state_layout() -> FixedLayout:
+    lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
+    lay.string_seq(STATE_JOINT_NAMES)
+    lay.f64_seq(("l_S", "theta_S", "phi_S"))
+    lay.f64_seq(("dl_S", "dtheta_S", "dphi_S"))
+    lay.f64_seq(("T_S", "effort_pitch", "effort_roll"))
+    return lay
+
+
+def _command_layout() -> FixedLayout:
+    lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
+    lay.string_seq((COMMAND_JOINT_NAME,))
+    lay.f64_seq(()).f64_seq(()).f64_seq(("F_act",))
+    return lay
+
+
+def _pose_layout() -> FixedLayout:
+    lay = FixedLayout("geometry_msgs/msg/PoseStamped").header(FRAME_ORBITAL)
+    for nm in ("x", "y", "z", "qx", "qy", "qz", "qw"):
+        lay.var("d", nm)
+    return lay
+
+
+def _beads_prefix_layout(n: int) -> FixedLayout:
+    lay = FixedLayout("geometry_msgs/msg/PoseArray").header(FRAME_ORBITAL)
+    lay.u32(n).align(8)
+    return lay
+
+
+CLOCK_LAYOUT = _clock_layout()
+STATE_LAYOUT = _state_layout()
+COMMAND_LAYOUT = _command_layout()
+POSE_LAYOUT = _pose_layout()
+#: fixed layouts by role, for the reader and the tests
+LAYOUTS = {"clock": CLOCK_LAYOUT, "state": STATE_LAYOUT, "command": COMMAND_LAYOUT,
+           "pose": POSE_LAYOUT}
+
+_CLOCK, _CLOCK_C = CLOCK_LAYOUT.compile()
+_STATE, _STATE_C = STATE_LAYOUT.compile()
+_CMD, _CMD_C = COMMAND_LAYOUT.compile()
+_POSE, _POSE_C = POSE_LAYOUT.compile()
+
+# the hand-written pack calls below rely on these argument orders
+assert CLOCK_LAYOUT.pack_order() == ["HDR", "sec", "nanosec"]
+assert STATE_LAYOUT.pack_order() == [
+    "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "C1", "dl_S", "dtheta_S",
+    "dphi_S", "C2", "T_S", "effort_pitch", "effort_roll"], STATE_LAYOUT.pack_order()
+assert COMMAND_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "F_act"]
+assert POSE_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "x", "y", "z",
+                                    "qx", "qy", "qz", "qw"]
+_SC0, _SC1, _SC2 = _STATE_C
+(_CC0,) = _CMD_C
+(_PC0,) = _POSE_C
+_pack_clock = _CLOCK.pack
+_pack_state = _STATE.pack
+_pack_cmd = _CMD.pack
+_pack_pose = _POSE.pack
+_HDR = ENCAPSULATION
+
+
+# ------------------------------------------------------------------ encoders
+def encode_clock(t_ns: int) -> bytes:
+    """rosgraph_msgs/Clock for simulation time t_ns [ns]."""
+    sec, nsec = divmod(t_ns, NS_PER_S)
+    return _pack_clock(_HDR, sec, nsec)
+
+
+def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
+                        dtheta_S: float, phi_S: float, dphi_S: float, T_S: float) -> bytes:
+    """sensor_msgs/JointState of the winch sensors, ``header.stamp`` = stamp_ns [ns].
+
+    Joints ``winch`` (l_S [m], dl_S [m/s], T_S [N]), ``tether_pitch`` (theta_S [rad],
+    dtheta_S [rad/s], 0), ``tether_roll`` (phi_S [rad], dphi_S [rad/s], 0).
+    """
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    return _pack_state(_HDR, sec, nsec, _SC0, l_S, theta_S, phi_S, _SC1, dl_S, dtheta_S, dphi_S,
+                       _SC2, T_S, 0.0, 0.0)
+
+
+def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:
+    """sensor_msgs/JointState command: joint ``winch``, effort F_act [N], stamp of the sample."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    return _pack_cmd(_HDR, sec, nsec, _CC0, F_act)
+
+
+def pitch_roll_to_quaternion(beta: float, gamma: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of ``q_z(beta) * q_y(gamma)``: pitch beta [rad] about z, then roll gamma [rad]
+    about the rotated y axis."""
+    cb, sb = math.cos(0.5 * beta), math.sin(0.5 * beta)
+    cg, sg = math.cos(0.5 * gamma), math.sin(0.5 * gamma)
+    return (-sb * sg, cb * sg, sb * cg, cb * cg)
+
+
+def quaternion_to_pitch_roll(qx: float, qy: float, qz: float, qw: float) -> tuple[float, float]:
+    """Inverse of :func:`pitch_roll_to_quaternion` (exact when the quaternion has no third
+    rotation); works elementwise on numpy arrays too."""
+    beta = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    s = np.clip(2.0 * (qw * qy - qx * qz), -1.0, 1.0)
+    return beta, np.arcsin(s)
+
+
+def encode_payload_pose(stamp_ns: int, r: float, u: float, w: float, beta: float,
+                        gamma: float) -> bytes:
+    """geometry_msgs/PoseStamped of the payload in ``station_orbital``: position (x, y, z) =
+    (r, u, w) [m], orientation from pitch beta and roll gamma [rad] (module docstring)."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    cb, sb = math.cos(0.5 * beta), math.sin(0.5 * beta)
+    cg, sg = math.cos(0.5 * gamma), math.sin(0.5 * gamma)
+    return _pack_pose(_HDR, sec, nsec, _PC0, r, u, w, -sb * sg, cb * sg, sb * cg, cb * cg)
+
+
+class BeadsEncoder:
+    """geometry_msgs/PoseArray of n bead positions (identity orientations) in ``station_orbital``.
+
+    The header, count and the orientation columns are prepared once; ``encode`` fills the
+    position columns of a preallocated (n, 7) array.
+    """
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        lay = self.prefix_layout = _beads_prefix_layout(self.n)
+        self._prefix_struct, (c0,) = lay.compile()
+        assert lay.pack_order() == ["HDR", "sec", "nanosec", "C0"]
+        self._c0 = c0
+        self.prefix_size = lay.size
+        self.size = lay.size + 56 * self.n
+        self._poses = np.zeros((self.n, 7), "<f8")
+        self._poses[:, 6] = 1.0
+
+    def encode(self, stamp_ns: int, r, u, w) -> bytes:
+        """r, u, w: bead coordinates [m], each of length n."""
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        p = self._poses
+        p[:, 0] = r
+        p[:, 1] = u
+        p[:, 2] = w
+        return self._prefix_struct.pack(_HDR, sec, nsec, self._c0) + p.tobytes()
+
+
+_BEADS_ENCODERS: dict[int, BeadsEncoder] = {}
+
+
+def encode_beads(stamp_ns: int, r, u, w) -> bytes:
+    """geometry_msgs/PoseArray of bead positions (r, u, w) [m] (see :class:`BeadsEncoder`)."""
+    n = len(r)
+    enc = _BEADS_ENCODERS.get(n)
+    if enc is None:
+        enc = _BEADS_ENCODERS[n] = BeadsEncoder(n)
+    return enc.encode(stamp_ns, r, u, w)
+
+
+OUTPUTS_LABEL_SEP = ","
+
+
+class OutputsEncoder:
+    """std_msgs/Float64MultiArray of FMU outputs in a fixed order.
+
+    Layout: one dimension, ``label`` = the output names joined by ``","``, ``size = stride =
+    len(names)``, ``data_offset = 0``. The prefix (layout, data count, padding) is encoded once.
+    """
+
+    def __init__(self, names):
+        self.names = tuple(names)
+        for nm in self.names:
+            if OUTPUTS_LABEL_SEP in nm:
+                raise ValueError(f"output name {nm!r} contains the label separator ','")
+        k = len(self.names)
+        lay = self.prefix_layout = FixedLayout("std_msgs/msg/Float64MultiArray")
+        lay.u32(1).string(OUTPUTS_LABEL_SEP.join(self.names)).u32(k).u32(k)  # dim
+        lay.u32(0)  # data_offset
+        lay.u32(k).align(8)
+        self.prefix = ENCAPSULATION + lay.compile()[1][0]
+        self.prefix_size = len(self.prefix)
+        self.size = self.prefix_size + 8 * k
+        self._k = k
+        self._pack = struct.Struct(f"<{k}d").pack
+
+    def encode(self, values) -> bytes:
+        """values: sequence or array of len(names) floats, in ``names`` order."""
+        if isinstance(values, np.ndarray):
+            if values.shape != (self._k,):
+                raise ValueError(f"expected {self._k} output values, got shape {values.shape}")
+            return self.prefix + values.astype("<f8", copy=False).tobytes()
+        if len(values) != self._k:
+            raise ValueError(f"expected {self._k} output values, got {len(values)}")
+        return self.prefix + self._pack(*values)
+
+
+_OUTPUTS_ENCODERS: dict[tuple, OutputsEncoder] = {}
+
+
+def encode_outputs(values, names) -> bytes:
+    """std_msgs/Float64MultiArray of ``values`` labelled with ``names`` (cached encoder)."""
+    key = tuple(names)
+    enc = _OUTPUTS_ENCODERS.get(key)
+    if enc is None:
+        enc = _OUTPUTS_ENCODERS[key] = OutputsEncoder(key)
+    return enc.encode(values)
+
+
+# ------------------------------------------------------------------ decoders
+class _Cursor:
+    """Minimal little-endian CDR reader over a bytes-like buffer."""
+
+    __slots__ = ("buf", "pos", "end")
+
+    def __init__(self, buf, what: str):
+        self.buf = memoryview(buf).cast("B") if not isinstance(buf, (bytes, bytearray)) else buf
+        self.end = len(buf)
+        if self.end < 4:
+            raise CdrError(f"{what}: buffer of {self.end} bytes is too short for CDR")
+        if bytes(self.buf[:2]) != b"\x00\x01":
+            raise CdrError(f"{what}: not little-endian CDR (encapsulation {bytes(self.buf[:4]).hex()})")
+        self.pos = 4
+
+    def _take(self, size: int, align: int) -> int:
+        p = self.pos
+        p += (-(p - 4)) % align
+        if p + size > self.end:
+            raise CdrError(f"truncated CDR buffer ({self.end} bytes, need {p + size})")
+        self.pos = p + size
+        return p
+
+    def u32(self) -> int:
+        return struct.unpack_from("<I", self.buf, self._take(4, 4))[0]
+
+    def i32(self) -> int:
+        return struct.unpack_from("<i", self.buf, self._take(4, 4))[0]
+
+    def string(self) -> str:
+        n = self.u32()
+        if n == 0:
+            return ""
+        p = self._take(n, 1)
+        return bytes(self.buf[p:p + n - 1]).decode("utf-8")
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def f64s(self) -> np.ndarray:
+        n = self.u32()
+        if n == 0:
+            return np.zeros(0)
+        p = self._take(8 * n, 8)
+        return np.frombuffer(self.buf, "<f8", n, p).copy()
+
+    def f64(self, k: int = 1):
+        p = self._take(8 * k, 8)
+        return struct.unpack_from(f"<{k}d", self.buf, p)
+
+    def stamp_ns(self) -> int:
+        sec = self.i32()
+        return sec * NS_PER_S + self.u32()
+
+
+def decode_clock(buf) -> int:
+    """rosgraph_msgs/Clock -> time [ns]."""
+    return _Cursor(buf, "Clock").stamp_ns()
+
+
+def decode_joint_state_msg(buf):
+    """Generic sensor_msgs/JointState -> (stamp_ns, frame_id, names, position, velocity, effort)."""
+    c = _Cursor(buf, "JointState")
+    t = c.stamp_ns()
+    frame = c.string()
+    names = c.strings()
+    return t, frame, names, c.f64s(), c.f64s(), c.f64s()
+
+
+_STATE_DT = STATE_LAYOUT.dtype()
+_STATE_SIZE = STATE_LAYOUT.size
+_STATE_MASK = STATE_LAYOUT.const_mask()
+_STATE_TEMPLATE = np.frombuffer(STATE_LAYOUT.template(), np.uint8)
+
+
+def decode_joint_states(buf):
+    """JointState state -> (stamp_ns, pos(3), vel(3), eff(3)) in the joint order
+    ``winch``, ``tether_pitch``, ``tether_roll`` (any joint order in the buffer is accepted)."""
+    t, _, names, pos, vel, eff = decode_joint_state_msg(buf)
+    if list(names) != list(STATE_JOINT_NAMES):
+        try:
+            idx = [names.index(j) for j in STATE_JOINT_NAMES]
+        except ValueError:
+            raise CdrError(f"JointState joints {names} lack one of {STATE_JOINT_NAMES}") from None
+        pos, vel, eff = (a[idx] if len(a) == len(names) else a for a in (pos, vel, eff))
+    for label, a in (("position", pos), ("velocity", vel), ("effort", eff)):
+        if len(a) != 3:
+            raise CdrError(f"JointState {label} has {len(a)} entries, expected 3")
+    return t, pos, vel, eff
+
+
+_CMD_SIZE = COMMAND_LAYOUT.size
+_CMD_MASK = COMMAND_LAYOUT.const_mask()
+_CMD_TEMPLATE = COMMAND_LAYOUT.template()
+_CMD_FIX = struct.Struct("<iI")
+_CMD_F = COMMAND_LAYOUT.offsets["F_act"]
+
+
+def _const_runs(mask: np.ndarray, template: bytes):
+    """(start, end, bytes) of each run of constant non-padding bytes (encapsulation excluded:
+    its options bytes are not always zero)."""
+    runs, i, n = [], 4, len(mask)
+    while i < n:
+        if mask[i]:
+            j = i
+            while j < n and mask[j]:
+                j += 1
+            runs.append((i, j, template[i:j]))
+            i = j
+        else:
+            i += 1
+    return tuple(runs)
+
+
+_CMD_CONST_RUNS = _const_runs(_CMD_MASK, _CMD_TEMPLATE)
+
+
+def decode_effort_command(buf) -> tuple[int, float]:
+    """JointState command -> (stamp_ns, F_act [N]): the effort of joint ``winch``."""
+    # fast path: our own layout (rclpy may append estimator slack at the end, ignored)
+    if len(buf) >= _CMD_SIZE and all(buf[a:b] == v for a, b, v in _CMD_CONST_RUNS):
+        sec, nsec = _CMD_FIX.unpack_from(buf, 4)
+        return sec * NS_PER_S + nsec, struct.unpack_from("<d", buf, _CMD_F)[0]
+    t, _, names, _, _, eff = decode_joint_state_msg(buf)
+    if COMMAND_JOINT_NAME not in names:
+        raise CdrError(f"effort command has no joint {COMMAND_JOINT_NAME!r} (joints {names})")
+    i = names.index(COMMAND_JOINT_NAME)
+    if i >= len(eff):
+        raise CdrError(f"effort command has {len(eff)} efforts for joints {names}")
+    return t, float(eff[i])
+
+
+def decode_pose_stamped(buf):
+    """geometry_msgs/PoseStamped -> (stamp_ns, frame_id, (x, y, z), (qx, qy, qz, qw))."""
+    c = _Cursor(buf, "PoseStamped")
+    t = c.stamp_ns()
+    frame = c.string()
+    v = c.f64(7)
+    return t, frame, v[:3], v[3:]
+
+
+def decode_payload_pose(buf):
+    """PoseStamped of the payload -> (stamp_ns, r, u, w, beta, gamma)."""
+    t, _, (x, y, z), q = decode_pose_stamped(buf)
+    beta, gamma = quaternion_to_pitch_roll(*q)
+    return t, x, y, z, float(beta), float(gamma)
+
+
+def decode_pose_array(buf):
+    """geometry_msgs/PoseArray -> (stamp_ns, frame_id, poses (k, 7): x y z qx qy qz qw)."""
+    c = _Cursor(buf, "PoseArray")
+    t = c.stamp_ns()
+    frame = c.string()
+    k = c.u32()
+    if k == 0:
+        return t, frame, np.zeros((0, 7))
+    p = c._take(56 * k, 8)
+    return t, frame, np.frombuffer(c.buf, "<f8", 7 * k, p).reshape(k, 7).copy()
+
+
+def decode_beads(buf):
+    """PoseArray of the beads -> (stamp_ns, r, u, w), each an array of length n."""
+    t, _, poses = decode_pose_array(buf)
+    return t, poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
+
+
+def decode_float64_multiarray(buf):
+    """std_msgs/Float64MultiArray -> (dims [(label, size, stride)], data_offset, data)."""
+    c = _Cursor(buf, "Float64MultiArray")
+    dims = []
+    for _ in range(c.u32()):
+        label = c.string()
+        dims.append((label, c.u32(), c.u32()))
+    off = c.u32()
+    return dims, off, c.f64s()
+
+
+def decode_outputs(buf):
+    """Float64MultiArray of FMU outputs -> (names, values): names from the label."""
+    dims, off, data = decode_float64_multiarray(buf)
+    if len(dims) != 1:
+        raise CdrError(f"outputs array has {len(dims)} dimensions, expected 1")
+    names = dims[0][0].split(OUTPUTS_LABEL_SEP) if dims[0][0] else []
+    values = data[off:off + dims[0][1]]
+    if len(names) != len(values):
+        raise CdrError(f"outputs label names {len(names)} outputs but the data holds {len(values)}")
+    return names, values
+
+
+__all__ = [
+    "CdrError", "ENCAPSULATION", "FixedLayout", "LAYOUTS", "BeadsEncoder", "OutputsEncoder",
+    "stamp_ns", "ns_to_msg_time", "msg_time_to_ns",
+    "encode_clock", "encode_joint_states", "encode_effort_command", "encode_payload_pose",
+    "encode_beads", "encode_outputs", "pitch_roll_to_quaternion", "quaternion_to_pitch_roll",
+    "decode_clock", "decode_joint_state_msg", "decode_joint_states", "decode_effort_command",
+    "decode_pose_stamped", "decode_payload_pose", "decode_pose_array", "decode_beads",
+    "decode_float64_multiarray", "decode_outputs",
+]
