@@ -216,19 +216,22 @@ def _spectrum(t, x, h, pad):
 
 
 def _local_peaks(X, bins_per_res):
-    """Indices of local maxima that are not side lobes of a stronger peak nearby."""
+    """Indices of local maxima that are not window side lobes of a stronger peak.
+
+    Hann side lobes fall from -31.5 dB (2.7 %) at 2.5 bins as 1/d^3; a local maximum is taken
+    as a side lobe when it lies below ``0.06*(2.5/d)^2`` of one of the 50 strongest peaks at a
+    distance of d native bins (a generous bound: leakage from several peaks adds up)."""
     i = np.flatnonzero((X[1:-1] > X[:-2]) & (X[1:-1] >= X[2:])) + 1
     if i.size == 0:
         return i
-    keep = []
-    reach = int(round(8 * bins_per_res))  # Hann side lobes within +-8 native bins
-    for j in i:
-        lo, hi = max(0, j - reach), min(X.size, j + reach + 1)
-        big = np.max(X[lo:hi])
-        # Hann's first side lobe is -31.5 dB (2.7 %); allow leakage sums up to 6 %
-        if X[j] >= big or X[j] > 0.06 * big:
-            keep.append(j)
-    return np.array(keep, dtype=int)
+    parents = i[np.argsort(X[i])[::-1][:50]]
+    d = np.abs(i[:, None] - parents[None, :]) / bins_per_res  # native bins
+    with np.errstate(divide="ignore"):
+        bound = np.where(d >= 1.0, 0.06 * (2.5 / np.maximum(d, 1.0)) ** 2, 1.0)
+    bound = np.minimum(bound, 1.0) * X[parents][None, :]
+    bound[d == 0] = 0.0  # a peak is not its own side lobe
+    side = np.any(X[i][:, None] < bound, axis=1)
+    return i[~side]
 
 
 def _interp_peak(om, X, j):
