@@ -125,7 +125,7 @@ class TetherBridge:
         from rclpy.executors import SingleThreadedExecutor
 
         from msgs_conv import topics as T
-        from ros_nodes.qos import profile
+        from ros_nodes.qos import LeanSpinner, profile
 
         self.T = T
         self.node = rclpy.create_node(NODE_NAME, context=context, start_parameter_services=False)
@@ -144,6 +144,7 @@ class TetherBridge:
             event_callbacks=SubscriptionEventCallbacks(matched=self._on_sub_matched))
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
+        self.spinner = LeanSpinner(self.node, [self.sub])
         self.want = None  # stamp [ns] of the sample waiting for its command
         self.reply = None  # (F_act, bytes) of the command for `want`
         self.duplicates = 0
@@ -174,7 +175,8 @@ class TetherBridge:
 
     # ---- waiting
     def spin(self, timeout: float) -> None:
-        self.executor.spin_once(timeout_sec=timeout)
+        """Wait up to timeout s for commands (lean wait set on the command subscription only)."""
+        self.spinner.spin_once(timeout)
 
     def wait_for_controller(self, timeout: float, signals: _Signals) -> float:
         """Block until a controller has matched both lock-step topics; return the wait [s]."""
@@ -188,7 +190,7 @@ class TetherBridge:
                     f"no controller discovered within {timeout:g} s on ROS_DOMAIN_ID={domain} "
                     f"(subscribers of {self.T.JOINT_STATES}: {self.pub_matched}, publishers of "
                     f"{self.T.EFFORT_COMMAND}: {self.sub_matched}); is tether-controller running?")
-            self.spin(0.05)
+            self.executor.spin_once(timeout_sec=0.05)  # matched events are executor waitables
         return time.monotonic() - t0
 
     def close(self) -> None:

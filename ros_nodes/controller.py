@@ -32,7 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from ros_nodes import control as C
-from ros_nodes.qos import profile
+from ros_nodes.qos import LeanSpinner, profile
 
 NODE_NAME = "tether_controller"
 
@@ -136,12 +136,18 @@ class _Stop:
 
 
 def spin_until_signal(node: Node, stop: _Stop, poll: float = 0.1) -> None:
-    """Serve ``node``'s callbacks until SIGINT/SIGTERM (checked every ``poll`` s)."""
+    """Serve ``node``'s callbacks until SIGINT/SIGTERM (checked at least every ``poll`` s).
+
+    The subscriptions (joint states first) go through :class:`ros_nodes.qos.LeanSpinner`;
+    parameter services and events through a SingleThreadedExecutor.
+    """
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    subs = [node._sub] + [s for s in node.subscriptions if s is not node._sub]
+    spinner = LeanSpinner(node, subs, executor=executor, services=list(node.services))
     try:
         while stop.signum is None and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=poll)
+            spinner.spin_once(poll)
     finally:
         executor.shutdown(timeout_sec=0.0)
 
