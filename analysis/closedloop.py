@@ -204,7 +204,17 @@ class _Recorder:
         self.write(self.topic_command, self.enc.command(stamp, F), stamp)
 
     def outcome(self, res: "SimResult") -> None:
-        self.writer.update_metadata({"outcome": json.dumps(res.as_dict(), default=str)})
+        """The bridge's closing entries (status, message, steps_done) and the criteria at t_N."""
+        status = "ok" if not res.diverged else ("error" if res.message.startswith("FMU error") else "diverged")
+        self.writer.update_metadata({
+            "status": status, "message": res.message, "steps_done": str(res.steps),
+            "outcome": json.dumps({k: v for k, v in res.as_dict().items() if k != "recording"},
+                                  default=str),
+        })
+
+    def interrupted(self, steps: int) -> None:
+        self.writer.update_metadata({"status": "interrupted", "message": f"interrupted at step {steps}",
+                                     "steps_done": str(steps)})
 
     def close(self) -> None:
         self.writer.close()
@@ -299,6 +309,7 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
         diverged, message = True, f"FMU error at step {k_done}: {e}"
     except BaseException:  # KeyboardInterrupt: the recording is still finished properly
         if rec is not None:
+            rec.interrupted(k_done)
             rec.close()
         raise
     finally:

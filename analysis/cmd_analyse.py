@@ -84,8 +84,8 @@ def load_run(path, label: str | None = None) -> RunData:
         raise AnalysisError(f"{p}: not a file")
     try:
         rec = read_recording(p)
-    except RecordingError as e:
-        raise AnalysisError(f"{p}: {e}") from None
+    except RecordingError as e:  # its message names the file
+        raise AnalysisError(str(e).splitlines()[0]) from None
     except (OSError, ValueError, EOFError) as e:
         raise AnalysisError(f"{p}: cannot read as an MCAP recording ({type(e).__name__}: {e})") from None
     warnings = list(getattr(rec, "warnings", []) or [])
@@ -98,8 +98,8 @@ def load_run(path, label: str | None = None) -> RunData:
     missing = [k for k in REQUIRED_OUTPUTS if k not in outputs]
     if missing:
         raise AnalysisError(f"{p}: {OUTPUTS_TOPIC} lacks the outputs {', '.join(missing)}")
-    if len(outputs["t"]) < 16:
-        raise AnalysisError(f"{p}: only {len(outputs['t'])} samples on {OUTPUTS_TOPIC}; need at least 16")
+    if len(outputs["t"]) < 2:
+        raise AnalysisError(f"{p}: only {len(outputs['t'])} sample on {OUTPUTS_TOPIC}; need at least 2")
     beads = None
     try:
         beads = rec.series(BEADS_TOPIC)
@@ -197,6 +197,8 @@ def summarise(run: RunData) -> dict:
         "gains": gains,
         "gains_normalised": gains_n,
         "complete": run.complete,
+        "status": md.get("status", ""),
+        "status_message": md.get("message", ""),
         "warnings": list(run.warnings),
         "samples": int(t.size),
         "t_start": float(t[0]),
@@ -264,6 +266,7 @@ def format_summary(summaries: list[dict]) -> str:
         ("k1 [N/m], k2 [N s/m]", lambda s: f"{_g(s['gains'].get('k1'), '.4g')}, {_g(s['gains'].get('k2'), '.4g')}"),
         ("time [s] (orbits)", lambda s: f"{s['t_end']:.6g} ({s['orbits']:.3f})"),
         ("complete", lambda s: "yes" if s["complete"] else "NO (truncated)"),
+        ("run status", lambda s: s["status"] or "-"),
         ("J_E [J s] (FMU)", lambda s: _g(s["J_E"])),
         ("J_L [J s] (FMU)", lambda s: _g(s["J_L"])),
         ("J_E trapezoid / FMU", lambda s: f"{_g(s['J_E_window_trapezoid'])} ({s['J_E_rel_diff'] * 100:.3g} %)"),
@@ -309,7 +312,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"tether analyse: error: {e}", file=sys.stderr)
             return 2
         for w in r.warnings:
-            print(f"tether analyse: warning: {path}: {w}", file=sys.stderr)
+            print(f"tether analyse: warning: {w}", file=sys.stderr)
         runs.append(r)
     summaries = [summarise(r) for r in runs]
     figures = []
@@ -323,11 +326,15 @@ def run(args: argparse.Namespace) -> int:
             p = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png"
             plots.plot_overlay(runs[0], runs[1], p, labels=(runs[0].label, runs[1].label))
             figures.append(str(p))
-    if args.json:
-        doc = {"recordings": summaries, "figures": figures}
-        print(json.dumps(_jsonable(doc), indent=2, sort_keys=False, allow_nan=False))
-    else:
-        print(format_summary(summaries))
-        for f in figures:
-            print(f"figure: {f}")
+    try:
+        if args.json:
+            doc = {"recordings": summaries, "figures": figures}
+            print(json.dumps(_jsonable(doc), indent=2, sort_keys=False, allow_nan=False))
+        else:
+            print(format_summary(summaries))
+            for f in figures:
+                print(f"figure: {f}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into head
+        sys.stderr.close()
     return 0

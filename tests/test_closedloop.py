@@ -1,0 +1,158 @@
+"""The offline closed loop: real FMU (fmpy) + the winch controller, rewinds, divergence,
+recordings read back by an independent reader, parity with the live ROS 2 run."""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis import closedloop as C
+from analysis.options import RunConfig
+
+PAPER_OPT = (-0.275, 101.08)
+
+
+def backswing(t_end=30.0, k1n=0.0, k2n=10.0, **kw) -> RunConfig:
+    return RunConfig(scenario="backswing", n=20, t_end=t_end, **kw).with_normalised_gains(k1n, k2n).validate()
+
+
+@pytest.fixture(scope="module")
+def plant():
+    p = C.load_plant(backswing())
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def test_rewind_reproduces_a_fresh_plant_and_gains_matter(plant):
+    cfg = backswing()
+    r1 = C.simulate(cfg, plant=plant)
+    r2 = C.simulate(cfg, plant=plant)  # rewound by set_state
+    assert not r1.diverged and r1.steps == 3000 and r1.t_end == pytest.approx(30.0)
+    assert r1.J_E == r2.J_E and r1.J_L == r2.J_L
+    r3 = C.simulate(backswing(k1n=PAPER_OPT[0], k2n=PAPER_OPT[1]), plant=plant)
+    assert r3.J_L != r1.J_L and max(abs(r3.F_min), r3.F_max) > max(abs(r1.F_min), r1.F_max)
+    fresh = C.load_plant(cfg)
+    try:
+        r4 = C.simulate(cfg, plant=fresh)
+    finally:
+        fresh.close()
+    assert r4.J_E == r1.J_E and r4.J_L == r1.J_L
+    # sampled outputs end at t_N with the FMU's criteria
+    r5 = C.simulate(cfg, plant=plant, sample_every=100)
+    assert r5.samples["t"][-1] == pytest.approx(30.0) and r5.samples["J_E"][-1] == r1.J_E
+    assert len(r5.samples["t"]) == 31 and np.all(np.diff(r5.samples["J_E"]) > 0)
+
+
+def test_plant_with_other_parameters_is_refused(plant):
+    with pytest.raises(ValueError, match="other plant parameters"):
+        C.simulate(RunConfig(scenario="backswing", n=20, t_end=1.0, overrides={"D_T": 100.0}), plant=plant)
+    with pytest.raises(ValueError, match="record_every"):
+        C.simulate(backswing(t_end=1.0), plant=plant, record_every=0)
+
+
+def test_divergence_is_reported_not_raised(tmp_path):
+    # internal step 0.5 s: far beyond RK4's stability limit (~0.08 s) for this tether
+    cfg = RunConfig(scenario="backswing", n=20, t_end=100.0, step=0.5, overrides={"max_step": 0.5})
+    cfg = cfg.with_normalised_gains(0.0, 10.0)
+    rec = tmp_path / "div.mcap"
+    res = C.simulate(cfg, record=rec)
+    assert res.diverged and res.J_E == math.inf and res.J_L == math.inf
+    assert res.diverged_at is not None and 0.0 < res.diverged_at < 100.0
+    assert res.steps == round(res.diverged_at / 0.5) and "diverged" in res.message
+    assert not math.isnan(res.J_E) and not math.isnan(res.J_L)
+    from analysis.recording import read_recording
+
+    r = read_recording(rec)
+    assert r.complete and r.metadata["status"] == "diverged"
+    assert int(r.metadata["steps_done"]) == res.steps
+    assert len(r.series("/tether/plant/outputs")["t"]) == res.steps + 1  # the refused step's sample too
+
+
+def test_recording_format_and_criteria(plant, tmp_path):
+    """Read back with rosbags and mcap (independent of our reader): topics, counts, metadata;
+    trapezoidal J_E from the recorded samples vs the FMU's integral within 0.1 %."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    cfg = backswing(t_end=40.0, beads_every=50)
+    path = tmp_path / "sim.mcap"
+    res = C.simulate(cfg, record=path, plant=plant)
+    assert not res.diverged and res.recording == str(path)
+    N = 4000
+    with AnyReader([path]) as rd:
+        counts = {c.topic: c.msgcount for c in rd.connections}
+        conns = [c for c in rd.connections if c.topic == "/tether/plant/outputs"]
+        E, W, J, t = [], [], [], []
+        for conn, ts, raw in rd.messages(connections=conns):
+            msg = rd.deserialize(raw, conn.msgtype)
+            names = msg.layout.dim[0].label.split(",")
+            d = dict(zip(names, msg.data))
+            E.append(d["E_kin_rel"]), W.append(d["W_T"]), J.append(d["J_E"]), t.append(ts * 1e-9)
+    assert counts == {"/clock": N, "/tether/winch/joint_states": N, "/tether/winch/effort_command": N,
+                      "/tether/payload/pose": N, "/tether/plant/outputs": N, "/tether/beads": N // 50}
+    t = np.array(t)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(39.99) and np.allclose(np.diff(t), 0.01)
+    trap = float(np.sum(0.5 * (np.add(E[1:], E[:-1]) + np.add(W[1:], W[:-1])) * np.diff(t)))
+    fmu = J[-1] - J[0]
+    assert abs(trap - fmu) / fmu < 1e-3
+    assert res.J_E > J[-1]  # the result is the integral at t_N, one step after the last sample
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        md = {}
+        for m in r.iter_metadata():
+            if m.name == "tether_sim":
+                md.update(m.metadata)
+        assert r.get_header().profile == "ros2"
+    assert md["source"] == "tether simulate" and md["status"] == "ok" and md["steps_done"] == str(N)
+    for key in ("config", "scenario", "gains", "gains_normalised", "plant_params", "fmu_guid", "orbital_rate",
+                "l_S_eq", "n_steps", "beads_every", "step", "law"):
+        assert key in md, key
+    again = RunConfig.from_metadata(md)
+    assert again.gains == cfg.gains and again.scenario == "backswing" and again.t_end == 40.0
+    assert json.loads(md["outcome"])["J_E"] == res.J_E
+
+
+def test_parity_with_the_live_ros_run(tmp_path):
+    """tether run (bridge + controller over DDS) and tether simulate: identical recordings."""
+    from analysis.recording import read_recording
+
+    live, sim = tmp_path / "live.mcap", tmp_path / "sim.mcap"
+    args = ["backswing", "--t-end", "20", "--k1n", "-0.275", "--k2n", "101.08", "--no-progress"]
+    env = dict(os.environ)
+    p = subprocess.run([sys.executable, "-m", "analysis.cli", "run", *args, "-o", str(live)], env=env,
+                       capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    q = subprocess.run([sys.executable, "-m", "analysis.cli", "simulate", *args, "-o", str(sim)], env=env,
+                       capture_output=True, text=True, timeout=240)
+    assert q.returncode == 0, q.stderr
+    a, b = read_recording(live), read_recording(sim)
+    assert a.metadata["source"] == "tether run" and b.metadata["source"] == "tether simulate"
+    oa, ob = a.series("/tether/plant/outputs"), b.series("/tether/plant/outputs")
+    assert len(oa["t"]) == len(ob["t"]) == 2000
+    J_a, J_b = oa["J_E"][-1], ob["J_E"][-1]
+    assert abs(J_a - J_b) <= 1e-9 * abs(J_a)
+    assert abs(oa["J_L"][-1] - ob["J_L"][-1]) <= 1e-9 * abs(oa["J_L"][-1])
+    Fa, Fb = a.series("/tether/winch/effort_command")["F_act"], b.series("/tether/winch/effort_command")["F_act"]
+    assert np.max(np.abs(Fa)) > 1.0 and np.array_equal(Fa, Fb)  # the same forces, bit for bit
+    for k in ("config", "plant_params", "fmu_guid", "l_S_eq", "orbital_rate", "gains"):
+        assert a.metadata[k] == b.metadata[k], k
+
+
+def test_cli_simulate_summary_and_bad_input(tmp_path):
+    out = tmp_path / "s.mcap"
+    cmd = [sys.executable, "-m", "analysis.cli", "simulate", "backswing", "--t-end", "5", "--no-progress"]
+    p = subprocess.run(cmd + ["-o", str(out)], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    assert "J_E [J s]" in p.stdout and "completed 500 steps" in p.stdout and out.stat().st_size > 0
+    p = subprocess.run(cmd + ["-o", str(out)], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 2 and "exists" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(cmd + ["--set", "M_P=-3"], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 2 and "M_P" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(cmd + ["--record-every", "0"], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 2 and "--record-every" in p.stderr
