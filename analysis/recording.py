@@ -34,7 +34,6 @@ MCAP file, a damaged file, a requested topic the recording lacks. A file whose w
 from __future__ import annotations
 
 import json
-import os
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -246,12 +245,17 @@ _CHUNK_HEAD = struct.Struct("<QQQI")
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "":
         return data
-    if compression == "zstd":
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == "lz4":
-        import lz4.frame
-        return lz4.frame.decompress(data)
+    try:
+        if compression == "zstd":
+            import zstandard
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        if compression == "lz4":
+            import lz4.frame
+            return lz4.frame.decompress(data)
+    except ImportError as exc:
+        raise RecordingError(f"chunk compression {compression} needs the {exc.name} package") from None
+    except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError: a damaged chunk
+        raise RecordingError(f"a {compression} chunk cannot be decompressed ({exc})") from None
     raise RecordingError(f"unsupported chunk compression {compression!r}")
 
 

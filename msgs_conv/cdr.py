@@ -480,15 +480,23 @@ def decode_joint_state_msg(buf):
     return t, frame, names, c.f64s(), c.f64s(), c.f64s()
 
 
-_STATE_DT = STATE_LAYOUT.dtype()
 _STATE_SIZE = STATE_LAYOUT.size
-_STATE_MASK = STATE_LAYOUT.const_mask()
-_STATE_TEMPLATE = np.frombuffer(STATE_LAYOUT.template(), np.uint8)
+
+
+_STATE_FIX = struct.Struct("<iI")
+_STATE_P = struct.Struct("<3d")
+_SP, _SV, _SE = (STATE_LAYOUT.offsets[k] for k in ("l_S", "dl_S", "T_S"))
 
 
 def decode_joint_states(buf):
     """JointState state -> (stamp_ns, pos(3), vel(3), eff(3)) in the joint order
-    ``winch``, ``tether_pitch``, ``tether_roll`` (any joint order in the buffer is accepted)."""
+    ``winch``, ``tether_pitch``, ``tether_roll`` (any joint order in the buffer is accepted).
+
+    pos/vel/eff are tuples on the fast path (our own layout) and arrays otherwise."""
+    if len(buf) >= _STATE_SIZE and _is_our_state(buf):
+        sec, nsec = _STATE_FIX.unpack_from(buf, 4)
+        return (sec * NS_PER_S + nsec, _STATE_P.unpack_from(buf, _SP),
+                _STATE_P.unpack_from(buf, _SV), _STATE_P.unpack_from(buf, _SE))
     t, _, names, pos, vel, eff = decode_joint_state_msg(buf)
     if list(names) != list(STATE_JOINT_NAMES):
         try:
@@ -503,35 +511,45 @@ def decode_joint_states(buf):
 
 
 _CMD_SIZE = COMMAND_LAYOUT.size
-_CMD_MASK = COMMAND_LAYOUT.const_mask()
-_CMD_TEMPLATE = COMMAND_LAYOUT.template()
 _CMD_FIX = struct.Struct("<iI")
 _CMD_F = COMMAND_LAYOUT.offsets["F_act"]
 
 
-def _const_runs(mask: np.ndarray, template: bytes):
-    """(start, end, bytes) of each run of constant non-padding bytes (encapsulation excluded:
-    its options bytes are not always zero)."""
-    runs, i, n = [], 4, len(mask)
-    while i < n:
-        if mask[i]:
-            j = i
-            while j < n and mask[j]:
-                j += 1
-            runs.append((i, j, template[i:j]))
-            i = j
-        else:
-            i += 1
+def _const_runs(layout: FixedLayout):
+    """(start, end, bytes) of each run of constant bytes (padding included, as zeros) after the
+    stamp. A buffer matching them all is exactly our layout; anything else (e.g. another
+    serializer's non-zero padding) takes the generic parser, which is always correct."""
+    runs, body = [], 0
+    tmpl = layout.template()
+    for t in layout.tokens:
+        n = len(t[1]) if t[0] == "c" else struct.calcsize("<" + t[1])
+        if t[0] == "c":
+            runs.append((4 + body, 4 + body + n, tmpl[4 + body:4 + body + n]))
+        body += n
     return tuple(runs)
 
 
-_CMD_CONST_RUNS = _const_runs(_CMD_MASK, _CMD_TEMPLATE)
+def _run_checker(runs):
+    """A function buf -> bool comparing the constant runs (unrolled: no per-call generator)."""
+    if len(runs) == 1:
+        ((a0, b0, v0),) = runs
+        return lambda buf: buf[a0:b0] == v0
+    if len(runs) == 3:
+        (a0, b0, v0), (a1, b1, v1), (a2, b2, v2) = runs
+        return lambda buf: buf[a0:b0] == v0 and buf[a1:b1] == v1 and buf[a2:b2] == v2
+    return lambda buf: all(buf[a:b] == v for a, b, v in runs)
+
+
+_CMD_CONST_RUNS = _const_runs(COMMAND_LAYOUT)
+_STATE_CONST_RUNS = _const_runs(STATE_LAYOUT)
+_is_our_command = _run_checker(_CMD_CONST_RUNS)
+_is_our_state = _run_checker(_STATE_CONST_RUNS)
 
 
 def decode_effort_command(buf) -> tuple[int, float]:
     """JointState command -> (stamp_ns, F_act [N]): the effort of joint ``winch``."""
     # fast path: our own layout (rclpy may append estimator slack at the end, ignored)
-    if len(buf) >= _CMD_SIZE and all(buf[a:b] == v for a, b, v in _CMD_CONST_RUNS):
+    if len(buf) >= _CMD_SIZE and _is_our_command(buf):
         sec, nsec = _CMD_FIX.unpack_from(buf, 4)
         return sec * NS_PER_S + nsec, struct.unpack_from("<d", buf, _CMD_F)[0]
     t, _, names, _, _, eff = decode_joint_state_msg(buf)

@@ -69,11 +69,23 @@ class StepEncoder:
 
     def state(self, stamp_ns: int, outputs) -> bytes:
         """/tether/winch/joint_states for sample time stamp_ns [ns]."""
+        return self._state(stamp_ns, self._scalars(outputs))
+
+    def _scalars(self, outputs) -> list:
+        if isinstance(outputs, np.ndarray):
+            return outputs[:L.N_SCALAR_OUT].tolist()
+        if isinstance(outputs, Mapping):
+            return [float(outputs[nm]) for nm in L.SCALAR_NAMES]
+        return [float(v) for v in outputs[:L.N_SCALAR_OUT]]
+
+    def _state(self, stamp_ns: int, s: list) -> bytes:
         i = self._i_state
-        return cdr.encode_joint_states(stamp_ns, float(outputs[i[0]]), float(outputs[i[1]]),
-                                       float(outputs[i[2]]), float(outputs[i[3]]),
-                                       float(outputs[i[4]]), float(outputs[i[5]]),
-                                       float(outputs[i[6]]))
+        return cdr.encode_joint_states(stamp_ns, s[i[0]], s[i[1]], s[i[2]], s[i[3]], s[i[4]],
+                                       s[i[5]], s[i[6]])
+
+    def _pose(self, stamp_ns: int, s: list) -> bytes:
+        i = self._i_pose
+        return cdr.encode_payload_pose(stamp_ns, s[i[0]], s[i[1]], s[i[2]], s[i[3]], s[i[4]])
 
     def command(self, stamp_ns: int, F_act: float) -> bytes:
         """/tether/winch/effort_command answering the sample stamped stamp_ns."""
@@ -81,10 +93,7 @@ class StepEncoder:
 
     def pose(self, stamp_ns: int, outputs) -> bytes:
         """/tether/payload/pose."""
-        i = self._i_pose
-        return cdr.encode_payload_pose(stamp_ns, float(outputs[i[0]]), float(outputs[i[1]]),
-                                       float(outputs[i[2]]), float(outputs[i[3]]),
-                                       float(outputs[i[4]]))
+        return self._pose(stamp_ns, self._scalars(outputs))
 
     def beads(self, stamp_ns: int, outputs) -> bytes:
         """/tether/beads (needs the array form)."""
@@ -101,10 +110,14 @@ class StepEncoder:
         """All plant-side messages of one step as (topic, bytes): clock, joint states, pose,
         outputs and (if ``beads``) the bead positions."""
         a = outputs if isinstance(outputs, np.ndarray) else self.as_array(outputs)
-        msgs = [(topics.CLOCK, self.clock(stamp_ns)),
-                (topics.JOINT_STATES, self.state(stamp_ns, a)),
-                (topics.PAYLOAD_POSE, self.pose(stamp_ns, a)),
-                (topics.PLANT_OUTPUTS, self.outputs(a))]
+        if a.shape != (self.n_outputs,):
+            raise ValueError(f"expected {self.n_outputs} outputs for n={self.n}, got shape {a.shape}")
+        sc = a[:L.N_SCALAR_OUT]
+        s = sc.tolist()
+        msgs = [(topics.CLOCK, cdr.encode_clock(stamp_ns)),
+                (topics.JOINT_STATES, self._state(stamp_ns, s)),
+                (topics.PAYLOAD_POSE, self._pose(stamp_ns, s)),
+                (topics.PLANT_OUTPUTS, self._outputs_enc.encode(sc))]
         if beads:
             msgs.append((topics.BEADS, self.beads(stamp_ns, a)))
         return msgs
