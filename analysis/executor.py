@@ -54,10 +54,9 @@ def _plant_key(cfg: RunConfig) -> str:
 
 
 def _load_plant(cfg: RunConfig):
-    from fmu_tether.host import PlantFMU, ensure_fmu
+    from analysis.closedloop import load_plant
 
-    path = cfg.fmu if cfg.fmu else ensure_fmu(n=cfg.n)
-    return PlantFMU(path, cfg.scenario, dict(cfg.overrides), instance_name="optimise")
+    return load_plant(cfg, instance_name="evaluation")
 
 
 class _PlantCache:
@@ -167,6 +166,11 @@ def _init_worker(warm_items: list[dict]) -> None:
             pass
 
 
+def _started(delay: float) -> int:
+    time.sleep(delay)
+    return os.getpid()
+
+
 def warm(item: dict) -> dict:
     """Load the plant of ``item`` in the worker that runs this; returns :func:`worker_info`."""
     with _PLANTS.borrow(item_to_config(item)):
@@ -226,6 +230,18 @@ class LocalExecutor(Executor):
         self.workers = n
         self._pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
                                             initializer=_init_worker, initargs=(list(warm_items or []),))
+        if warm_items:
+            self.start()
+
+    def start(self, timeout: float = 120.0) -> int:
+        """Start every worker process now (each runs the initializer: FMU load + JIT), so that
+        timings of later maps exclude start-up. Returns the number of distinct workers seen."""
+        t_end = time.monotonic() + timeout
+        pids: set[int] = set()
+        while len(pids) < self.workers and time.monotonic() < t_end:
+            futs = [self._pool.submit(_started, 0.2) for _ in range(self.workers)]
+            pids.update(f.result() for f in futs)
+        return len(pids)
 
     def map(self, fn, items):
         items = list(items)
@@ -293,17 +309,18 @@ class DaskExecutor(Executor):
 
 
 def make_executor(workers: int | None = None, scheduler: Any = None,
-                  warm: RunConfig | list | None = None) -> Executor:
+                  warm: RunConfig | list | None = None, connect_timeout: float = 20.0) -> Executor:
     """The executor for ``--workers N`` (local processes; 0 = in this process, None = all
     cores) or ``--scheduler ADDRESS`` (a Dask scheduler, e.g. ``tcp://10.0.0.5:8786``, or a
-    ``distributed.Client``). ``warm``: RunConfig(s) whose plants every worker loads up front."""
+    ``distributed.Client``). ``warm``: RunConfig(s) whose plants every worker loads up front.
+    ``connect_timeout`` [s]: how long to try to reach the scheduler."""
     if scheduler is not None and workers is not None:
         raise ValueError("give --workers or --scheduler, not both")
     if isinstance(warm, RunConfig):
         warm = [warm]
     items = [config_to_item(c) if isinstance(c, RunConfig) else c for c in (warm or [])]
     if scheduler is not None:
-        return DaskExecutor(scheduler, warm_items=items)
+        return DaskExecutor(scheduler, warm_items=items, timeout=connect_timeout)
     if workers == 0:
         return SerialExecutor(warm_items=items)
     if workers is not None and workers < 0:

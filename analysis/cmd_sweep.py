@@ -1,0 +1,255 @@
+"""``tether sweep SCENARIO --k1n A:B:N --k2n A:B:N``: the criterion over a grid of gains.
+
+Every grid point is a closed-loop run (through the same executor as the optimiser: local
+processes or a Dask cluster). Writes, per scenario, ``sweep_<scenario>.csv`` (one row per
+point), ``sweep_<scenario>.json`` (the grid as arrays) and ``sweep_<scenario>.png`` (a heat-map
+of the criterion on a logarithmic colour scale, diverged cells marked with x, the best cell and
+the paper's optimum marked).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from analysis import optimise as O
+from analysis.options import RunConfig, add_run_arguments, config_from_args
+from fmu_tether import params as P
+
+
+def parse_axis(text: str, name: str) -> np.ndarray:
+    """``A:B:N`` (N points from A to B, linear), ``A:B:Nlog`` (geometric, A > 0) or ``a,b,c``."""
+    try:
+        if "," in text:
+            vals = np.array([float(v) for v in text.split(",") if v.strip()])
+        else:
+            a, b, n = text.split(":")
+            log = n.endswith("log")
+            n = int(n[:-3] if log else n)
+            if n < 1:
+                raise ValueError
+            if log:
+                if float(a) <= 0 or float(b) <= 0:
+                    raise ValueError
+                vals = np.geomspace(float(a), float(b), n)
+            else:
+                vals = np.linspace(float(a), float(b), n)
+    except ValueError:
+        raise ValueError(f"--{name} expects A:B:N, A:B:Nlog (A, B > 0) or a comma list, not {text!r}") from None
+    if vals.size == 0 or not np.all(np.isfinite(vals)):
+        raise ValueError(f"--{name}: no finite values in {text!r}")
+    if vals.size > 200:
+        raise ValueError(f"--{name}: {vals.size} points is too many (at most 200)")
+    return vals
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = (f"criteria: J_L = {O.CRITERIA['J_L']}\n          J_E = {O.CRITERIA['J_E']}\n"
+                "example: tether sweep backswing --k1n -0.5:0.5:5 --k2n 0:400:9 --workers 2 -o out/sweep")
+    add_run_arguments(p)
+    for a in p._actions:  # the gains are the design variables here: hide the single-value options
+        if a.dest in ('k1', 'k2'):
+            a.help = argparse.SUPPRESS
+    # --k1n/--k2n are grids here: replace the single-value options of add_run_arguments
+    p.conflict_handler = "resolve"
+    s = p.add_argument_group("sweep")
+    s.add_argument("--k1n", dest="grid_k1n", required=True, metavar="A:B:N", help="grid of k1/c1")
+    s.add_argument("--k2n", dest="grid_k2n", required=True, metavar="A:B:N", help="grid of k2/d1")
+    s.add_argument("--scenarios", nargs="+", default=[], choices=sorted(P.SCENARIOS), metavar="SCENARIO",
+                   help="further scenarios to sweep with the same options (one grid and figure each)")
+    s.add_argument("--criterion", choices=sorted(O.CRITERIA), default="J_L", help="criterion of the heat-map (default J_L)")
+    s.add_argument("--mark", nargs=2, type=float, metavar=("K1N", "K2N"), action="append", default=[],
+                   help="mark a point on the heat-map (repeatable), e.g. the optimiser's result")
+    x = p.add_mutually_exclusive_group()
+    x.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores; 0 = here)")
+    x.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("-o", "--output", default=None, metavar="DIR", help="output directory (default sweep_<scenario>)")
+
+
+def sweep(configs: dict[str, RunConfig], k1n: np.ndarray, k2n: np.ndarray, executor, evaluate=None) -> dict:
+    """Evaluate every (scenario, k1n, k2n) in one batch; returns ``{scenario: grid dict}``."""
+    from analysis.executor import config_to_item, evaluate_config
+
+    evaluate = evaluate or evaluate_config
+    keys, items = [], []
+    for name, cfg in configs.items():
+        for i, a in enumerate(k1n):
+            for j, b in enumerate(k2n):
+                keys.append((name, i, j))
+                items.append(config_to_item(cfg.with_normalised_gains(float(a), float(b))))
+    out = executor.map(evaluate, items)
+    grids = {}
+    for name in configs:
+        grids[name] = {"scenario": name, "k1n": [float(v) for v in k1n], "k2n": [float(v) for v in k2n],
+                       "J_L": np.full((k1n.size, k2n.size), np.nan), "J_E": np.full((k1n.size, k2n.size), np.nan),
+                       "diverged": np.zeros((k1n.size, k2n.size), bool),
+                       "diverged_at": np.full((k1n.size, k2n.size), np.nan)}
+    for (name, i, j), r in zip(keys, out):
+        g = grids[name]
+        g["diverged"][i, j] = bool(r["diverged"])
+        for c in ("J_L", "J_E"):
+            v = r.get(c, math.nan)
+            g[c][i, j] = v if (not r["diverged"] and v is not None and math.isfinite(v)) else np.nan
+        if r.get("diverged_at") is not None:
+            g["diverged_at"][i, j] = r["diverged_at"]
+    return grids
+
+
+def best_cell(grid: dict, criterion: str):
+    J = grid[criterion]
+    if np.all(np.isnan(J)):
+        return None
+    i, j = np.unravel_index(np.nanargmin(J), J.shape)
+    return {"k1n": grid["k1n"][i], "k2n": grid["k2n"][j], criterion: float(J[i, j]), "index": [int(i), int(j)]}
+
+
+def write_grid(grid: dict, criterion: str, stem: Path) -> list[Path]:
+    """CSV (one row per point) and JSON (arrays; NaN -> null)."""
+    rows = []
+    for i, a in enumerate(grid["k1n"]):
+        for j, b in enumerate(grid["k2n"]):
+            da = grid["diverged_at"][i, j]
+            rows.append([a, b, grid["J_L"][i, j], grid["J_E"][i, j], int(grid["diverged"][i, j]),
+                         "" if math.isnan(da) else da])
+    csv_path = stem.with_suffix(".csv")
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["k1n", "k2n", "J_L", "J_E", "diverged", "diverged_at"])
+        for r in rows:
+            w.writerow([repr(v) if isinstance(v, float) and math.isfinite(v) else ("" if isinstance(v, float) else v)
+                        for v in r])
+
+    def arr(a):
+        return [[None if (isinstance(v, float) and math.isnan(v)) else v for v in row] for row in np.asarray(a).tolist()]
+
+    js = {"scenario": grid["scenario"], "criterion": criterion, "k1n": grid["k1n"], "k2n": grid["k2n"],
+          "J_L": arr(grid["J_L"]), "J_E": arr(grid["J_E"]), "diverged": np.asarray(grid["diverged"]).tolist(),
+          "diverged_at": arr(grid["diverged_at"]), "best": best_cell(grid, criterion)}
+    json_path = stem.with_suffix(".json")
+    json_path.write_text(json.dumps(js, indent=1))
+    return [csv_path, json_path]
+
+
+def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
+    """Heat-map of the criterion over (k1/c1, k2/d1), log colour scale; returns the Figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    k1, k2 = np.asarray(grid["k1n"]), np.asarray(grid["k2n"])
+    J = np.asarray(grid[criterion], float)
+    fig = Figure(figsize=(7.0, 5.0), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+
+    def edges(v):
+        if v.size == 1:
+            return np.array([v[0] - 0.5, v[0] + 0.5])
+        mid = 0.5 * (v[1:] + v[:-1])
+        return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+    finite = J[np.isfinite(J)]
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        if hi <= lo:
+            hi = lo * (1 + 1e-9)
+        mesh = ax.pcolormesh(edges(k2), edges(k1), np.ma.masked_invalid(J), norm=LogNorm(vmin=lo, vmax=hi),
+                             cmap="viridis", shading="flat")
+        fig.colorbar(mesh, ax=ax, label=f"{criterion} [J s] (log scale)")
+    div = np.asarray(grid["diverged"], bool)
+    if div.any():
+        ii, jj = np.nonzero(div)
+        ax.scatter(k2[jj], k1[ii], marker="x", color="red", s=40, label="diverged")
+    b = best_cell(grid, criterion)
+    if b:
+        ax.plot(b["k2n"], b["k1n"], marker="*", color="white", mec="black", ms=14, ls="", label="best cell")
+    ax.plot(O.PAPER_OPTIMUM[1], O.PAPER_OPTIMUM[0], marker="o", mfc="none", mec="orange", ms=11, mew=2, ls="",
+            label="paper optimum (-0.275, 101.08)")
+    for m in marks:
+        ax.plot(m[1], m[0], marker="D", color="magenta", ms=8, ls="", label=f"mark ({m[0]:.4g}, {m[1]:.4g})")
+    ax.set_xlim(edges(k2)[0], edges(k2)[-1])
+    ax.set_ylim(edges(k1)[0], edges(k1)[-1])
+    ax.set_xlabel("$k_2/d_1$")
+    ax.set_ylabel("$k_1/c_1$")
+    ax.set_title(f"{criterion} over the gains: {grid['scenario']}", fontsize=10)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    if path is not None:
+        fig.savefig(str(path))
+    return fig
+
+
+def run(args) -> int:
+    from analysis.executor import make_executor
+
+    try:
+        if args.k1 is not None or args.k2 is not None:
+            raise ValueError("the sweep varies the gains: give grids with --k1n A:B:N --k2n A:B:N, not --k1/--k2")
+        k1n = parse_axis(args.grid_k1n, "k1n")
+        k2n = parse_axis(args.grid_k2n, "k2n")
+        names = [args.scenario] + [s for s in args.scenarios if s != args.scenario]
+        configs = {}
+        for name in names:
+            a = argparse.Namespace(**vars(args))
+            a.scenario = name
+            a.n = args.n
+            a.k1 = a.k2 = None
+            a.k1n = a.k2n = None
+            configs[name] = config_from_args(a)
+            if configs[name].law != "longitudinal":
+                raise ValueError("the sweep varies the longitudinal law's k1, k2: use --law longitudinal")
+    except ValueError as e:
+        print(f"tether sweep: {e}", file=sys.stderr)
+        return 2
+    outdir = Path(args.output or f"sweep_{args.scenario}")
+    outdir.mkdir(parents=True, exist_ok=True)
+    n_runs = len(configs) * k1n.size * k2n.size
+    try:
+        ex = make_executor(workers=args.workers, scheduler=args.scheduler, warm=list(configs.values()))
+    except (RuntimeError, ValueError, OSError) as e:
+        print(f"tether sweep: {e}", file=sys.stderr)
+        return 1
+    print(f"tether sweep: {n_runs} closed-loop runs on {ex.describe()}", flush=True)
+    try:
+        grids = _sweep_with_progress(configs, k1n, k2n, ex)
+    finally:
+        ex.close()
+    for name, g in grids.items():
+        stem = outdir / f"sweep_{name}"
+        files = write_grid(g, args.criterion, stem)
+        png = stem.with_suffix(".png")
+        plot_heatmap(g, args.criterion, png, marks=args.mark)
+        b = best_cell(g, args.criterion)
+        nd = int(np.asarray(g["diverged"]).sum())
+        best = (f"best cell k1/c1 = {b['k1n']:.4g}, k2/d1 = {b['k2n']:.4g}: {args.criterion} = {b[args.criterion]:.8g}"
+                if b else "every cell diverged")
+        print(f"{name}: {best}; {nd} diverged of {k1n.size * k2n.size}")
+        for f in [*files, png]:
+            print(f"  {f}")
+    return 0
+
+
+def _sweep_with_progress(configs, k1n, k2n, ex):
+    """Grid by rows of k1n so a progress bar moves (each row is one parallel batch)."""
+    from tqdm import tqdm
+
+    grids = None
+    with tqdm(total=len(k1n), desc="sweep", unit="row", file=sys.stderr) as bar:
+        for i, a in enumerate(k1n):
+            part = sweep(configs, np.array([a]), k2n, ex)
+            if grids is None:
+                grids = {n: {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in g.items()} for n, g in part.items()}
+                for g in grids.values():
+                    for key in ("J_L", "J_E", "diverged", "diverged_at"):
+                        g[key] = np.repeat(g[key], len(k1n), axis=0)
+                    g["k1n"] = [float(v) for v in k1n]
+            for n, g in part.items():
+                for key in ("J_L", "J_E", "diverged", "diverged_at"):
+                    grids[n][key][i] = g[key][0]
+            bar.update(1)
+    return grids
