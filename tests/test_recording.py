@@ -253,6 +253,14 @@ def test_missing_and_non_mcap_files(tmp_path):
     with pytest.raises(RecordingError, match="not an MCAP file.*empty"):
         read_recording(empty)
     assert issubclass(RecordingError, ValueError)
+    # a rosbag2 bag directory with one .mcap is read; with two it is a clear error
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    _write(bag / "bag_0.mcap", steps=3)
+    assert len(read_recording(bag).series(T.CLOCK)["t"]) == 3
+    _write(bag / "bag_1.mcap", steps=3)
+    with pytest.raises(RecordingError, match="2 .mcap files"):
+        read_recording(bag)
 
 
 def test_damaged_chunk_is_a_clear_error(rec_path, tmp_path):
