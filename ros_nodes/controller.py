@@ -153,7 +153,18 @@ def spin_until_signal(node: Node, stop: _Stop, poll: float = 0.1) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from rclpy.utilities import remove_ros_args
+
     argv = sys.argv if argv is None else argv
+    extra = remove_ros_args(args=argv)[1:]
+    if any(a in ("-h", "--help") for a in extra):
+        print("usage: tether-controller [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]\n")
+        print(__doc__)
+        return 0
+    if extra:
+        print(f"tether-controller: error: unknown arguments {extra} (parameters go after --ros-args, "
+              "e.g. --ros-args -p k2:=250.0)", file=sys.stderr)
+        return 1
     stop = _Stop()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
