@@ -1,0 +1,216 @@
+"""The gain optimiser on the real closed loop: the FMU under fmpy and the winch controller.
+
+Horizon: the tests optimise backswing over the first T = 50 s (5000 steps of 0.01 s) instead of
+the paper's 800 s so that the whole module runs in well under a minute on 2 cores; the full
+800 s optimisation is bench/bench_optimise.py. Over 50 s the optimum lies on the k1/c1 = -0.5
+bound with k2/d1 inside the box (about 25), which the grid check below confirms.
+"""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from analysis import optimise as O
+from analysis.executor import config_to_item, evaluate_config, make_executor
+from analysis.options import RunConfig
+
+T = 50.0
+ARGS = ["backswing", "--t-end", str(T)]
+
+
+def tether(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "analysis.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def opt(tmp_path_factory):
+    """One real optimisation through the CLI (2 local worker processes)."""
+    out = tmp_path_factory.mktemp("opt")
+    p = tether("optimise", *ARGS, "--workers", "2", "-o", str(out))
+    assert p.returncode == 0, p.stdout + p.stderr
+    hist = json.loads((out / "history.json").read_text())
+    return {"dir": out, "stdout": p.stdout, "stderr": p.stderr, "hist": hist, "res": hist["result"]}
+
+
+@pytest.fixture(scope="module")
+def base():
+    return RunConfig(scenario="backswing", t_end=T)
+
+
+@pytest.fixture(scope="module")
+def local2():
+    ex = make_executor(workers=2, warm=RunConfig(scenario="backswing", t_end=T))
+    yield ex
+    ex.close()
+
+
+def test_optimiser_moves_converges_and_reports(opt):
+    r = opt["res"]
+    (a1, b1), (a2, b2) = O.DEFAULT_BOUNDS
+    assert r["success"], r["message"]
+    assert a1 <= r["k1n"] <= b1 and a2 <= r["k2n"] <= b2
+    # it moved from (0, 10) and improved the criterion
+    assert abs(r["k1n"] - 0.0) > 0.1 and abs(r["k2n"] - 10.0) > 5.0
+    assert 0.0 < r["ratio"] < 0.999 and r["J_opt"] == pytest.approx(r["ratio"] * r["J_start"], rel=1e-12)
+    hist = opt["hist"]["history"]
+    assert len(hist) >= 3 and hist[0]["k1n"] == 0.0 and hist[0]["k2n"] == 10.0
+    assert min(h["f"] for h in hist) == pytest.approx(r["ratio"], rel=1e-12)
+    # progress lines and the printed summary: ratio and margin
+    assert opt["stdout"].count("iter ") >= len(hist) - 1 and "|grad|" in opt["stdout"]
+    assert "ratio optimised/initial" in opt["stdout"] and "margin" in opt["stdout"]
+    assert set(r["margin"]) == {"k1/c1 -10%", "k1/c1 +10%", "k2/d1 -10%", "k2/d1 +10%"}
+    # inside the box the +-10 % points are all worse (a point outside a bound may be better)
+    for name, m in r["margin"].items():
+        if a1 <= m["k1n"] <= b1 and a2 <= m["k2n"] <= b2:
+            assert m["rel_increase"] > 0, name
+
+
+def test_outputs_recordings_and_overlay(opt):
+    from analysis.recording import read_recording
+
+    d, r = opt["dir"], opt["res"]
+    g = yaml.safe_load((d / "gains.yaml").read_text())["tether_controller"]["ros__parameters"]
+    assert g["law"] == "longitudinal" and g["k1"] == r["k1"] and g["k2"] == r["k2"]
+    assert f"k1/c1 = {r['k1n']!r}" in (d / "gains.yaml").read_text()
+    recs = opt["hist"]["recordings"]
+    # the recorded runs are the optimiser's runs: same criterion, bit for bit
+    assert recs["initial"]["J_L"] == r["J_start"] and recs["optimised"]["J_L"] == r["J_opt"]
+    for name in ("initial", "optimised"):
+        rec = read_recording(d / f"{name}.mcap")
+        out = rec.series("/tether/plant/outputs")
+        assert len(out["t"]) == int(round(T / 0.01)) and rec.complete
+        md = rec.metadata_value("gains_normalised")
+        md = json.loads(md) if isinstance(md, str) else md
+        want = (0.0, 10.0) if name == "initial" else (r["k1n"], r["k2n"])
+        assert md["k1/c1"] == pytest.approx(want[0], abs=1e-12) and md["k2/d1"] == pytest.approx(want[1], rel=1e-12)
+    png = (d / "overlay.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_grid_around_the_optimum_confirms_a_local_minimum(opt, base, local2):
+    r = opt["res"]
+    k0 = (r["k1n"], r["k2n"])
+    (a1, b1), (a2, b2) = O.DEFAULT_BOUNDS
+    pts = []
+    for d1 in (-0.02, 0.0, 0.02):
+        for d2 in (-2.0, 0.0, 2.0):
+            k = (k0[0] + d1, k0[1] + d2)
+            if (d1, d2) != (0.0, 0.0) and a1 <= k[0] <= b1 and a2 <= k[1] <= b2:
+                pts.append(k)
+    assert len(pts) >= 5
+    items = [config_to_item(base.with_normalised_gains(*k)) for k in [k0, *pts]]
+    res = local2.map(evaluate_config, items)
+    J = [x["J_L"] for x in res]
+    assert J[0] == r["J_opt"]  # same run as the optimiser's, bit for bit
+    for k, Jk in zip(pts, J[1:]):
+        assert Jk > J[0], f"{k}: {Jk} <= {J[0]}"
+
+
+def test_slsqp_gradient_agrees_with_central_differences(base, local2):
+    prob = O.Problem(base)
+    obj = O.Objective(prob, local2)
+    obj.start()
+    for k in [(0.0, 10.0), (-0.3, 60.0)]:
+        x = prob.to_x(k)
+        _, g_fwd = obj.grad_cases(x)  # what SLSQP gets
+        _, g_ctr = obj.grad_cases(x, step=2e-3, fd="central")
+        assert np.all(np.abs(g_fwd[0] - g_ctr[0]) <= 0.01 * np.abs(g_ctr[0])), (k, g_fwd, g_ctr)
+        assert np.all(np.abs(g_ctr[0]) > 1e-4)  # a real slope, not noise
+
+
+def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with make_executor(scheduler=cluster.scheduler_address, warm=base) as ex:
+            assert ex.workers == 2
+            r = O.optimise(O.Problem(base), ex, progress=False)
+            pids = {x["pid"] for x in ex.map(__import__("analysis.executor").executor.worker_info, range(4))}
+    loc = opt["res"]
+    assert (r.k1n, r.k2n, r.J_opt, r.iterations) == (loc["k1n"], loc["k2n"], loc["J_opt"], loc["iterations"])
+    assert [h["f"] for h in r.history] == [h["f"] for h in opt["hist"]["history"]]
+    assert len(pids) == 2
+
+
+def test_a_diverging_start_is_reported_not_crashed(tmp_path):
+    p = tether("optimise", "backswing", "--t-end", "5", "--step", "0.5", "--set", "max_step=0.5",
+               "--workers", "0", "-o", str(tmp_path / "x"))
+    assert p.returncode == 2
+    assert "diverge" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "x" / "gains.yaml").exists()
+
+
+def test_bad_options_are_clear_errors(tmp_path):
+    for args, word in [(["--start", "20", "10"], "outside the bounds"), (["--k1n", "0.1"], "--start"),
+                       (["--law", "lateral"], "longitudinal")]:
+        p = tether("optimise", *ARGS, "--workers", "0", *args, "-o", str(tmp_path / "y"))
+        assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
+
+
+# ---------------------------------------------------------------- ROS 2: the node and a live run
+def _stop(proc, timeout=10.0):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return proc.communicate()
+
+
+def test_gains_yaml_loads_into_the_controller_node(opt):
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter_client import AsyncParameterClient
+
+    names = ["law", "k1", "k2", "k3", "k4", "ks", "l_ref", "tau", "f_min", "f_max"]
+    want = yaml.safe_load((opt["dir"] / "gains.yaml").read_text())["tether_controller"]["ros__parameters"]
+    proc = subprocess.Popen([sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file",
+                             str(opt["dir"] / "gains.yaml")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("optimise_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        client = AsyncParameterClient(node, "tether_controller")
+        assert client.wait_for_services(timeout_sec=30.0), "controller parameter services not found"
+        fut = client.get_parameters(names)
+        t0 = time.monotonic()
+        while not fut.done() and time.monotonic() - t0 < 10.0:
+            ex.spin_once(timeout_sec=0.05)
+        assert fut.done()
+        vals = fut.result().values
+        got = {n: (v.string_value if n == "law" else v.double_value) for n, v in zip(names, vals)}
+        assert got == want
+        assert proc.poll() is None  # the node runs with these parameters
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        _, err = _stop(proc)
+    assert "Traceback" not in err
+
+
+def test_live_run_with_the_optimised_gains_reproduces_the_criterion(opt, tmp_path):
+    from analysis.recording import read_recording
+
+    r = opt["res"]
+    rec = tmp_path / "live.mcap"
+    # one step more than the optimiser's horizon: the last recorded sample is the state at T
+    p = tether("run", "backswing", "--t-end", repr(T + 0.01), "--k1", repr(r["k1"]), "--k2", repr(r["k2"]),
+               "-o", str(rec), "--no-progress", timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = read_recording(rec).series("/tether/plant/outputs")
+    assert out["t"][-1] == pytest.approx(T, abs=1e-9)
+    J_live = float(out["J_L"][-1])
+    assert abs(J_live - r["J_opt"]) <= 1e-9 * abs(r["J_opt"]), (J_live, r["J_opt"])
