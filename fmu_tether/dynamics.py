@@ -132,7 +132,8 @@ def segment_force(l, ldot, l0, EA, D, F_add, slack):
 
 @nb.njit(**_JIT)
 def deriv(y, p, F_act, n, dy, work):
-    """Time derivative dy of state y under winch force F_act [N]. ``work``: scratch, len >= 64."""
+    """Time derivative dy of state y under winch force F_act [N] (n >= 1 beads).
+    ``work``: scratch, len >= 64."""
     nb_ = n + 2
     iv = L.off_v(n)
     iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
@@ -151,23 +152,23 @@ def deriv(y, p, F_act, n, dy, work):
     _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
-    # velocities -> position rates; accelerations accumulate forces first
+    # velocities -> position rates
     for k in range(3 * nb_):
         dy[k] = y[iv + k]
-        dy[iv + k] = 0.0
 
-    # tether segments
+    # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
+    # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
+    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity.
+    c_seg = EA / l0
+    d_seg = D / l0
+    inv_mb = 1.0 / m_b
     P_act = 0.0
     P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
     stretch = 0.0
+    ax, ay, az = att_S[0], att_S[1], att_S[2]
+    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+    pfx, pfy, pfz = 0.0, 0.0, 0.0
     for j in range(n + 1):
-        if j == 0:
-            ax, ay, az = att_S[0], att_S[1], att_S[2]
-            avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
-        else:
-            b = 3 * j
-            ax, ay, az = y[b], y[b + 1], y[b + 2]
-            avx, avy, avz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
         if j == n:
             bx, by, bz = att_P[0], att_P[1], att_P[2]
             bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
@@ -177,51 +178,45 @@ def deriv(y, p, F_act, n, dy, work):
             bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
         dx, dyy, dz = bx - ax, by - ay, bz - az
         l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-        ex, ey, ez = dx / l, dyy / l, dz / l
+        inv_l = 1.0 / l
+        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
         ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
-        Fa = F_act if j == 0 else 0.0
-        f = segment_force(l, ldot, l0, EA, D, Fa, slack)
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * ldot
+        if j == 0:
+            f += F_act
+        if slack > 0.5:
+            if f < 0.0:
+                f = 0.0
+            if f_el < 0.0:
+                f_el = 0.0
         stretch += l - l0
         # power bookkeeping: total = elastic (conservative) + actuator + rest
-        eps = (l - l0) / l0
-        f_el = EA * eps
-        if slack > 0.5 and f_el < 0.0:
-            f_el = 0.0
         p_tot = -f * ldot
         p_act = 0.0
         if j == 0 and f > 0.0:
             p_act = -F_act * ldot
         P_act += p_act
         P_rest += p_tot + f_el * ldot - p_act
-        fx, fy, fz = f * ex, f * ey, f * ez  # pulls A towards B and B towards A
+        fx, fy, fz = f * ex, f * ey, f * ez
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
             F_S[2] += fz
         else:
-            b = iv + 3 * j
-            dy[b] += fx
-            dy[b + 1] += fy
-            dy[b + 2] += fz
-        if j == n:
-            F_P[0] -= fx
-            F_P[1] -= fy
-            F_P[2] -= fz
-        else:
-            b = iv + 3 * (j + 1)
-            dy[b] -= fx
-            dy[b + 1] -= fy
-            dy[b + 2] -= fz
-
-    # beads: gravity, then divide by mass
-    for i in range(1, n + 1):
-        b = 3 * i
-        x0, x1, x2 = y[b], y[b + 1], y[b + 2]
-        r2 = x0 * x0 + x1 * x1 + x2 * x2
-        k = -mu / (r2 * math.sqrt(r2))
-        dy[iv + b] = dy[iv + b] / m_b + k * x0
-        dy[iv + b + 1] = dy[iv + b + 1] / m_b + k * x1
-        dy[iv + b + 2] = dy[iv + b + 2] / m_b + k * x2
+            b = 3 * j  # bead j: this segment pulls it forward, the previous one back
+            x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+            r2 = x0 * x0 + x1 * x1 + x2 * x2
+            k = -mu / (r2 * math.sqrt(r2))
+            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
+            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
+            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
+        pfx, pfy, pfz = fx, fy, fz
+        ax, ay, az = bx, by, bz
+        avx, avy, avz = bvx, bvy, bvz
+    F_P[0] -= pfx
+    F_P[1] -= pfy
+    F_P[2] -= pfz
 
     # rigid bodies
     M_S, M_P = p[L.P_MS], p[L.P_MP]
@@ -297,6 +292,25 @@ def rk4_advance(y, p, F_act, n, h, nsub, buf):
     return 0
 
 
+@nb.njit(**_JIT)
+def rk4_try(y, y_new, p, F_act, n, h, nsub, buf):
+    """:func:`rk4_advance` on a copy: y_new = y advanced by h; y is left untouched.
+    Returns 0 on success, 1 if y_new became non-finite (then discard y_new)."""
+    for i in range(y.shape[0]):
+        y_new[i] = y[i]
+    return rk4_advance(y_new, p, F_act, n, h, nsub, buf)
+
+
+@nb.njit(**_JIT)
+def rk4_try_sensors(y, y_new, p, F_act, n, h, nsub, buf, out, l_S_eq):
+    """:func:`rk4_try`, then on success the winch sensors of y_new into ``out`` (level
+    OUT_SENSORS of :func:`compute_outputs_level`): one call per communication step."""
+    st = rk4_try(y, y_new, p, F_act, n, h, nsub, buf)
+    if st == 0:
+        compute_outputs_level(y_new, p, F_act, n, l_S_eq, out, OUT_SENSORS)
+    return st
+
+
 def make_buffers(n: int) -> np.ndarray:
     """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work)."""
     return np.zeros((6, max(L.state_size(n), 64)))
@@ -358,13 +372,20 @@ def mechanical_energy(y, p, n):
 @nb.njit(**_JIT)
 def compute_outputs(y, p, F_act, n, l_S_eq, out):
     """Every FMU output into ``out`` (layout :func:`fmu_tether.layout.output_names`)."""
-    compute_outputs_partial(y, p, F_act, n, l_S_eq, out, True)
+    compute_outputs_level(y, p, F_act, n, l_S_eq, out, OUT_ALL)
+
+
+#: levels of :func:`compute_outputs_level`
+OUT_SENSORS, OUT_NO_ENERGY, OUT_ALL = 0, 1, 2
+#: the outputs written at level OUT_SENSORS: l_S .. T_S (indices 0 .. N_SENSOR_OUT-1)
+N_SENSOR_OUT = L.O["T_S"] + 1
 
 
 @nb.njit(**_JIT)
-def compute_outputs_partial(y, p, F_act, n, l_S_eq, out, with_energy):
-    """Like :func:`compute_outputs`; ``E_mech`` (the costliest output) only if ``with_energy``.
-    ``out`` may be longer than the output array (only its first ``n_outputs(n)`` are written)."""
+def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
+    """Like :func:`compute_outputs`, for lazy callers: ``level`` OUT_SENSORS writes only the
+    winch sensors (outputs 0 .. N_SENSOR_OUT-1), OUT_NO_ENERGY everything but ``E_mech``
+    (the costliest output), OUT_ALL everything. ``out`` may be longer than the output array."""
     iv = L.off_v(n)
     ii = L.off_int(n)
     EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
@@ -423,6 +444,8 @@ def compute_outputs_partial(y, p, F_act, n, l_S_eq, out, with_energy):
     out[O_phi_S] = phi
     out[O_dphi_S] = dphi
     out[O_T_S] = T_S
+    if level == OUT_SENSORS:
+        return
 
     # relative positions in O
     ns = L.N_SCALAR_OUT
@@ -475,7 +498,7 @@ def compute_outputs_partial(y, p, F_act, n, l_S_eq, out, with_energy):
     out[O_J_L] = y[ii + L.INT_J_L]
     out[O_W_act] = y[ii + L.INT_W_ACT]
     out[O_W_diss] = y[ii + L.INT_W_DISS]
-    if with_energy:
+    if level == OUT_ALL:
         out[O_E_mech] = mechanical_energy(y, p, n)
     dd = y[ixP:ixP + 3] - XS
     out[O_d_SP] = math.sqrt(dd[0] ** 2 + dd[1] ** 2 + dd[2] ** 2)

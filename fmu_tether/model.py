@@ -99,6 +99,7 @@ class TetherModel:
         self.p = P.kernel_params(self.values, n, self.eq.Omega)
         self.l_S_eq = float(self.eq.seg_len[0])
         ms = self.values["max_step"]
+        self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
@@ -116,19 +117,40 @@ class TetherModel:
         dyn.compute_outputs(self.y, self.p, self.F_act, self.n, self.l_S_eq, self.out)
         return self.out
 
-    def substeps(self, h: float) -> int:
-        return max(1, int(math.ceil(h / self.max_step - 1e-9)))
+    @property
+    def max_step(self) -> float:
+        """Largest internal RK4 step [s]."""
+        return self._max_step
 
-    def advance(self, h: float, F_act: float | None = None) -> bool:
+    @max_step.setter
+    def max_step(self, value: float) -> None:
+        self._max_step = float(value)
+        self._h_nsub = (None, 1)
+
+    def substeps(self, h: float) -> int:
+        """Number of RK4 steps (of equal length <= max_step) over a communication step h [s]."""
+        return max(1, int(math.ceil(h / self._max_step - 1e-9)))
+
+    def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None) -> bool:
         """Integrate over a communication step h [s] holding F_act [N]; on failure (the
-        state becomes non-finite) the state is left as it was and False is returned."""
+        state becomes non-finite) the state is left as it was and False is returned.
+        With ``sensors_out`` the winch sensors (outputs 0 .. ``dynamics.N_SENSOR_OUT``-1)
+        of the new state are written into it in the same kernel call."""
         if F_act is not None:
             self.F_act = float(F_act)
-        if not math.isfinite(self.F_act):
+        F = self.F_act
+        if not math.isfinite(F):
             return False
+        h_last, nsub = self._h_nsub
+        if h != h_last:
+            nsub = self.substeps(h)
+            self._h_nsub = (h, nsub)
         yt = self._y_try
-        yt[:] = self.y
-        if dyn.rk4_advance(yt, self.p, self.F_act, self.n, h, self.substeps(h), self.buf) != 0:
+        if sensors_out is None:
+            st = dyn.rk4_try(self.y, yt, self.p, F, self.n, h, nsub, self.buf)
+        else:
+            st = dyn.rk4_try_sensors(self.y, yt, self.p, F, self.n, h, nsub, self.buf, sensors_out, self.l_S_eq)
+        if st != 0:
             return False
         self.y, self._y_try = yt, self.y
         self.time += h

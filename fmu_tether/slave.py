@@ -81,8 +81,13 @@ class TetherPlantBase(Fmi2Slave):
         self._explicit: dict = {}  # parameters set to a value different from the declared start
         self._model: TetherModel | None = None
         self._initialising = False
-        self._dirty = False  # outputs (without E_mech) out of date
-        self._dirty_E = False  # E_mech out of date
+        # lazy outputs: what is out of date since the last step (computed in get_real)
+        self._stale_S = False  # winch sensors (outputs 0 .. N_SENSOR_OUT-1)
+        self._stale = False  # all other outputs but E_mech
+        self._stale_E = False  # E_mech
+        self._last_vrs, self._last_top = None, 0  # max() of the last value-reference list
+        self._big_vrs, self._big_idx = None, None  # index array of the last long list
+        self._F = 0.0  # input F_act [N]
         self._register(n)
         self._vr_scenario = self._vr_string
         self._vr_slack = self._vr_bool
@@ -162,14 +167,19 @@ class TetherPlantBase(Fmi2Slave):
             self._reals[self._vr_param[name]] = model.values[name]
         self._slack = model.values["slack"]
         model.F_act = float(self._reals[self._vr_F])
-        self._refresh(True)
+        self._refresh(dyn.OUT_ALL)
 
-    def _refresh(self, energy: bool) -> None:
+    def _refresh(self, level: int) -> None:
         m = self._model
-        dyn.compute_outputs_partial(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, energy)
-        self._dirty = False
-        if energy:
-            self._dirty_E = False
+        dyn.compute_outputs_level(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, level)
+        self._stale_S = False
+        if level != dyn.OUT_SENSORS:
+            self._stale = False
+            if level == dyn.OUT_ALL:
+                self._stale_E = False
+
+    def _mark_stale(self) -> None:
+        self._stale_S = self._stale = self._stale_E = True
 
     def do_step(self, current_time, step_size):
         m = self._model
@@ -180,9 +190,11 @@ class TetherPlantBase(Fmi2Slave):
                 self._report(f"doStep at t = {current_time:g} s: invalid communication step {step_size!r}",
                              Fmi2Status.discard)
                 return False
-            if m.advance(step_size, self._reals[self._vr_F]):
+            # the winch sensors are computed in the stepping kernel call (one numba call per
+            # step instead of two); everything else lazily in get_real
+            if m.advance(step_size, self._F, self._reals):
                 m.time = current_time + step_size
-                self._dirty = self._dirty_E = True
+                self._stale = self._stale_E = True
                 return True
         except Exception as exc:
             self._fatal("doStep", exc)
@@ -199,17 +211,32 @@ class TetherPlantBase(Fmi2Slave):
 
     # ------------------------------------------------------------------ getters
     def get_real(self, vrs):
-        if self._dirty:
-            if self._model is not None:
-                self._refresh(False)
-        if self._dirty_E and self._vr_E in vrs:
+        if self._stale:  # outputs beyond the sensors out of date: needed?
+            if vrs == self._last_vrs:
+                top = self._last_top
+            else:
+                top = max(vrs)
+                self._last_vrs, self._last_top = vrs, top
+            if self._stale_S:
+                self._refresh(dyn.OUT_SENSORS if top < dyn.N_SENSOR_OUT else dyn.OUT_NO_ENERGY)
+            elif top >= dyn.N_SENSOR_OUT:
+                self._refresh(dyn.OUT_NO_ENERGY)
+        if self._stale_E and self._vr_E in vrs:
             m = self._model
             self._reals[self._vr_E] = dyn.mechanical_energy(m.y, m.p, self.n)
-            self._dirty_E = False
+            self._stale_E = False
+        r = self._reals
         try:
             if self._initialising and self._model is None and min(vrs) < self._vr_F:
                 self._build_model()  # outputs asked in initialisation mode
-            return self._reals[vrs].tolist()
+            if len(vrs) <= 16:
+                return [r[vr] for vr in vrs]
+            if vrs != self._big_vrs:  # a long list (e.g. every output): cached index array
+                idx = np.asarray(vrs, dtype=np.intp)
+                if idx.max() >= r.shape[0]:
+                    raise IndexError
+                self._big_vrs, self._big_idx = vrs, idx
+            return r[self._big_idx].tolist()
         except Exception as exc:
             self._fatal("getReal", exc if not isinstance(exc, IndexError)
                         else TypeError(f"value references {vrs} include a non-Real variable"))
@@ -241,10 +268,7 @@ class TetherPlantBase(Fmi2Slave):
         vr_F = self._vr_F
         for vr, v in zip(vrs, values):
             if vr == vr_F:
-                self._reals[vr_F] = v
-                m = self._model
-                if m is not None:
-                    m.F_act = v
+                self._reals[vr_F] = self._F = v
                 continue
             try:
                 self._set_param(self._real_names[vr], vr, float(v))
@@ -275,7 +299,7 @@ class TetherPlantBase(Fmi2Slave):
         ms = m.values["max_step"]
         m.max_step = ms if ms > 0.0 else dyn.auto_max_step(m.p, self.n)
         self._reals[vr] = v
-        self._dirty = self._dirty_E = True
+        self._mark_stale()
 
     def set_string(self, vrs, values):
         for vr, v in zip(vrs, values):
@@ -325,8 +349,8 @@ class TetherPlantBase(Fmi2Slave):
             if self._model is None:
                 raise RuntimeError("setFMUstate before initialisation")
             self._model.restore(bytes(state))
-            self._reals[self._vr_F] = self._model.F_act
-            self._dirty = self._dirty_E = True
+            self._reals[self._vr_F] = self._F = self._model.F_act
+            self._mark_stale()
         except Exception as exc:
             self._fatal("setFMUstate", exc)
             raise
