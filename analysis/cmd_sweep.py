@@ -12,6 +12,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -58,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
             a.help = argparse.SUPPRESS
     # --k1n/--k2n are grids here: replace the single-value options of add_run_arguments
     p.conflict_handler = "resolve"
+    # let a grid that starts with a minus sign (--k1n -0.5:0:3) be a value, as a negative number is
+    p._negative_number_matcher = re.compile(r"^-\.?\d[\d.:,eE+-]*(log)?$")
     s = p.add_argument_group("sweep")
     s.add_argument("--k1n", dest="grid_k1n", required=True, metavar="A:B:N", help="grid of k1/c1")
     s.add_argument("--k2n", dest="grid_k2n", required=True, metavar="A:B:N", help="grid of k2/d1")
@@ -114,9 +117,9 @@ def write_grid(grid: dict, criterion: str, stem: Path) -> list[Path]:
     rows = []
     for i, a in enumerate(grid["k1n"]):
         for j, b in enumerate(grid["k2n"]):
-            da = grid["diverged_at"][i, j]
-            rows.append([a, b, grid["J_L"][i, j], grid["J_E"][i, j], int(grid["diverged"][i, j]),
-                         "" if math.isnan(da) else da])
+            da = float(grid["diverged_at"][i, j])
+            rows.append([float(a), float(b), float(grid["J_L"][i, j]), float(grid["J_E"][i, j]),
+                         int(grid["diverged"][i, j]), "" if math.isnan(da) else da])
     csv_path = stem.with_suffix(".csv")
     with open(csv_path, "w", newline="") as f:
         w = csv.writer(f)
