@@ -140,6 +140,9 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     130/143 interrupted). Raises ValueError for an invalid configuration before anything starts.
     """
     cfg.validate()
+    from ros_nodes.control import validate_params
+
+    validate_params(None, **{k: v for k, v in controller_parameters(cfg).items() if k != "use_sim_time"})
     n_steps = cfg.n_steps()
     h = float(cfg.step)
     env = run_environment(env)

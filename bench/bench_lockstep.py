@@ -5,13 +5,15 @@ Measured in the same run, on an isolated DDS domain (localhost discovery):
 1. baseline: a bare rclpy ``sensor_msgs/JointState`` ping-pong between two processes
    (typed messages, reliable keep-last QoS, ``spin_once`` loops; the echo process republishes
    every sample it receives) -- the round trip any ROS 2 lock-step needs at least;
-2. the bridge + controller on ``backswing`` at h = 0.01 s without a recording
-   (``--output`` to /dev/null is not possible, so the bridge runs with a recording and
-   without: see ``--no-record`` below, the bridge's ``record=False`` path);
-3. the same with the MCAP recording (every topic).
+2. ``tether run backswing`` (bridge + controller processes, the paper's gains) at h = 0.01 s
+   with ``--no-record`` (the bridge publishes every topic but writes no MCAP file);
+3. the same writing the MCAP recording of every topic.
 
-Prints microseconds per step/round trip and the ratios (targets: lock-step <= 1.5x the
-ping-pong round trip; recording adds <= 15 %).
+The lock-step figure is the bridge's own timer over its loop (discovery and start-up
+excluded), divided by the number of steps; the ping-pong figure likewise excludes start-up
+and 200 warm-up trips. The three are interleaved ``--repeat`` times; medians and minima are
+reported (the machine is shared, so the minimum is the less noisy figure). Targets:
+lock-step <= 1.5x the ping-pong round trip; recording adds <= 15 %.
 
     python bench/bench_lockstep.py [--steps 3000] [--repeat 3]
 """
@@ -135,11 +137,12 @@ def main(argv=None) -> int:
             lr.append(lockstep(args.steps, env, True, tmp))
             print(f"  run {r + 1}: ping-pong {pp[-1] * 1e6:6.0f} us  lock-step {ls[-1] * 1e6:6.0f} us  "
                   f"with recording {lr[-1] * 1e6:6.0f} us", flush=True)
-    p, s, w = statistics.median(pp), statistics.median(ls), statistics.median(lr)
-    print(f"ping-pong round trip (bare rclpy JointState): {p * 1e6:7.0f} us")
-    print(f"lock-step, no recording:                      {s * 1e6:7.0f} us   ratio {s / p:5.2f} (target <= 1.5)")
-    print(f"lock-step, recording every topic:             {w * 1e6:7.0f} us   ratio {w / p:5.2f}; "
-          f"recording adds {100 * (w / s - 1):+.1f} % (target <= 15 %)")
+    for label, f in (("median", statistics.median), ("min", min)):
+        p, s, w = f(pp), f(ls), f(lr)
+        print(f"[{label}] ping-pong round trip (bare rclpy JointState): {p * 1e6:6.0f} us")
+        print(f"[{label}] lock-step, no recording:   {s * 1e6:6.0f} us/step  ratio to ping-pong {s / p:5.2f} (target <= 1.5)")
+        print(f"[{label}] lock-step, recording:      {w * 1e6:6.0f} us/step  ratio to ping-pong {w / p:5.2f}; "
+              f"recording adds {100 * (w / s - 1):+.1f} % (target <= 15 %)")
     return 0
 
 

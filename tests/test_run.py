@@ -288,3 +288,7 @@ def test_bad_input_loses_nothing(tmp_path):
     res = tether_run("backswing", "--t-end", "1", "--set", "EA_T=-5", "-o", str(tmp_path / "x.mcap"), timeout=60)
     assert res.returncode == 1 and "EA_T" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "x.mcap").exists()
+    # a gain outside the controller's parameter range: refused before any process starts
+    res = tether_run("backswing", "--t-end", "1", "--k2", "2e5", "-o", str(tmp_path / "y.mcap"), timeout=60)
+    assert res.returncode == 1 and "k2" in res.stderr and "range" in res.stderr
+    assert not (tmp_path / "y.mcap").exists()
