@@ -16,6 +16,10 @@ topic                               series keys
 ``/tether/plant/outputs``           ``t`` and every output name of the layout label
 ==================================  =========================================================
 
+The pose and bead positions are stored in the LVLH frame ``station_orbital`` as (x, y, z) =
+(u, -w, r) and the attitude as a quaternion (see :mod:`msgs_conv.cdr`); the reader maps them back,
+so ``r``/``u``/``w`` and ``beta_P``/``gamma_P`` are exactly the FMU's outputs.
+
 ``t`` [s] is the header stamp for stamped messages and the log time (= simulation time) for
 the others; every series also has ``t_ns`` (int64 [ns]) and ``log_time_ns``.
 
@@ -430,8 +434,9 @@ def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.nda
                 v[i, :3], v[i, 3:] = p, qq
             x, y, z = v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy()
             q = [v[:, 3], v[:, 4], v[:, 5], v[:, 6]]
+        r, u, w = cdr.position_to_ruw(x, y, z)  # LVLH (x, y, z) = (u, -w, r)
         beta, gamma = cdr.quaternion_to_pitch_roll(*q)
-        return _times({"r_P": x, "u_P": y, "w_P": z, "beta_P": beta, "gamma_P": gamma},
+        return _times({"r_P": r, "u_P": u, "w_P": w, "beta_P": beta, "gamma_P": gamma},
                       t, log_ns)
     if type_name == "geometry_msgs/msg/PoseArray":
         return _decode_pose_array(datas, log_ns)
@@ -463,15 +468,15 @@ def _decode_pose_array(datas, log_ns):
             a = raw.reshape(-1).view(np.dtype({"names": ["sec", "nanosec"], "formats": ["<i4", "<u4"],
                                                "offsets": [4, 8], "itemsize": size}))
             poses = np.frombuffer(raw[:, pre:].tobytes(), "<f8").reshape(n_msg, k, 7)
-            return _times({"r": poses[:, :, 0].copy(), "u": poses[:, :, 1].copy(),
-                           "w": poses[:, :, 2].copy()}, _stamp(a), log_ns)
+            r, u, w = cdr.position_to_ruw(poses[:, :, 0], poses[:, :, 1], poses[:, :, 2])
+            return _times({"r": r.copy(), "u": u.copy(), "w": w}, _stamp(a), log_ns)
     t = np.empty(n_msg, np.int64)
     r, u, w = (np.empty((n_msg, k)) for _ in range(3))
     for i, d in enumerate(datas):
         t[i], _, poses = cdr.decode_pose_array(d)
         if len(poses) != k:
             raise cdr.CdrError(f"PoseArray message {i} has {len(poses)} poses, the first has {k}")
-        r[i], u[i], w[i] = poses[:, 0], poses[:, 1], poses[:, 2]
+        r[i], u[i], w[i] = cdr.position_to_ruw(poses[:, 0], poses[:, 1], poses[:, 2])
     return _times({"r": r, "u": u, "w": w}, t, log_ns)
 
 

@@ -28,15 +28,25 @@ Messages (see DESIGN.md, "ROS 2 interface"):
 * ``std_msgs/Float64MultiArray`` every scalar FMU output, names in the single dimension's label:
   :class:`OutputsEncoder`
 
-Attitude convention of the payload pose: the quaternion (x, y, z, w) is
-``q = q_z(beta) * q_y(gamma)`` (Hamilton product, intrinsic: first the pitch ``beta`` about the
-frame's z axis = orbit normal, then the roll ``gamma`` about the rotated y axis = along-track),
-i.e. the rotation matrix ``R = R_z(beta) R_y(gamma)``; ``beta = gamma = 0`` is the identity (the
-capsule's symmetry axis along the local vertical). :func:`quaternion_to_pitch_roll` inverts it.
-These are exactly the FMU's ``beta_P`` / ``gamma_P`` angles (right-handed rotations about
-``e_n`` and ``e_t``): the quaternion is a container for the two angles; note that the position
-axes of ``station_orbital`` (x = depth r *down*, y = u, z = w) form a left-handed triple, so a
-3-D viewer shows the attitude mirrored in x.
+Frame ``station_orbital``: the right-handed LVLH frame of the station (REP 103), expressed in the
+FMU's orbital frame (e_r radial out, e_t = e_n x e_r along-track, e_n orbit normal):
+
+* x = e_t (along-track, ahead), y = -e_n (minus orbit normal), z = -e_r (nadir, down);
+  e_t x (-e_n) = -e_r, so (x, y, z) is right-handed.
+* A point at depth r below the station (positive down), in-plane transverse offset u (ahead) and
+  out-of-plane offset w (along +e_n) -- the FMU's ``r``, ``u``, ``w`` outputs -- has the position
+  ``(x, y, z) = (u, -w, r)`` (:func:`ruw_to_position`, inverse :func:`position_to_ruw`).
+
+Attitude of the payload pose: the capsule frame at rest coincides with LVLH (identity quaternion
+at ``beta = gamma = 0``, the capsule's symmetry axis along -z, i.e. up to the station). With the
+FMU's ``beta_P`` (right-handed pitch about +e_n = -y) and ``gamma_P`` (right-handed roll about
++e_t = x) the quaternion (x, y, z, w) is ``q = q_y(-beta) * q_x(gamma)`` (Hamilton product),
+i.e. ``R = R_y(-beta) R_x(gamma)``. The symmetry axis is then ``a = R (0, 0, -1) =
+(cos g sin b, sin g, -cos g cos b)`` in LVLH, i.e. ``(zr, zt, zn) = (cos g cos b, cos g sin b,
+-sin g)`` in the orbital frame, which is exactly how the FMU defines ``beta_P = atan2(zt, zr)``
+and ``gamma_P = atan2(-zn, hypot(zr, zt))``. :func:`quaternion_to_pitch_roll` inverts it from
+the axis: ``beta = atan2(a_x, -a_z)``, ``gamma = atan2(a_y, hypot(a_x, a_z))``. Foxglove / RViz
+therefore show positions and attitudes unmirrored.
 
 Time: ``stamp_ns(k, h) = k * round(h * 1e9)`` integer nanoseconds for step k; the header stamp
 is ``(sec, nanosec) = divmod(stamp_ns, 10**9)`` (:func:`ns_to_msg_time`).
@@ -296,34 +306,51 @@ def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:
     return _pack_cmd(_HDR, sec, nsec, _CC0, F_act)
 
 
+def ruw_to_position(r, u, w):
+    """Position (x, y, z) in ``station_orbital`` (LVLH) of depth r, transverse u, out-of-plane w:
+    ``(u, -w, r)``. Works elementwise on numpy arrays."""
+    return u, -w, r
+
+
+def position_to_ruw(x, y, z):
+    """Inverse of :func:`ruw_to_position`: (r, u, w) = ``(z, x, -y)``; elementwise on arrays."""
+    return z, x, -y
+
+
 def pitch_roll_to_quaternion(beta: float, gamma: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of ``q_z(beta) * q_y(gamma)``: pitch beta [rad] about z, then roll gamma [rad]
-    about the rotated y axis."""
+    """(x, y, z, w) of ``q_y(-beta) * q_x(gamma)``: the payload attitude in LVLH for the FMU's
+    pitch beta [rad] (about +e_n = -y) and roll gamma [rad] (about +e_t = x), module docstring."""
     cb, sb = math.cos(0.5 * beta), math.sin(0.5 * beta)
     cg, sg = math.cos(0.5 * gamma), math.sin(0.5 * gamma)
-    return (-sb * sg, cb * sg, sb * cg, cb * cg)
+    return (cb * sg, -sb * cg, sb * sg, cb * cg)
 
 
 def quaternion_to_pitch_roll(qx: float, qy: float, qz: float, qw: float) -> tuple[float, float]:
-    """Inverse of :func:`pitch_roll_to_quaternion` (exact when the quaternion has no third
-    rotation); works elementwise on numpy arrays too."""
-    beta = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    s = np.clip(2.0 * (qw * qy - qx * qz), -1.0, 1.0)
-    return beta, np.arcsin(s)
+    """Inverse of :func:`pitch_roll_to_quaternion`: (beta, gamma) [rad] from the capsule's
+    symmetry axis ``a = R(q) (0, 0, -1)``, ``beta = atan2(a_x, -a_z)`` in (-pi, pi],
+    ``gamma = atan2(a_y, hypot(a_x, a_z))`` in [-pi/2, pi/2] (any rotation about the symmetry
+    axis is ignored; the quaternion need not be normalised). Works elementwise on numpy arrays."""
+    # a = -(third column of R(q)), in the homogeneous form (scaled by |q|^2, atan2 ignores it)
+    ax = -2.0 * (qx * qz + qy * qw)
+    ay = 2.0 * (qx * qw - qy * qz)
+    maz = qw * qw - qx * qx - qy * qy + qz * qz  # -a_z
+    return np.arctan2(ax, maz), np.arctan2(ay, np.hypot(ax, maz))
 
 
 def encode_payload_pose(stamp_ns: int, r: float, u: float, w: float, beta: float,
                         gamma: float) -> bytes:
-    """geometry_msgs/PoseStamped of the payload in ``station_orbital``: position (x, y, z) =
-    (r, u, w) [m], orientation from pitch beta and roll gamma [rad] (module docstring)."""
+    """geometry_msgs/PoseStamped of the payload in ``station_orbital`` (LVLH): position
+    (x, y, z) = (u, -w, r) [m], orientation ``q_y(-beta) q_x(gamma)`` from pitch beta and roll
+    gamma [rad] (module docstring)."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
     cb, sb = math.cos(0.5 * beta), math.sin(0.5 * beta)
     cg, sg = math.cos(0.5 * gamma), math.sin(0.5 * gamma)
-    return _pack_pose(_HDR, sec, nsec, _PC0, r, u, w, -sb * sg, cb * sg, sb * cg, cb * cg)
+    return _pack_pose(_HDR, sec, nsec, _PC0, u, -w, r, cb * sg, -sb * cg, sb * sg, cb * cg)
 
 
 class BeadsEncoder:
-    """geometry_msgs/PoseArray of n bead positions (identity orientations) in ``station_orbital``.
+    """geometry_msgs/PoseArray of n bead positions (identity orientations) in ``station_orbital``
+    (LVLH): pose i has position (x, y, z) = (u[i], -w[i], r[i]).
 
     The header, count and the orientation columns are prepared once; ``encode`` fills the
     position columns of a preallocated (n, 7) array.
@@ -341,12 +368,13 @@ class BeadsEncoder:
         self._poses[:, 6] = 1.0
 
     def encode(self, stamp_ns: int, r, u, w) -> bytes:
-        """r, u, w: bead coordinates [m], each of length n."""
+        """r, u, w: bead depth, transverse and out-of-plane coordinates [m], each of length n
+        (written as x = u, y = -w, z = r)."""
         sec, nsec = divmod(stamp_ns, NS_PER_S)
         p = self._poses
-        p[:, 0] = r
-        p[:, 1] = u
-        p[:, 2] = w
+        p[:, 0] = u
+        np.negative(w, out=p[:, 1])
+        p[:, 2] = r
         return self._prefix_struct.pack(_HDR, sec, nsec, self._c0) + p.tobytes()
 
 
@@ -354,7 +382,8 @@ _BEADS_ENCODERS: dict[int, BeadsEncoder] = {}
 
 
 def encode_beads(stamp_ns: int, r, u, w) -> bytes:
-    """geometry_msgs/PoseArray of bead positions (r, u, w) [m] (see :class:`BeadsEncoder`)."""
+    """geometry_msgs/PoseArray of bead positions (r, u, w) [m], written as (x, y, z) =
+    (u, -w, r) in ``station_orbital`` (see :class:`BeadsEncoder`)."""
     n = len(r)
     enc = _BEADS_ENCODERS.get(n)
     if enc is None:
@@ -571,10 +600,10 @@ def decode_pose_stamped(buf):
 
 
 def decode_payload_pose(buf):
-    """PoseStamped of the payload -> (stamp_ns, r, u, w, beta, gamma)."""
+    """PoseStamped of the payload -> (stamp_ns, r, u, w, beta, gamma): r = z, u = x, w = -y."""
     t, _, (x, y, z), q = decode_pose_stamped(buf)
     beta, gamma = quaternion_to_pitch_roll(*q)
-    return t, x, y, z, float(beta), float(gamma)
+    return t, z, x, -y, float(beta), float(gamma)
 
 
 def decode_pose_array(buf):
@@ -590,9 +619,10 @@ def decode_pose_array(buf):
 
 
 def decode_beads(buf):
-    """PoseArray of the beads -> (stamp_ns, r, u, w), each an array of length n."""
+    """PoseArray of the beads -> (stamp_ns, r, u, w), each an array of length n
+    (r = z, u = x, w = -y)."""
     t, _, poses = decode_pose_array(buf)
-    return t, poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
+    return t, poses[:, 2].copy(), poses[:, 0].copy(), -poses[:, 1]
 
 
 def decode_float64_multiarray(buf):
@@ -623,6 +653,7 @@ __all__ = [
     "stamp_ns", "ns_to_msg_time", "msg_time_to_ns",
     "encode_clock", "encode_joint_states", "encode_effort_command", "encode_payload_pose",
     "encode_beads", "encode_outputs", "pitch_roll_to_quaternion", "quaternion_to_pitch_roll",
+    "ruw_to_position", "position_to_ruw",
     "decode_clock", "decode_joint_state_msg", "decode_joint_states", "decode_effort_command",
     "decode_pose_stamped", "decode_payload_pose", "decode_pose_array", "decode_beads",
     "decode_float64_multiarray", "decode_outputs",

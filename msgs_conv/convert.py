@@ -9,10 +9,11 @@ topic                          fields (FMU output names, :mod:`fmu_tether.layout
                                ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0)
 ``/tether/winch/effort_command`` ``header.stamp`` = t_k of the answered sample; joint ``winch``,
                                effort = FMU input ``F_act``
-``/tether/payload/pose``       frame ``station_orbital``; position (``r_P``, ``u_P``, ``w_P``),
-                               orientation ``q_z(beta_P) q_y(gamma_P)`` (see :mod:`msgs_conv.cdr`)
-``/tether/beads``              frame ``station_orbital``; pose i = (``r[i]``, ``u[i]``, ``w[i]``),
-                               identity orientation
+``/tether/payload/pose``       frame ``station_orbital`` (LVLH); position (x, y, z) = (``u_P``,
+                               ``-w_P``, ``r_P``), orientation ``q_y(-beta_P) q_x(gamma_P)``
+                               (see :mod:`msgs_conv.cdr`)
+``/tether/beads``              frame ``station_orbital``; pose i = (``u[i]``, ``-w[i]``,
+                               ``r[i]``), identity orientation
 ``/tether/plant/outputs``      every scalar output (``layout.SCALAR_NAMES`` order), names in
                                the label of the single dimension
 =============================  ==================================================================

@@ -35,8 +35,9 @@ WINCH_EFFORT_OUTPUT = "T_S"
 #: /tether/winch/effort_command: one joint, effort = F_act [N]
 COMMAND_JOINT = "winch"
 
-#: frame of the relative pose topics (station orbital frame: x = depth r (down),
-#: y = in-plane transverse u (along-track), z = out-of-plane w (orbit normal))
+#: frame of the relative pose topics: right-handed LVLH of the station (REP 103),
+#: x = along-track e_t, y = minus orbit normal -e_n, z = nadir -e_r (down); a point at depth r,
+#: transverse u, out-of-plane w (FMU outputs) is at (x, y, z) = (u, -w, r) (see msgs_conv.cdr)
 FRAME_ORBITAL = "station_orbital"
 
 #: FMU variable names used by the loop

@@ -149,13 +149,116 @@ def test_decoders_reject_bad_buffers_clearly():
         cdr.decode_clock(b"\x01\x00\x00\x00" + bytes(8))  # big-endian encapsulation
 
 
+# ------------------------------------------------- station_orbital = LVLH frame
+def _lvlh_in_orbital() -> np.ndarray:
+    """Rows: the basis vectors x, y, z of ``station_orbital`` in orbital components (e_r, e_t,
+    e_n), read off the encoder. A displacement with orbital components (d_r, d_t, d_n) has
+    depth r = -d_r, transverse u = d_t, out-of-plane w = d_n; the encoded position is M @ d."""
+    cols = []
+    for r, u, w in [(-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)]:  # e_r, e_t, e_n
+        _, _, p, _ = cdr.decode_pose_stamped(cdr.encode_payload_pose(0, r, u, w, 0.0, 0.0))
+        cols.append(p)
+    return np.array(cols).T
+
+
+def _R(q) -> np.ndarray:
+    qx, qy, qz, qw = q
+    return np.array([
+        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_station_orbital_is_right_handed_lvlh():
+    M = _lvlh_in_orbital()
+    # x = e_t, y = -e_n, z = -e_r (REP 103 LVLH: along-track, minus orbit normal, nadir)
+    np.testing.assert_array_equal(M, [[0, 1, 0], [0, 0, -1], [-1, 0, 0]])
+    np.testing.assert_array_equal(M @ M.T, np.eye(3))
+    assert np.linalg.det(M) == pytest.approx(1.0)  # right-handed: det = +1
+    np.testing.assert_array_equal(np.cross(M[0], M[1]), M[2])
+    # in inertial space, for an orbital frame built like fmu_tether.dynamics
+    for _ in range(5):
+        X, V = RNG.normal(size=3) * 7e6, RNG.normal(size=3) * 7e3
+        er = X / np.linalg.norm(X)
+        en = np.cross(X, V) / np.linalg.norm(np.cross(X, V))
+        et = np.cross(en, er)
+        O = np.array([er, et, en])  # rows: orbital basis in inertial components
+        assert np.linalg.det(O) == pytest.approx(1.0)
+        B = M @ O  # rows: LVLH basis in inertial components
+        assert np.linalg.det(B) == pytest.approx(1.0)
+        np.testing.assert_allclose(np.cross(B[0], B[1]), B[2], atol=1e-15)
+        # a payload displaced by d: r, u, w as the FMU computes them, and back from the message
+        d = RNG.normal(size=3) * 1e3
+        r, u, w = -d @ er, d @ et, d @ en
+        _, _, p, _ = cdr.decode_pose_stamped(cdr.encode_payload_pose(0, r, u, w, 0.0, 0.0))
+        np.testing.assert_allclose(np.asarray(p) @ B, d, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(p, [u, -w, r], rtol=0, atol=0)
+
+
+def test_quaternion_convention_reproduces_the_fmu_angles():
+    M = _lvlh_in_orbital()
+    betas = np.concatenate([[0.0, 0.4, 0.0, 1.2, -2.5], RNG.uniform(-3.1, 3.1, 200)])
+    gammas = np.concatenate([[0.0, 0.0, -0.25, 0.6, 1.3], RNG.uniform(-1.55, 1.55, 200)])
+    for beta, gamma in zip(betas, gammas):
+        q = cdr.pitch_roll_to_quaternion(beta, gamma)
+        assert math.isclose(sum(c * c for c in q), 1.0)
+        R = _R(q)
+        cb, sb, cg, sg = math.cos(beta), math.sin(beta), math.cos(gamma), math.sin(gamma)
+        Ry = np.array([[cb, 0, -sb], [0, 1, 0], [sb, 0, cb]])  # R_y(-beta)
+        Rx = np.array([[1, 0, 0], [0, cg, -sg], [0, sg, cg]])  # R_x(gamma)
+        np.testing.assert_allclose(R, Ry @ Rx, atol=1e-14)
+        # the capsule axis (-z at rest) in LVLH, then in orbital components (e_r, e_t, e_n)
+        a = R @ [0.0, 0.0, -1.0]
+        np.testing.assert_allclose(a, [cg * sb, sg, -cg * cb], atol=1e-14)
+        zr, zt, zn = M.T @ a
+        # fmu_tether.dynamics: beta_P = atan2(zt, zr), gamma_P = atan2(-zn, hypot(zr, zt))
+        assert _wrap(math.atan2(zt, zr) - beta) == pytest.approx(0.0, abs=1e-12)
+        assert math.atan2(-zn, math.hypot(zr, zt)) == pytest.approx(gamma, abs=1e-12)
+        b2, g2 = cdr.quaternion_to_pitch_roll(*q)
+        assert _wrap(b2 - beta) == pytest.approx(0.0, abs=1e-12)
+        assert g2 == pytest.approx(gamma, abs=1e-12)
+        # -q and a scaled q are the same attitude
+        b3, g3 = cdr.quaternion_to_pitch_roll(*(-2.5 * np.asarray(q)))
+        assert _wrap(b3 - beta) == pytest.approx(0.0, abs=1e-12)
+        assert g3 == pytest.approx(gamma, abs=1e-12)
+    # vectorised (how analysis.recording uses it)
+    Q = np.array([cdr.pitch_roll_to_quaternion(b, g) for b, g in zip(betas, gammas)])
+    B, G = cdr.quaternion_to_pitch_roll(Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3])
+    assert B.shape == G.shape == betas.shape
+    np.testing.assert_allclose(_wrap(B - betas), 0.0, atol=1e-12)
+    np.testing.assert_allclose(G, gammas, atol=1e-12)
+
+
+def test_quaternion_identity_and_rotation_senses():
+    assert cdr.pitch_roll_to_quaternion(0.0, 0.0) == (0.0, 0.0, 0.0, 1.0)
+    _, _, _, q = cdr.decode_pose_stamped(cdr.encode_payload_pose(0, 1.0, 2.0, 3.0, 0.0, 0.0))
+    assert q == (0.0, 0.0, 0.0, 1.0)
+    M = _lvlh_in_orbital()
+    np.testing.assert_array_equal(M.T @ [0.0, 0.0, -1.0], [1.0, 0.0, 0.0])  # -z = e_r (up)
+    # +beta (right-handed about +e_n) tilts the axis ahead (+e_t = +x)
+    a = _R(cdr.pitch_roll_to_quaternion(0.1, 0.0)) @ [0.0, 0.0, -1.0]
+    assert a[0] > 0 and abs(a[1]) < 1e-15
+    # +gamma (right-handed about +e_t) tilts it towards -e_n (+y)
+    a = _R(cdr.pitch_roll_to_quaternion(0.0, 0.1)) @ [0.0, 0.0, -1.0]
+    assert a[1] > 0 and abs(a[0]) < 1e-15
+    # the roll is a rotation about x = e_t, the pitch about -y = e_n (right-handed)
+    np.testing.assert_allclose(cdr.pitch_roll_to_quaternion(0.0, 0.6),
+                               (math.sin(0.3), 0.0, 0.0, math.cos(0.3)), atol=1e-16)
+    np.testing.assert_allclose(cdr.pitch_roll_to_quaternion(0.6, 0.0),
+                               (0.0, -math.sin(0.3), 0.0, math.cos(0.3)), atol=1e-16)
+
+
 @pytest.mark.parametrize("t", STAMPS[:2])
 def test_payload_pose_exact_and_round_trip(t):
     r, u, w, beta, gamma = 20_000.0, -512.25, 33.5, 0.7, -0.3
     ours = cdr.encode_payload_pose(t, r, u, w, beta, gamma)
     qx, qy, qz, qw = cdr.pitch_roll_to_quaternion(beta, gamma)
     msg = PoseStamped(header=Header(stamp=_time(t), frame_id=T.FRAME_ORBITAL),
-                      pose=Pose(position=Point(x=r, y=u, z=w),
+                      pose=Pose(position=Point(x=u, y=-w, z=r),
                                 orientation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
     _assert_exact(ours, msg, cdr.POSE_LAYOUT.padding)
     assert _rosbags_bytes("geometry_msgs/msg/PoseStamped", msg) == ours
@@ -164,22 +267,19 @@ def test_payload_pose_exact_and_round_trip(t):
     assert b2 == pytest.approx(beta, abs=1e-14) and g2 == pytest.approx(gamma, abs=1e-14)
 
 
-def test_quaternion_convention_is_Rz_beta_times_Ry_gamma():
-    for beta, gamma in [(0.0, 0.0), (0.4, 0.0), (0.0, -0.25), (1.2, 0.6), (-2.5, 1.3)]:
-        qx, qy, qz, qw = cdr.pitch_roll_to_quaternion(beta, gamma)
-        assert math.isclose(qx * qx + qy * qy + qz * qz + qw * qw, 1.0)
-        R = np.array([
-            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
-        cb, sb, cg, sg = math.cos(beta), math.sin(beta), math.cos(gamma), math.sin(gamma)
-        Rz = np.array([[cb, -sb, 0], [sb, cb, 0], [0, 0, 1]])
-        Ry = np.array([[cg, 0, sg], [0, 1, 0], [-sg, 0, cg]])
-        np.testing.assert_allclose(R, Rz @ Ry, atol=1e-14)
-        # the symmetry axis (first column) as the FMU defines beta_P / gamma_P
-        np.testing.assert_allclose(R[:, 0], [cg * cb, cg * sb, -sg], atol=1e-14)
-        b2, g2 = cdr.quaternion_to_pitch_roll(qx, qy, qz, qw)
-        assert b2 == pytest.approx(beta, abs=1e-12) and g2 == pytest.approx(gamma, abs=1e-12)
+def test_payload_pose_round_trip_random():
+    for _ in range(200):
+        r, u, w = RNG.normal(size=3) * [1e4, 1e3, 1e2]
+        beta, gamma = RNG.uniform(-3.1, 3.1), RNG.uniform(-1.55, 1.55)
+        buf = cdr.encode_payload_pose(5, r, u, w, beta, gamma)
+        _, _, p, q = cdr.decode_pose_stamped(buf)
+        assert p == (u, -w, r)
+        assert q == cdr.pitch_roll_to_quaternion(beta, gamma)
+        t2, r2, u2, w2, b2, g2 = cdr.decode_payload_pose(buf)
+        assert (t2, r2, u2, w2) == (5, r, u, w)
+        assert _wrap(b2 - beta) == pytest.approx(0.0, abs=1e-12)
+        assert g2 == pytest.approx(gamma, abs=1e-12)
+        assert cdr.position_to_ruw(*cdr.ruw_to_position(r, u, w)) == (r, u, w)
 
 
 @pytest.mark.parametrize("n", [1, 20, 50])
@@ -188,11 +288,14 @@ def test_beads_exact_and_round_trip(n):
     t = 123_456_789_000
     ours = cdr.encode_beads(t, r, u, w)
     msg = PoseArray(header=Header(stamp=_time(t), frame_id=T.FRAME_ORBITAL),
-                    poses=[Pose(position=Point(x=float(a), y=float(b), z=float(c)),
+                    poses=[Pose(position=Point(x=float(b), y=-float(c), z=float(a)),
                                 orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
                            for a, b, c in zip(r, u, w)])
     _assert_exact(ours, msg, cdr.BeadsEncoder(n).prefix_layout.padding)
     assert _rosbags_bytes("geometry_msgs/msg/PoseArray", msg) == ours
+    _, frame, poses = cdr.decode_pose_array(ours)
+    assert frame == T.FRAME_ORBITAL
+    np.testing.assert_array_equal(poses[:, :3], np.column_stack([u, -w, r]))
     t2, r2, u2, w2 = cdr.decode_beads(ours)
     assert t2 == t
     np.testing.assert_array_equal(r2, r)
@@ -327,6 +430,10 @@ def test_step_encoder_maps_fmu_outputs_to_fields():
     tp, r, u, w, beta, gamma = cdr.decode_payload_pose(msgs[T.PAYLOAD_POSE])
     assert (tp, r, u, w) == (t, val["r_P"], val["u_P"], val["w_P"])
     assert beta == pytest.approx(0.3, abs=1e-14) and gamma == pytest.approx(-0.2, abs=1e-14)
+    _, frame, p, q = cdr.decode_pose_stamped(msgs[T.PAYLOAD_POSE])
+    assert frame == T.FRAME_ORBITAL
+    assert p == (val["u_P"], -val["w_P"], val["r_P"])
+    assert q == cdr.pitch_roll_to_quaternion(0.3, -0.2)
     onames, ovals = cdr.decode_outputs(msgs[T.PLANT_OUTPUTS])
     assert onames == list(L.SCALAR_NAMES)
     assert list(ovals) == [val[k] for k in L.SCALAR_NAMES]
@@ -335,6 +442,9 @@ def test_step_encoder_maps_fmu_outputs_to_fields():
     assert list(br) == [val[f"r[{i}]"] for i in range(1, n + 1)]
     assert list(bu) == [val[f"u[{i}]"] for i in range(1, n + 1)]
     assert list(bw) == [val[f"w[{i}]"] for i in range(1, n + 1)]
+    _, _, poses = cdr.decode_pose_array(msgs[T.BEADS])
+    assert poses[:, :3].tolist() == [[val[f"u[{i}]"], -val[f"w[{i}]"], val[f"r[{i}]"]]
+                                     for i in range(1, n + 1)]
     assert cdr.decode_effort_command(enc.command(t, -42.0)) == (t, -42.0)
     with pytest.raises(ValueError, match="expected"):
         enc.step(t, a[:-1])

@@ -107,11 +107,18 @@ def test_rosbags_opens_and_deserializes(rec_path):
                 assert list(msg.effort) == [_F(k)]
             elif c.topic == T.PAYLOAD_POSE:
                 assert msg.header.frame_id == T.FRAME_ORBITAL
-                p = msg.pose.position
-                assert (p.x, p.y, p.z) == (a[L.O["r_P"]], a[L.O["u_P"]], a[L.O["w_P"]])
+                p = msg.pose.position  # LVLH: (x, y, z) = (u, -w, r)
+                assert (p.x, p.y, p.z) == (a[L.O["u_P"]], -a[L.O["w_P"]], a[L.O["r_P"]])
+                o = msg.pose.orientation
+                assert (o.x, o.y, o.z, o.w) == cdr.pitch_roll_to_quaternion(
+                    a[L.O["beta_P"]], a[L.O["gamma_P"]])
             elif c.topic == T.BEADS:
+                assert msg.header.frame_id == T.FRAME_ORBITAL
                 assert len(msg.poses) == N_BEADS
-                assert msg.poses[1].position.y == a[L.N_SCALAR_OUT + N_BEADS + 1]  # u[2]
+                s = L.N_SCALAR_OUT
+                for i, ps in enumerate(msg.poses):  # (u[i], -w[i], r[i])
+                    assert (ps.position.x, ps.position.y, ps.position.z) == (
+                        a[s + N_BEADS + i], -a[s + 2 * N_BEADS + i], a[s + i])
                 assert msg.poses[0].orientation.w == 1.0
             elif c.topic == T.PLANT_OUTPUTS:
                 assert msg.layout.dim[0].label.split(",") == list(L.SCALAR_NAMES)
@@ -194,6 +201,7 @@ def test_read_recording_series(rec_path):
     beads = rec.series(T.BEADS)
     s = L.N_SCALAR_OUT
     assert beads["r"].shape == (K // BEADS_EVERY, N_BEADS)
+    np.testing.assert_array_equal(beads["r"], A[::BEADS_EVERY, s:s + N_BEADS])
     np.testing.assert_array_equal(beads["u"], A[::BEADS_EVERY, s + N_BEADS:s + 2 * N_BEADS])
     np.testing.assert_array_equal(beads["w"], A[::BEADS_EVERY, s + 2 * N_BEADS:])
     np.testing.assert_array_equal(rec.series(T.CLOCK)["t_ns"], js["t_ns"])
@@ -238,6 +246,37 @@ def test_foreign_layout_falls_back_to_generic_decoders(tmp_path):
     np.testing.assert_array_equal(s["l_S"], np.arange(50) + 0.5)
     np.testing.assert_array_equal(s["T_S"], 7.0 * np.arange(50))
     np.testing.assert_array_equal(s["dphi_S"], np.full(50, 6.0))
+
+
+def test_pose_and_beads_generic_path_matches_vectorised_path(rec_path, tmp_path):
+    """Pose/beads messages of another layout (here: trailing slack bytes) take the per-message
+    path; both paths map LVLH (x, y, z) = (u, -w, r) and the quaternion back to the FMU's
+    r, u, w, beta, gamma."""
+    fast = read_recording(rec_path, topics=[T.PAYLOAD_POSE, T.BEADS])
+    p = tmp_path / "slack.mcap"
+    with RecordingWriter(p, {}, topics=[T.PAYLOAD_POSE, T.BEADS]) as w:
+        for topic in (T.PAYLOAD_POSE, T.BEADS):
+            for t, data in fast.messages(topic):
+                w.write(topic, data + bytes(8), t)
+    slow = read_recording(p)
+    assert len(slow.messages(T.PAYLOAD_POSE)[0][1]) == cdr.POSE_LAYOUT.size + 8
+    A = np.array([_outputs(k) for k in range(K)])
+    s = L.N_SCALAR_OUT
+    for rec in (fast, slow):
+        pose = rec.series(T.PAYLOAD_POSE)
+        for key in ("r_P", "u_P", "w_P"):
+            np.testing.assert_array_equal(pose[key], A[:, L.O[key]])
+        for key in ("beta_P", "gamma_P"):
+            np.testing.assert_allclose(pose[key], A[:, L.O[key]], rtol=0, atol=1e-12)
+        beads = rec.series(T.BEADS)
+        for j, key in enumerate(("r", "u", "w")):
+            np.testing.assert_array_equal(
+                beads[key], A[::BEADS_EVERY, s + j * N_BEADS:s + (j + 1) * N_BEADS])
+    for topic in (T.PAYLOAD_POSE, T.BEADS):
+        a, b = fast.series(topic), slow.series(topic)
+        assert set(a) == set(b)
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
 
 
 # ------------------------------------------------------------ bad input
