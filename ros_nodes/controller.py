@@ -144,7 +144,7 @@ def spin_until_signal(node: Node, stop: _Stop, poll: float = 0.1) -> None:
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     subs = [node._sub] + [s for s in node.subscriptions if s is not node._sub]
-    spinner = LeanSpinner(node, subs, executor=executor, services=list(node.services))
+    spinner = LeanSpinner(node, subs, executor=executor, services=list(node.services), track_node=True)
     try:
         while stop.signum is None and rclpy.ok(context=node.context):
             spinner.spin_once(poll)

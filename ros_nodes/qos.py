@@ -32,22 +32,42 @@ class LeanSpinner:
     node's executor: when a service is ready, and at most every ``housekeeping`` seconds.
     """
 
-    def __init__(self, node, subscriptions, executor=None, services=(), housekeeping: float = 1.0):
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
+    def __init__(self, node, subscriptions, executor=None, services=(), housekeeping: float = 1.0,
+                 track_node: bool = False):
         self.node = node
-        self.subs = list(subscriptions)
-        self.services = list(services)
         self.executor = executor
         self.housekeeping = housekeeping
+        self.track_node = track_node  # follow subscriptions/services added to the node later
         self._next_house = 0.0
-        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.services), 0, node.context.handle)
+        self._hot = list(subscriptions)
+        self._build(self._hot, list(services))
+
+    def _build(self, subs, services) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        self.subs = list(subs)
+        self.services = list(services)
+        self._n_node = self._counts()
+        self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, len(self.services), 0, self.node.context.handle)
         self._message_only = [s._callback_type is s.CallbackType.MessageOnly for s in self.subs]
+
+    def _counts(self) -> tuple[int, int]:
+        node = self.node
+        return len(node._subscriptions), len(node._services)  # Node.subscriptions is a generator
+
+    def _refresh(self) -> None:
+        """Re-read the node's subscriptions and services (hot ones first) if they changed."""
+        if self._counts() != self._n_node:
+            subs = list(self.node.subscriptions)
+            hot = [s for s in self._hot if s in subs]
+            self._build(hot + [s for s in subs if s not in hot], list(self.node.services))
 
     def spin_once(self, timeout_sec: float) -> int:
         """Wait up to timeout_sec for messages; handle all that are queued; return their number."""
         import time
 
+        if self.track_node:
+            self._refresh()
         ws = self._ws
         ws.clear_entities()
         for s in self.subs:
