@@ -292,3 +292,45 @@ def test_bad_input_loses_nothing(tmp_path):
     res = tether_run("backswing", "--t-end", "1", "--k2", "2e5", "-o", str(tmp_path / "y.mcap"), timeout=60)
     assert res.returncode == 1 and "k2" in res.stderr and "range" in res.stderr
     assert not (tmp_path / "y.mcap").exists()
+
+
+def test_isolated_environment_and_free_domain(monkeypatch):
+    import random
+    import socket
+
+    from analysis import live
+
+    env = live.run_environment({"ROS_DOMAIN_ID": "42", "PATH": "/bin"})
+    assert env["ROS_DOMAIN_ID"] == "42" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    env = live.run_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert 1 <= int(env["ROS_DOMAIN_ID"]) <= 101 and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    # a domain whose DDS port range is in use is never chosen
+    busy = None
+    for d in range(60, 101):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", 7400 + 250 * d + 123))
+            busy = d
+            break
+        except OSError:
+            s.close()
+    assert busy is not None
+    try:
+        picks = {live.free_domain_id(random.Random(i)) for i in range(300)}
+        assert busy not in picks and len(picks) > 10
+    finally:
+        s.close()
+
+
+def test_controller_params_file_from_config(tmp_path):
+    import yaml
+
+    from analysis import live
+    from analysis.options import RunConfig
+
+    cfg = RunConfig(scenario="backswing", tau=0.5).with_normalised_gains(-0.275, 101.08)
+    p = yaml.safe_load(live.write_controller_yaml(cfg, tmp_path / "c.yaml").read_text())
+    params = p["tether_controller"]["ros__parameters"]
+    assert params["k1"] == cfg.gains["k1"] and params["k2"] == cfg.gains["k2"]
+    assert params["l_ref"] == cfg.reference_length() and params["tau"] == 0.5
+    assert all(isinstance(params[k], float) for k in ("k1", "k2", "k3", "k4", "ks", "tau", "f_min", "f_max", "l_ref"))
