@@ -105,20 +105,21 @@ def ping_pong(n: int, env: dict) -> float:
             echo.wait()
 
 
-def lockstep(n: int, env: dict, record: bool, tmp: Path) -> float:
-    """Seconds per lock-step of `tether run backswing` (bridge loop only, from its own timer)."""
+def lockstep(n: int, env: dict, record: bool, tmp: Path) -> tuple[float, float]:
+    """(wall, bridge CPU) seconds per lock-step of `tether run backswing` (bridge loop only,
+    from its own timers)."""
     out = tmp / f"bench_{random.randrange(1 << 30)}.mcap"
     cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", f"{n * 0.01:.2f}",
            "--step", "0.01", "--k1n", "-0.275", "--k2n", "101.08", "-o", str(out), "--no-progress"]
     if not record:
         cmd.append("--no-record")
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    m = re.search(r"(\d+) us/step", res.stderr + res.stdout)
+    m = re.search(r"(\d+) us/step; bridge CPU (\d+) us/step", res.stderr + res.stdout)
     if res.returncode != 0 or not m:
         raise RuntimeError(f"tether run failed ({res.returncode}): {res.stderr[-2000:]}")
     if out.exists():
         out.unlink()
-    return int(m.group(1)) * 1e-6
+    return int(m.group(1)) * 1e-6, int(m.group(2)) * 1e-6
 
 
 def main(argv=None) -> int:
@@ -128,21 +129,28 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     env = free_env()
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, {args.steps} steps x {args.repeat}, cpus={os.cpu_count()}")
-    pp, ls, lr = [], [], []
+    pp, ls, lr, cs, cr = [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for r in range(args.repeat):
             pp.append(ping_pong(args.steps, env))
-            ls.append(lockstep(args.steps, env, False, tmp))
-            lr.append(lockstep(args.steps, env, True, tmp))
-            print(f"  run {r + 1}: ping-pong {pp[-1] * 1e6:6.0f} us  lock-step {ls[-1] * 1e6:6.0f} us  "
-                  f"with recording {lr[-1] * 1e6:6.0f} us", flush=True)
+            for rec, wall, cpu in ((False, ls, cs), (True, lr, cr)):
+                w, c = lockstep(args.steps, env, rec, tmp)
+                wall.append(w)
+                cpu.append(c)
+            print(f"  run {r + 1}: ping-pong {pp[-1] * 1e6:6.0f} us  lock-step {ls[-1] * 1e6:6.0f} us "
+                  f"(bridge CPU {cs[-1] * 1e6:4.0f} us)  with recording {lr[-1] * 1e6:6.0f} us "
+                  f"(bridge CPU {cr[-1] * 1e6:4.0f} us)", flush=True)
     for label, f in (("median", statistics.median), ("min", min)):
         p, s, w = f(pp), f(ls), f(lr)
         print(f"[{label}] ping-pong round trip (bare rclpy JointState): {p * 1e6:6.0f} us")
         print(f"[{label}] lock-step, no recording:   {s * 1e6:6.0f} us/step  ratio to ping-pong {s / p:5.2f} (target <= 1.5)")
         print(f"[{label}] lock-step, recording:      {w * 1e6:6.0f} us/step  ratio to ping-pong {w / p:5.2f}; "
               f"recording adds {100 * (w / s - 1):+.1f} % (target <= 15 %)")
+    c_s, c_r, s = statistics.median(cs), statistics.median(cr), statistics.median(ls)
+    print(f"bridge CPU per step (median): {c_s * 1e6:.0f} us without, {c_r * 1e6:.0f} us with recording: "
+          f"the recording costs {(c_r - c_s) * 1e6:.0f} us CPU per step = {100 * (c_r - c_s) / s:.1f} % "
+          f"of the median lock-step")
     return 0
 
 

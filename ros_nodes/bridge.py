@@ -74,6 +74,7 @@ class BridgeResult:
     t: float  # s, simulation time reached
     message: str
     rc: int
+    cpu: float = 0.0  # s, CPU time of the bridge process over the loop
     duplicates: int = 0  # extra commands for already answered samples (e.g. two controllers)
 
 
@@ -220,6 +221,7 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
     timeout, resend = float(opts.timeout), float(opts.resend)
     last_progress = 0.0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     bridge.result_steps = 0
     for k in range(N):
         stamp = stamp_ns(k, h)
@@ -276,9 +278,10 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
         if signals.signum is not None:
             signals.check()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     if opts.progress:
         print(f"PROGRESS {N} {N}", file=out, flush=True)
-    return BridgeResult(steps=N, n_steps=N, wall=wall, t=N * h, rc=EXIT_OK, duplicates=bridge.duplicates,
+    return BridgeResult(steps=N, n_steps=N, wall=wall, cpu=cpu, t=N * h, rc=EXIT_OK, duplicates=bridge.duplicates,
                         message=f"completed {N} steps of {h:g} s to t = {N * h:g} s")
 
 
@@ -430,11 +433,13 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         try:
             waited = bridge.wait_for_controller(opts.discovery_timeout, signals)
             say(f"controller matched after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
-                f"({cfg.scenario}, law {cfg.law}) -> {opts.output}")
+                f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
             res = run_lockstep(bridge, plant, cfg, writer, opts, signals, out=out)
             status, rc = "ok", EXIT_OK
             message = res.message + (f"; ignored {res.duplicates} repeated commands" if res.duplicates else "")
-            say(message + f" in {res.wall:.2f} s wall ({1e6 * res.wall / max(res.steps, 1):.0f} us/step)")
+            per = 1e6 / max(res.steps, 1)
+            say(message + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
+                f"bridge CPU {res.cpu * per:.0f} us/step)")
         except Interrupted as e:
             status, rc = "interrupted", (EXIT_SIGINT if e.signum == signal.SIGINT else EXIT_SIGTERM)
             message = f"{e} at step {bridge.result_steps} of {N}"
@@ -469,13 +474,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
     ros_argv = list(argv)
     try:
-        cfg, opts = config_and_options(remove_ros_args(args=argv)[1:])
-    except ValueError as e:
-        print(f"tether-bridge: error: {e}", file=sys.stderr)
-        return EXIT_ERROR
-    except KeyboardInterrupt:
+        try:
+            cfg, opts = config_and_options(remove_ros_args(args=argv)[1:])
+        except ValueError as e:
+            print(f"tether-bridge: error: {e}", file=sys.stderr)
+            return EXIT_ERROR
+        return run_bridge(cfg, opts, ros_args=ros_argv)
+    except KeyboardInterrupt:  # Ctrl-C while starting (before the signal handlers are in place)
+        print("tether-bridge: interrupted while starting", file=sys.stderr)
         return EXIT_SIGINT
-    return run_bridge(cfg, opts, ros_args=ros_argv)
 
 
 if __name__ == "__main__":

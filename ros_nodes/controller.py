@@ -21,13 +21,16 @@ from __future__ import annotations
 import signal
 import sys
 
-import rclpy
-import rclpy.exceptions
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
+try:
+    import rclpy
+    import rclpy.exceptions
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly, as on a later signal
+    raise SystemExit(0) from None
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
