@@ -128,7 +128,10 @@ class TetherBridge:
         from msgs_conv import topics as T
         from ros_nodes.qos import LeanSpinner, profile
 
+        from msgs_conv import cdr
+
         self.T = T
+        self._decode = cdr.decode_effort_command
         self.node = rclpy.create_node(NODE_NAME, context=context, start_parameter_services=False)
         self.pub_matched = 0
         self.sub_matched = 0
@@ -161,10 +164,8 @@ class TetherBridge:
         self.sub_matched = info.current_count
 
     def _on_command(self, data: bytes) -> None:
-        from msgs_conv import cdr
-
         try:
-            stamp, F = cdr.decode_effort_command(data)
+            stamp, F = self._decode(data)
         except ValueError as e:
             self.bad += 1
             self.last_bad = str(e)
@@ -447,9 +448,11 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         except Diverged as e:
             status, rc, message = "diverged", EXIT_DIVERGED, str(e)
             say(f"diverged: {e}; the recording holds the run up to that step")
-        except (BridgeError, PlantError) as e:
+        except (BridgeError, PlantError, RecordingWriteError, OSError) as e:
             status, rc = "error", EXIT_ERROR
-            message = str(e) if isinstance(e, BridgeError) else f"FMU error at step {bridge.result_steps}: {e}"
+            message = (f"FMU error at step {bridge.result_steps}: {e}" if isinstance(e, PlantError) else
+                       f"recording failed at step {bridge.result_steps}: {e}" if isinstance(e, (RecordingWriteError, OSError))
+                       else str(e))
             say(f"error: {message}; the recording holds the run up to that step")
         return rc
     finally:
