@@ -3,7 +3,7 @@
 #   ros2 run tether_sim controller --ros-args --params-file config/controller_example.yaml
 # Values are the paper's optimum (k1/c1, k2/d1) = (-0.275, 101.08) for the `backswing` scenario
 # with n = 20 beads: c1 = EA_T/l0 = 31500 / (20000/21) = 33.075 N/m, d1 = D_T/l0 = 2.625 N s/m.
-# Write doubles with a decimal point (a YAML integer is not a double parameter).
+# Integers are accepted for the double-valued parameters (k2: 265 means 265.0).
 tether_controller:
   ros__parameters:
     law: longitudinal      # longitudinal | lateral | nonlinear | off

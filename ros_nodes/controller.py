@@ -59,8 +59,12 @@ class TetherController(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         # use_sim_time defaults to true (the bridge publishes /clock), unless given explicitly
-        if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
+        overrides = getattr(self, "_parameter_overrides", {})  # from --params-file / -p
+        if "use_sim_time" not in overrides:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        for name, p in list(overrides.items()):  # `k1: 0` in a YAML file means 0.0
+            if name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
+                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
             self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))

@@ -22,7 +22,7 @@ tether_controller:
   ros__parameters:
     law: longitudinal
     k1: -9.1
-    k2: 265.0
+    k2: 265
     tau: 0.5
     l_ref: 952.0
     f_min: -500.0
