@@ -193,6 +193,13 @@ class TetherBridge:
                     f"(subscribers of {self.T.JOINT_STATES}: {self.pub_matched}, publishers of "
                     f"{self.T.EFFORT_COMMAND}: {self.sub_matched}); is tether-controller running?")
             self.executor.spin_once(timeout_sec=0.05)  # matched events are executor waitables
+        settle = time.monotonic() + 0.3  # let a second controller, if any, show up too
+        while time.monotonic() < settle:
+            self.executor.spin_once(timeout_sec=0.05)
+        if self.sub_matched > 1:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            raise BridgeError(f"{self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}: "
+                              "another controller is running there; stop it or use another domain")
         return time.monotonic() - t0
 
     def close(self) -> None:

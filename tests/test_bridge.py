@@ -133,3 +133,24 @@ def test_sigterm_finishes_the_recording(tmp_path):
     assert "interrupted by SIGTERM" in err and "Traceback" not in err
     msgs, md = read(rec)
     assert md["status"] == "interrupted" and len(msgs[T.EFFORT_COMMAND]) > 0
+
+
+def test_two_controllers_on_the_domain_are_refused(tmp_path):
+    ctls = [subprocess.Popen([sys.executable, "-m", "ros_nodes.controller"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True) for _ in range(2)]
+    try:
+        for c in ctls:  # both up: each logs "ready" once its node exists
+            line = ""
+            while "ready" not in line:
+                line = c.stderr.readline()
+                assert line, "controller exited"
+        time.sleep(0.5)
+        res = subprocess.run(bridge_cmd("backswing", "--t-end", "1", "-o", str(tmp_path / "two.mcap")),
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        for c in ctls:
+            if c.poll() is None:
+                c.send_signal(signal.SIGINT)
+            finish(c)
+    assert res.returncode == 1
+    assert "another controller is running" in res.stderr
