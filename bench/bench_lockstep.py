@@ -11,7 +11,8 @@ Measured in the same run, on an isolated DDS domain (localhost discovery):
 
 The lock-step figure is the bridge's own timer over its loop (discovery and start-up
 excluded), divided by the number of steps; the ping-pong figure likewise excludes start-up
-and 200 warm-up trips. The three are interleaved ``--repeat`` times; medians and minima are
+and 200 warm-up trips. The bridge also reports its CPU time (DDS threads included) and the time spent in the
+recording's write calls, a figure that depends little on the machine's load. The three are interleaved ``--repeat`` times; medians and minima are
 reported (the machine is shared, so the minimum is the less noisy figure). Targets:
 lock-step <= 1.5x the ping-pong round trip; recording adds <= 15 %.
 
@@ -114,12 +115,12 @@ def lockstep(n: int, env: dict, record: bool, tmp: Path) -> tuple[float, float]:
     if not record:
         cmd.append("--no-record")
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    m = re.search(r"(\d+) us/step; bridge CPU (\d+) us/step", res.stderr + res.stdout)
+    m = re.search(r"(\d+) us/step; bridge CPU (\d+) us/step; recording ([\d.]+) us/step", res.stderr + res.stdout)
     if res.returncode != 0 or not m:
         raise RuntimeError(f"tether run failed ({res.returncode}): {res.stderr[-2000:]}")
     if out.exists():
         out.unlink()
-    return int(m.group(1)) * 1e-6, int(m.group(2)) * 1e-6
+    return int(m.group(1)) * 1e-6, int(m.group(2)) * 1e-6, float(m.group(3)) * 1e-6
 
 
 def main(argv=None) -> int:
@@ -129,15 +130,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     env = free_env()
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, {args.steps} steps x {args.repeat}, cpus={os.cpu_count()}")
-    pp, ls, lr, cs, cr = [], [], [], [], []
+    pp, ls, lr, cs, cr, wr = [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for r in range(args.repeat):
             pp.append(ping_pong(args.steps, env))
             for rec, wall, cpu in ((False, ls, cs), (True, lr, cr)):
-                w, c = lockstep(args.steps, env, rec, tmp)
+                w, c, t_w = lockstep(args.steps, env, rec, tmp)
                 wall.append(w)
                 cpu.append(c)
+                if rec:
+                    wr.append(t_w)
             print(f"  run {r + 1}: ping-pong {pp[-1] * 1e6:6.0f} us  lock-step {ls[-1] * 1e6:6.0f} us "
                   f"(bridge CPU {cs[-1] * 1e6:4.0f} us)  with recording {lr[-1] * 1e6:6.0f} us "
                   f"(bridge CPU {cr[-1] * 1e6:4.0f} us)", flush=True)
@@ -151,6 +154,9 @@ def main(argv=None) -> int:
     print(f"bridge CPU per step (median): {c_s * 1e6:.0f} us without, {c_r * 1e6:.0f} us with recording: "
           f"the recording costs {(c_r - c_s) * 1e6:.0f} us CPU per step = {100 * (c_r - c_s) / s:.1f} % "
           f"of the median lock-step")
+    t_w = statistics.median(wr)
+    print(f"time in the recording's write calls (median): {t_w * 1e6:.1f} us per step = "
+          f"{100 * t_w / s:.1f} % of the median lock-step without recording")
     return 0
 
 

@@ -74,7 +74,8 @@ class BridgeResult:
     t: float  # s, simulation time reached
     message: str
     rc: int
-    cpu: float = 0.0  # s, CPU time of the bridge process over the loop
+    cpu: float = 0.0  # s, CPU time of the bridge process over the loop (DDS threads included)
+    rec: float = 0.0  # s, wall time spent in the recording's write calls
     duplicates: int = 0  # extra commands for already answered samples (e.g. two controllers)
 
 
@@ -228,6 +229,8 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
     stamp_ns = cdr.stamp_ns
     timeout, resend = float(opts.timeout), float(opts.resend)
     last_progress = 0.0
+    perf = time.perf_counter
+    t_rec = 0.0  # s spent writing the recording
     t0 = time.perf_counter()
     c0 = time.process_time()
     bridge.result_steps = 0
@@ -248,8 +251,10 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
             if topic != T.JOINT_STATES:
                 pub[topic](data)
         if write is not None:
+            tw = perf()
             for topic, data in msgs:
                 write(topic, data, stamp)
+            t_rec += perf() - tw
         # wait for the answer
         t_wait = time.monotonic()
         t_resend = t_wait + resend
@@ -269,7 +274,9 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
                 t_resend = now + resend
         F, data = bridge.reply
         if write is not None:
+            tw = perf()
             write(T.EFFORT_COMMAND, data, stamp)
+            t_rec += perf() - tw
         if not math.isfinite(F):
             bridge.result_steps = k
             raise Diverged(f"the controller answered a non-finite force at t = {stamp * 1e-9:.6g} s")
@@ -289,7 +296,7 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
     cpu = time.process_time() - c0
     if opts.progress:
         print(f"PROGRESS {N} {N}", file=out, flush=True)
-    return BridgeResult(steps=N, n_steps=N, wall=wall, cpu=cpu, t=N * h, rc=EXIT_OK, duplicates=bridge.duplicates,
+    return BridgeResult(steps=N, n_steps=N, wall=wall, cpu=cpu, rec=t_rec, t=N * h, rc=EXIT_OK, duplicates=bridge.duplicates,
                         message=f"completed {N} steps of {h:g} s to t = {N * h:g} s")
 
 
@@ -447,7 +454,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             message = res.message + (f"; ignored {res.duplicates} repeated commands" if res.duplicates else "")
             per = 1e6 / max(res.steps, 1)
             say(message + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
-                f"bridge CPU {res.cpu * per:.0f} us/step)")
+                f"bridge CPU {res.cpu * per:.0f} us/step; recording {res.rec * per:.1f} us/step)")
         except Interrupted as e:
             status, rc = "interrupted", (EXIT_SIGINT if e.signum == signal.SIGINT else EXIT_SIGTERM)
             message = f"{e} at step {bridge.result_steps} of {N}"
