@@ -1,6 +1,8 @@
 """rclpy QoS profiles built from the plain-data profiles of :mod:`msgs_conv.topics`."""
 from __future__ import annotations
 
+import time
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from msgs_conv import topics as T
@@ -64,8 +66,6 @@ class LeanSpinner:
 
     def spin_once(self, timeout_sec: float) -> int:
         """Wait up to timeout_sec for messages; handle all that are queued; return their number."""
-        import time
-
         if self.track_node:
             self._refresh()
         ws = self._ws
