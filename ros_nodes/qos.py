@@ -1,4 +1,6 @@
-"""rclpy QoS profiles built from the plain-data profiles of :mod:`msgs_conv.topics`."""
+"""rclpy plumbing shared by the nodes: QoS profiles built from the plain-data profiles of
+:mod:`msgs_conv.topics` (:func:`profile`), and :class:`LeanSpinner`, a low-overhead wait on
+the hot subscriptions."""
 from __future__ import annotations
 
 import time
