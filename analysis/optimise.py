@@ -162,6 +162,7 @@ class Objective:
         self.evaluations = 0
         self.batches = 0
         self.eval_wall = 0.0
+        self.run_wall = 0.0  # sum of the runs' own wall times, as the workers measured them
         self.log = log
         self.J0 = None  # criterion per case at the start
 
@@ -185,6 +186,7 @@ class Objective:
             self.batches += 1
             for key, r in zip(todo, out):
                 self.cache[key] = r
+                self.run_wall += float(r.get("wall", 0.0) or 0.0)
         return [[self.cache[self._key(k[0], k[1], i)] for i in range(len(self.p.cases))] for k in points]
 
     def horizon(self, i: int) -> float:
@@ -278,21 +280,34 @@ class OptimResult:
     history: list[dict]
     case_ratios: list[float]
     executor: str = ""
+    run_wall: float = 0.0  # s, sum of the runs' wall times inside the workers
+    batches: int = 0  # executor.map calls
 
     def summary(self) -> str:
-        lines = [
-            f"criterion {self.criterion}{' (robust: worst case over %d scenarios)' % len(self.cases) if self.robust else ''}",
-            f"start     k1/c1 = {self.start[0]:.6g}, k2/d1 = {self.start[1]:.6g}: {self.criterion} = {self.J_start:.8g}",
-            f"optimum   k1/c1 = {self.k1n:.6g}, k2/d1 = {self.k2n:.6g} (k1 = {self.k1:.6g} N/m, k2 = {self.k2:.6g} N s/m): "
-            f"{self.criterion} = {self.J_opt:.8g}",
-            f"ratio optimised/initial = {self.ratio:.6f}   (paper's optimum: k1/c1 = {PAPER_OPTIMUM[0]}, k2/d1 = {PAPER_OPTIMUM[1]})",
+        c = self.criterion
+        if self.robust:
+            head = [f"criterion {c}, robust: worst case of {c}_i/{c}_i(start) over {len(self.cases)} scenarios "
+                    f"({', '.join(self.cases)})",
+                    f"start     k1/c1 = {self.start[0]:.6g}, k2/d1 = {self.start[1]:.6g}: worst ratio 1 (by definition)",
+                    f"optimum   k1/c1 = {self.k1n:.6g}, k2/d1 = {self.k2n:.6g} (k1 = {self.k1:.6g} N/m, "
+                    f"k2 = {self.k2:.6g} N s/m): worst ratio {self.ratio:.6f}",
+                    "ratios per scenario: " + ", ".join(f"{n} {v:.6f}" for n, v in zip(self.cases, self.case_ratios))]
+        else:
+            head = [f"criterion {c}",
+                    f"start     k1/c1 = {self.start[0]:.6g}, k2/d1 = {self.start[1]:.6g}: {c} = {self.J_start:.8g}",
+                    f"optimum   k1/c1 = {self.k1n:.6g}, k2/d1 = {self.k2n:.6g} (k1 = {self.k1:.6g} N/m, "
+                    f"k2 = {self.k2:.6g} N s/m): {c} = {self.J_opt:.8g}"]
+        lines = head + [
+            f"ratio optimised/initial = {self.ratio:.6f}   (paper's optimum: k1/c1 = {PAPER_OPTIMUM[0]}, "
+            f"k2/d1 = {PAPER_OPTIMUM[1]})",
             f"SLSQP: {'converged' if self.success else 'NOT converged'} ({self.message}), {self.iterations} iterations, "
             f"{self.evaluations} closed-loop runs, {self.wall:.1f} s wall on {self.executor}",
         ]
         if self.at_bound:
             lines.append("at bound: " + ", ".join(self.at_bound))
-        m = ", ".join(f"{k}: {v['rel_increase']:+.3e}" for k, v in self.margin.items())
-        lines.append(f"margin (criterion change at +-{MARGIN:.0%} of each gain): {m}")
+        m = ", ".join(f"{k}: {v['rel_increase']:+.3e}{'' if v['inside_bounds'] else ' (outside the bounds)'}"
+                      for k, v in self.margin.items())
+        lines.append(f"margin (relative change of the criterion at +-{MARGIN:.0%} of each gain): {m}")
         return "\n".join(lines)
 
     def to_json(self) -> dict:
@@ -435,8 +450,9 @@ def optimise(problem: Problem, executor: Executor, evaluate: Callable = evaluate
     margin = {}
     for (name, k), row in zip(mpts.items(), Fm):
         fw = float(np.max(row))
+        inside = all(lo <= v <= hi for v, (lo, hi) in zip(k, p.bounds))
         margin[name] = {"k1n": k[0], "k2n": k[1], "f": fw, "rel_increase": fw / f_opt - 1.0,
-                        "criterion": fw * obj.J0[0] if not robust else fw}
+                        "criterion": fw * obj.J0[0] if not robust else fw, "inside_bounds": inside}
 
     at_bound = []
     for name, v, (lo, hi), s in zip(("k1/c1", "k2/d1"), k_opt, p.bounds, p.scale):
@@ -455,4 +471,4 @@ def optimise(problem: Problem, executor: Executor, evaluate: Callable = evaluate
         ratio=f_opt, success=bool(res.success), message=str(res.message), iterations=iters,
         evaluations=obj.evaluations, wall=time.perf_counter() - t0, at_bound=at_bound,
         margin=margin, history=history, case_ratios=[float(v) for v in F_opt],
-        executor=executor.describe())
+        executor=executor.describe(), run_wall=obj.run_wall, batches=obj.batches)

@@ -1,0 +1,123 @@
+"""Benchmark: the full backswing gain optimisation (800 s at 0.01 s) on 1 and 2 local workers.
+
+Prints, for each worker count: wall time, closed-loop runs, SLSQP iterations and batches, and
+the speed-up of 2 workers over 1; as baselines measured in the same run: one closed-loop
+evaluation in this process (a loaded plant, rewound), and the ideal wall time runs x that.
+The nominal problem has 2 design variables, so one SLSQP iteration is 1 run (criterion) + 2
+runs (forward-difference gradient, in parallel): with 2 workers that is 2 rounds instead of 3,
+an upper bound of 1.5 for the speed-up whatever the executor. ``--robust`` (8 scenarios:
+8 + 16 runs per iteration) is the many-evaluation workload; it is benchmarked on a shorter
+horizon (``--robust-t-end``, default 200 s) to keep the benchmark under ~10 minutes.
+
+    python bench/bench_optimise.py                 # nominal 800 s + robust 200 s
+    python bench/bench_optimise.py --skip-robust
+Worker start-up (spawn, FMU load, JIT) is excluded from the timings and reported separately.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from analysis import optimise as O  # noqa: E402
+from analysis.closedloop import load_plant, simulate  # noqa: E402
+from analysis.executor import make_executor  # noqa: E402
+from analysis.options import RunConfig  # noqa: E402
+
+
+def single_eval(base: RunConfig, repeat: int = 3) -> float:
+    cfg = base.with_normalised_gains(*O.DEFAULT_START)
+    plant = load_plant(cfg)
+    simulate(cfg, plant=plant)  # warm
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        simulate(cfg, plant=plant)
+        best = min(best, time.perf_counter() - t0)
+    plant.close()
+    return best
+
+
+def one(prob: O.Problem, workers: int) -> dict:
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    ex = make_executor(workers=workers, warm=[c.config(prob.base, *prob.start) for c in prob.cases])
+    t_start = time.perf_counter() - t0
+    try:
+        r = O.optimise(prob, ex, progress=False)
+    finally:
+        ex.close()
+    return {"workers": workers, "wall": r.wall, "startup": t_start, "runs": r.evaluations,
+            "iterations": r.iterations, "k1n": r.k1n, "k2n": r.k2n, "J_opt": r.J_opt, "J_start": r.J_start,
+            "ratio": r.ratio, "success": r.success, "message": r.message, "at_bound": r.at_bound,
+            "margin": {k: v["rel_increase"] for k, v in r.margin.items()},
+            "run_mean": r.run_wall / max(r.evaluations, 1), "batches": r.batches,
+            "load": (load0, os.getloadavg()[0])}
+
+
+def report(title: str, rows: list[dict], t1: float) -> dict:
+    print(f"\n== {title}")
+    print(f"{'workers':>7} {'wall [s]':>9} {'start [s]':>9} {'runs':>5} {'iter':>4} {'batches':>7} {'run [s]':>7} "
+          f"{'ideal [s]':>9} {'eff':>5} {'load':>9}  result")
+    for r in rows:
+        ideal = r["runs"] * t1 / r["workers"]
+        print(f"{r['workers']:7d} {r['wall']:9.1f} {r['startup']:9.1f} {r['runs']:5d} {r['iterations']:4d} "
+              f"{r['batches']:7d} {r['run_mean']:7.3f} {ideal:9.1f} {ideal / r['wall']:5.2f} "
+              f"{r['load'][0]:4.1f}-{r['load'][1]:<4.1f}  k1/c1 = {r['k1n']:.5g}, k2/d1 = {r['k2n']:.5g}, "
+              f"ratio {r['ratio']:.6f}")
+    print("(run [s]: mean wall time of one run inside the workers -- it grows when the cores are shared; "
+          "ideal: runs x baseline / workers; load: 1-min load average before-after)")
+    same = all((r["k1n"], r["k2n"], r["J_opt"]) == (rows[0]["k1n"], rows[0]["k2n"], rows[0]["J_opt"]) for r in rows)
+    out = {"rows": rows, "identical_results": same}
+    if len(rows) >= 2:
+        s = rows[0]["wall"] / rows[-1]["wall"]
+        out["speedup"] = s
+        print(f"speed-up {rows[-1]['workers']} workers over {rows[0]['workers']}: {s:.2f}x "
+              f"(identical results: {same})")
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--t-end", type=float, default=800.0, help="nominal horizon [s] (default 800)")
+    ap.add_argument("--robust-t-end", type=float, default=200.0, help="robust horizon [s] (default 200)")
+    ap.add_argument("--skip-robust", action="store_true")
+    ap.add_argument("--skip-nominal", action="store_true")
+    ap.add_argument("--workers", default="1,2", help="worker counts (default 1,2)")
+    ap.add_argument("--json", default=None, help="write the figures to this JSON file")
+    a = ap.parse_args()
+    workers = [int(w) for w in a.workers.split(",")]
+    print(f"bench_optimise: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+    res = {}
+    if not a.skip_nominal:
+        base = RunConfig(scenario="backswing", t_end=a.t_end)
+        t1 = single_eval(base)
+        print(f"baseline: one closed-loop run backswing {a.t_end:g} s at 0.01 s in this process: {t1:.3f} s")
+        rows = [one(O.Problem(base), w) for w in workers]
+        res["nominal"] = report(f"nominal backswing optimisation, {a.t_end:g} s (bound on the speed-up: 1.5)", rows, t1)
+        res["nominal"]["single_eval"] = t1
+        r = rows[-1]
+        print(f"optimum k1/c1 = {r['k1n']:.6g}, k2/d1 = {r['k2n']:.6g}: J_L {r['J_start']:.8g} -> {r['J_opt']:.8g} "
+              f"(ratio {r['ratio']:.6f}); {r['message']}; at bound: {r['at_bound'] or 'none'}; "
+              f"margin {json.dumps({k: round(v, 6) for k, v in r['margin'].items()})}")
+    if not a.skip_robust:
+        base = RunConfig(scenario="backswing", t_end=a.robust_t_end)
+        t1 = single_eval(base)
+        print(f"\nbaseline: one closed-loop run backswing {a.robust_t_end:g} s in this process: {t1:.3f} s")
+        prob = O.Problem(base, cases=O.robust_cases(base))
+        rows = [one(prob, w) for w in workers]
+        res["robust"] = report(f"robust optimisation, 8 scenarios, {a.robust_t_end:g} s", rows, t1)
+        res["robust"]["single_eval"] = t1
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(res, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
