@@ -29,6 +29,7 @@ at t = 0 or previously used here).
 """
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import time as _time
@@ -130,10 +131,13 @@ def _close(plant) -> None:
 
 
 def clear_cache() -> None:
-    """Release the plants kept for re-use."""
-    for plant in list(_CACHE.values()):
-        _close(plant)
-    _CACHE.clear()
+    """Release the plants kept for re-use (also run at interpreter exit, so no FMU instance is
+    left to be freed during interpreter finalisation)."""
+    while _CACHE:
+        _close(_CACHE.pop(next(iter(_CACHE))))
+
+
+atexit.register(clear_cache)
 
 
 def _plant_for(cfg: RunConfig, plant):

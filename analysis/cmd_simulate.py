@@ -71,10 +71,14 @@ def run(args: argparse.Namespace) -> int:
     from analysis.closedloop import simulate
     from fmu_tether.host import PlantError
 
+    from analysis.closedloop import clear_cache
+
     try:
         res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every)
     except (ValueError, ParameterError, PlantError, FileNotFoundError) as e:
         return err(str(e).splitlines()[0] if str(e) else type(e).__name__)
+    finally:
+        clear_cache()  # free the FMU instance now, not during interpreter shutdown
     print(_fmt_summary(cfg, res))
     if res.diverged:
         print(f"tether simulate: the run diverged at t = {res.diverged_at:g} s", file=sys.stderr)

@@ -152,8 +152,16 @@ def plot_energy(run, path=None) -> Figure:
 
 
 def _low_pass(t, x, period):
+    """The low-frequency part of x: a quadratic Savitzky-Golay fit over one vibration period
+    (no lag or bend at the ends of the record, unlike a moving average)."""
+    from scipy.signal import savgol_filter
+
+    x = np.asarray(x, float)
     h = float(np.median(np.diff(t)))
-    return M._moving_average(np.asarray(x, float), max(1, int(round(period / h))))
+    m = max(5, int(round(period / h)) | 1)  # odd window
+    if m >= x.size:
+        return x.copy()
+    return savgol_filter(x, m, 2, mode="interp")
 
 
 def plot_overlay(rec_a, rec_b, path=None, labels=("initial", "optimised"), window: float = 200.0) -> Figure:
