@@ -139,49 +139,72 @@ def write_grid(grid: dict, criterion: str, stem: Path) -> list[Path]:
     return [csv_path, json_path]
 
 
+def _index_of(values: np.ndarray, v: float) -> float | None:
+    """Position of value v on an axis drawn with one equal cell per grid value (linear
+    interpolation between neighbouring grid values); None outside the grid."""
+    if values.size == 1:
+        return 0.0 if v == values[0] else None
+    order = np.argsort(values)
+    vs = values[order]
+    if v < vs[0] or v > vs[-1]:
+        return None
+    return float(np.interp(v, vs, order.astype(float)))
+
+
 def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
-    """Heat-map of the criterion over (k1/c1, k2/d1), log colour scale; returns the Figure."""
+    """Heat-map of the criterion over (k1/c1, k2/d1) on a log colour scale; returns the Figure.
+
+    One equal cell per grid point (the axes are labelled with the grid values, so uneven grids
+    such as 0, 10, 25, ... 1000 stay readable); each cell is annotated with J/J_best; diverged
+    cells are grey with a red x; the best cell (star), the paper's optimum (circle) and any
+    ``marks`` (diamonds) are placed by interpolation between the grid values."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
 
-    k1, k2 = np.asarray(grid["k1n"]), np.asarray(grid["k2n"])
+    k1, k2 = np.asarray(grid["k1n"], float), np.asarray(grid["k2n"], float)
     J = np.asarray(grid[criterion], float)
-    fig = Figure(figsize=(7.0, 5.0), dpi=110, layout="constrained")
+    fig = Figure(figsize=(1.6 + 0.62 * max(k2.size, 5), 1.5 + 0.45 * max(k1.size, 5)), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-
-    def edges(v):
-        if v.size == 1:
-            return np.array([v[0] - 0.5, v[0] + 0.5])
-        mid = 0.5 * (v[1:] + v[:-1])
-        return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
-
+    ax.set_facecolor("0.85")
     finite = J[np.isfinite(J)]
     if finite.size:
         lo, hi = float(finite.min()), float(finite.max())
         if hi <= lo:
             hi = lo * (1 + 1e-9)
-        mesh = ax.pcolormesh(edges(k2), edges(k1), np.ma.masked_invalid(J), norm=LogNorm(vmin=lo, vmax=hi),
-                             cmap="viridis", shading="flat")
+        mesh = ax.pcolormesh(np.arange(k2.size + 1) - 0.5, np.arange(k1.size + 1) - 0.5, np.ma.masked_invalid(J),
+                             norm=LogNorm(vmin=lo, vmax=hi), cmap="viridis", shading="flat")
         fig.colorbar(mesh, ax=ax, label=f"{criterion} [J s] (log scale)")
+        if J.size <= 400:
+            for i in range(k1.size):
+                for j in range(k2.size):
+                    if np.isfinite(J[i, j]):
+                        ax.text(j, i, f"{J[i, j] / lo:.3f}", ha="center", va="center", fontsize=6,
+                                color="white" if J[i, j] < math.sqrt(lo * hi) else "black")
     div = np.asarray(grid["diverged"], bool)
     if div.any():
         ii, jj = np.nonzero(div)
-        ax.scatter(k2[jj], k1[ii], marker="x", color="red", s=40, label="diverged")
+        ax.scatter(jj.astype(float), ii.astype(float), marker="x", color="red", s=40, label="diverged")
     b = best_cell(grid, criterion)
     if b:
-        ax.plot(b["k2n"], b["k1n"], marker="*", color="white", mec="black", ms=14, ls="", label="best cell")
-    ax.plot(O.PAPER_OPTIMUM[1], O.PAPER_OPTIMUM[0], marker="o", mfc="none", mec="orange", ms=11, mew=2, ls="",
-            label="paper optimum (-0.275, 101.08)")
-    for m in marks:
-        ax.plot(m[1], m[0], marker="D", color="magenta", ms=8, ls="", label=f"mark ({m[0]:.4g}, {m[1]:.4g})")
-    ax.set_xlim(edges(k2)[0], edges(k2)[-1])
-    ax.set_ylim(edges(k1)[0], edges(k1)[-1])
+        ax.plot(float(b["index"][1]), float(b["index"][0]), marker="*", color="white", mec="black", ms=14, ls="",
+                label="best cell")
+    pts = [((O.PAPER_OPTIMUM[0], O.PAPER_OPTIMUM[1]), dict(marker="o", mfc="none", mec="orange", ms=11, mew=2),
+            "paper optimum (-0.275, 101.08)")]
+    pts += [((m[0], m[1]), dict(marker="D", color="magenta", ms=7), f"mark ({m[0]:.4g}, {m[1]:.4g})") for m in marks]
+    for (a, bb), style, label in pts:
+        y, x = _index_of(k1, a), _index_of(k2, bb)
+        if x is not None and y is not None:
+            ax.plot(x, y, ls="", label=label, **style)
+    ax.set_xticks(np.arange(k2.size), [f"{v:g}" for v in k2], fontsize=7)
+    ax.set_yticks(np.arange(k1.size), [f"{v:g}" for v in k1], fontsize=7)
+    ax.set_xlim(-0.5, k2.size - 0.5)
+    ax.set_ylim(-0.5, k1.size - 0.5)
     ax.set_xlabel("$k_2/d_1$")
     ax.set_ylabel("$k_1/c_1$")
-    ax.set_title(f"{criterion} over the gains: {grid['scenario']}", fontsize=10)
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.set_title(f"{criterion} over the gains: {grid['scenario']} (cells: {criterion}/best)", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=7, frameon=False)
     if path is not None:
         fig.savefig(str(path))
     return fig

@@ -58,9 +58,17 @@ def test_heatmap_figure_shows_the_grid_log_scale_and_diverged_cells():
     mask = np.ma.getmaskarray(mesh.get_array()).reshape(J.shape)
     assert np.array_equal(mask, div) and np.allclose(data[~div], J[~div])
     crosses = [c for c in ax.collections[1:] if len(c.get_offsets()) == int(div.sum())]
-    assert crosses and sorted(map(tuple, crosses[0].get_offsets())) == [(1000.0, -0.5), (1000.0, 0.0)]
+    # one equal cell per grid value: positions are (k2 index, k1 index), ticks carry the values
+    assert crosses and sorted(map(tuple, crosses[0].get_offsets())) == [(3.0, 0.0), (3.0, 1.0)]
     star = [l for l in ax.lines if l.get_label() == "best cell"][0]
-    assert (star.get_xdata()[0], star.get_ydata()[0]) == (100.0, 0.0)
+    assert (star.get_xdata()[0], star.get_ydata()[0]) == (2.0, 1.0)
+    mark = [l for l in ax.lines if l.get_label().startswith("mark")][0]
+    assert mark.get_xdata()[0] == pytest.approx(1 + 40 / 90) and mark.get_ydata()[0] == pytest.approx(1.2)
+    paper = [l for l in ax.lines if l.get_label().startswith("paper")][0]
+    assert paper.get_xdata()[0] == pytest.approx(2 + 1.08 / 900) and paper.get_ydata()[0] == pytest.approx(0.45)
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0", "10", "100", "1000"]
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["-0.5", "0", "0.5"]
+    assert "1.000" in [t.get_text() for t in ax.texts]  # cells annotated with J/J_best
     assert ax.get_xlabel() == "$k_2/d_1$" and ax.get_ylabel() == "$k_1/c_1$"
     assert len(fig.axes) == 2  # the colour bar
     assert best_cell(grid, "J_L")["index"] == [1, 2]
