@@ -217,11 +217,11 @@ class TetherPlantBase(Fmi2Slave):
             else:
                 top = max(vrs)
                 self._last_vrs, self._last_top = vrs, top
-            if self._stale_S:
-                self._refresh(dyn.OUT_SENSORS if top < dyn.N_SENSOR_OUT else dyn.OUT_NO_ENERGY)
-            elif top >= dyn.N_SENSOR_OUT:
-                self._refresh(dyn.OUT_NO_ENERGY)
-        if self._stale_E and self._vr_E in vrs:
+            if top >= dyn.N_SENSOR_OUT:  # one kernel call, with E_mech only if asked for
+                self._refresh(dyn.OUT_ALL if self._stale_E and self._vr_E in vrs else dyn.OUT_NO_ENERGY)
+            elif self._stale_S:
+                self._refresh(dyn.OUT_SENSORS)
+        elif self._stale_E and self._vr_E in vrs:
             m = self._model
             self._reals[self._vr_E] = dyn.mechanical_energy(m.y, m.p, self.n)
             self._stale_E = False
