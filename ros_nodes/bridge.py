@@ -234,6 +234,7 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
     t0 = time.perf_counter()
     c0 = time.process_time()
     bridge.result_steps = 0
+    resends = 0
     for k in range(N):
         stamp = stamp_ns(k, h)
         outputs = plant.outputs()
@@ -271,7 +272,13 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
                                   f"within {timeout:g} s: the controller stopped answering{extra}")
             if now > t_resend:
                 pub_js(js)
+                resends += 1
                 t_resend = now + resend
+        if bridge.duplicates > resends + 3:  # each re-sent sample may be answered twice, no more
+            bridge.result_steps = k
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            raise BridgeError(f"{bridge.duplicates} extra commands by step {k}: more than one controller is "
+                              f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         F, data = bridge.reply
         if write is not None:
             tw = perf()

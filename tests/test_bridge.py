@@ -19,6 +19,23 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "config" / "controller_example.yaml"
 
 
+@pytest.fixture(scope="module", autouse=True)
+def free_domain():
+    """A ROS domain no other DDS participant on this machine uses (tests/conftest.py's id is
+    random and may collide with a concurrent test session)."""
+    from analysis.live import free_domain_id
+
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
+    try:
+        yield os.environ["ROS_DOMAIN_ID"]
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+
+
 def bridge_cmd(*args):
     return [sys.executable, "-m", "ros_nodes.bridge", *args]
 
@@ -145,12 +162,14 @@ def test_two_controllers_on_the_domain_are_refused(tmp_path):
                 line = c.stderr.readline()
                 assert line, "controller exited"
         time.sleep(0.5)
-        res = subprocess.run(bridge_cmd("backswing", "--t-end", "1", "-o", str(tmp_path / "two.mcap")),
+        # long enough that a controller discovered after the start check is caught by its commands
+        res = subprocess.run(bridge_cmd("backswing", "--t-end", "60", "-o", str(tmp_path / "two.mcap")),
                              capture_output=True, text=True, timeout=120)
     finally:
         for c in ctls:
             if c.poll() is None:
                 c.send_signal(signal.SIGINT)
             finish(c)
-    assert res.returncode == 1
-    assert "another controller is running" in res.stderr
+    assert res.returncode == 1, res.stderr
+    # refused at start, or (if the second one was discovered late) by its extra commands
+    assert "another controller is running" in res.stderr or "more than one controller" in res.stderr

@@ -47,6 +47,23 @@ def stop(proc, sig=signal.SIGINT, timeout=10.0):
     return proc.returncode, out, err
 
 
+@pytest.fixture(scope="module", autouse=True)
+def free_domain():
+    """A ROS domain no other DDS participant on this machine uses (tests/conftest.py's id is
+    random and may collide with a concurrent test session)."""
+    from analysis.live import free_domain_id
+
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
+    try:
+        yield os.environ["ROS_DOMAIN_ID"]
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+
+
 class Probe:
     """The bridge's side of the handshake, in the test process (own rclpy context)."""
 
