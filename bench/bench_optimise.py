@@ -60,6 +60,34 @@ def one(prob: O.Problem, workers: int) -> dict:
             "load": (load0, os.getloadavg()[0])}
 
 
+def batch_speedup(base: RunConfig, workers: list[int], runs: int = 16, repeat: int = 3) -> dict:
+    """One executor batch of ``runs`` independent closed-loop runs (the shape of a robust
+    gradient: 2 x 8 scenarios), on each worker count; best of ``repeat``, pools interleaved so
+    that a change of the machine's load hits both alike."""
+    from analysis.executor import config_to_item, evaluate_config
+
+    items = [config_to_item(base.with_normalised_gains(-0.1 * (i % 4), 10.0 + 5.0 * i)) for i in range(runs)]
+    pools = {w: make_executor(workers=w, warm=base) for w in workers}
+    best = {w: math.inf for w in workers}
+    try:
+        ref = None
+        for _ in range(repeat):
+            for w, ex in pools.items():
+                t0 = time.perf_counter()
+                out = ex.map(evaluate_config, items)
+                best[w] = min(best[w], time.perf_counter() - t0)
+                vals = [r["J_L"] for r in out]
+                assert ref is None or vals == ref, "results differ between worker counts"
+                ref = vals
+    finally:
+        for ex in pools.values():
+            ex.close()
+    print(f"\n== one batch of {runs} runs ({base.horizon():g} s each), best of {repeat}")
+    for w in workers:
+        print(f"{w:7d} workers: {best[w]:7.2f} s" + (f"   speed-up {best[workers[0]] / best[w]:.2f}x" if w != workers[0] else ""))
+    return {"runs": runs, "wall": best, "speedup": best[workers[0]] / best[workers[-1]]}
+
+
 def report(title: str, rows: list[dict], t1: float) -> dict:
     print(f"\n== {title}")
     print(f"{'workers':>7} {'wall [s]':>9} {'start [s]':>9} {'runs':>5} {'iter':>4} {'batches':>7} {'run [s]':>7} "
@@ -88,6 +116,7 @@ def main() -> int:
     ap.add_argument("--robust-t-end", type=float, default=200.0, help="robust horizon [s] (default 200)")
     ap.add_argument("--skip-robust", action="store_true")
     ap.add_argument("--skip-nominal", action="store_true")
+    ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--workers", default="1,2", help="worker counts (default 1,2)")
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
     a = ap.parse_args()
@@ -105,6 +134,8 @@ def main() -> int:
         print(f"optimum k1/c1 = {r['k1n']:.6g}, k2/d1 = {r['k2n']:.6g}: J_L {r['J_start']:.8g} -> {r['J_opt']:.8g} "
               f"(ratio {r['ratio']:.6f}); {r['message']}; at bound: {r['at_bound'] or 'none'}; "
               f"margin {json.dumps({k: round(v, 6) for k, v in r['margin'].items()})}")
+    if not a.skip_batch:
+        res["batch"] = batch_speedup(RunConfig(scenario="backswing", t_end=a.robust_t_end), workers)
     if not a.skip_robust:
         base = RunConfig(scenario="backswing", t_end=a.robust_t_end)
         t1 = single_eval(base)

@@ -31,6 +31,23 @@ def tether(*args, timeout=600):
                           timeout=timeout)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def free_domain():
+    """A ROS domain no other DDS participant on this machine uses (conftest's id is random and
+    may collide with a concurrent session: the parameter check must reach OUR controller)."""
+    from analysis.live import free_domain_id
+
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
+    try:
+        yield os.environ["ROS_DOMAIN_ID"]
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+
+
 @pytest.fixture(scope="module")
 def opt(tmp_path_factory):
     """One real optimisation through the CLI (2 local worker processes)."""
@@ -70,7 +87,8 @@ def test_optimiser_moves_converges_and_reports(opt):
     assert set(r["margin"]) == {"k1/c1 -10%", "k1/c1 +10%", "k2/d1 -10%", "k2/d1 +10%"}
     # inside the box the +-10 % points are all worse (a point outside a bound may be better)
     for name, m in r["margin"].items():
-        if a1 <= m["k1n"] <= b1 and a2 <= m["k2n"] <= b2:
+        assert m["inside_bounds"] == (a1 <= m["k1n"] <= b1 and a2 <= m["k2n"] <= b2)
+        if m["inside_bounds"]:
             assert m["rel_increase"] > 0, name
 
 
