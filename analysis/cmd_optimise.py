@@ -179,7 +179,7 @@ def _json_default(o):
 
 
 def run(args) -> int:
-    from analysis.executor import make_executor
+    from analysis.executor import make_executor, preflight
 
     try:
         prob = problem_from_args(args)
@@ -190,6 +190,11 @@ def run(args) -> int:
     if outdir.exists() and not outdir.is_dir():
         print(f"tether optimise: {outdir} exists and is not a directory", file=sys.stderr)
         return 2
+    try:
+        preflight(prob.base)
+    except (ValueError, OSError, RuntimeError) as e:  # ParameterError, PlantError, missing FMU
+        print(f"tether optimise: {e}", file=sys.stderr)
+        return 1
     try:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler,
                            warm=[c.config(prob.base, *prob.start) for c in prob.cases[:1]])
@@ -204,6 +209,9 @@ def run(args) -> int:
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
         return 2
+    except (RuntimeError, OSError) as e:  # a worker died, the cluster went away, an FMU error
+        print(f"tether optimise: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     finally:
         ex.close()
     print(result.summary())

@@ -211,7 +211,7 @@ def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
 
 
 def run(args) -> int:
-    from analysis.executor import make_executor
+    from analysis.executor import make_executor, preflight
 
     try:
         if args.k1 is not None or args.k2 is not None:
@@ -236,6 +236,12 @@ def run(args) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     n_runs = len(configs) * k1n.size * k2n.size
     try:
+        for cfg in configs.values():
+            preflight(cfg)
+    except (ValueError, OSError, RuntimeError) as e:  # ParameterError, PlantError, missing FMU
+        print(f"tether sweep: {e}", file=sys.stderr)
+        return 1
+    try:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler, warm=list(configs.values()))
     except (RuntimeError, ValueError, OSError) as e:
         print(f"tether sweep: {e}", file=sys.stderr)
@@ -243,6 +249,9 @@ def run(args) -> int:
     print(f"tether sweep: {n_runs} closed-loop runs on {ex.describe()}", flush=True)
     try:
         grids = _sweep_with_progress(configs, k1n, k2n, ex)
+    except (RuntimeError, OSError) as e:  # a worker died, the cluster went away, an FMU error
+        print(f"tether sweep: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     finally:
         ex.close()
     for name, g in grids.items():

@@ -159,6 +159,14 @@ def evaluate_config(item: dict) -> dict:
     }
 
 
+def preflight(cfg: RunConfig) -> None:
+    """Load and close ``cfg``'s plant in this process, so that a missing or invalid FMU or a bad
+    plant parameter is one clear error here rather than a dead worker pool.
+    Raises ``PlantError``/``ParameterError``/``FileNotFoundError``/``ValueError``."""
+    plant = _load_plant(cfg)
+    _close_quietly(plant)
+
+
 def _init_worker(warm_items: list[dict]) -> None:
     """Pool initializer: load (and JIT) the plants of ``warm_items`` once in this worker."""
     for item in warm_items:

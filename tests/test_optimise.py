@@ -167,6 +167,14 @@ def test_a_diverging_start_is_reported_not_crashed(tmp_path):
     assert not (tmp_path / "x" / "gains.yaml").exists()
 
 
+def test_missing_or_invalid_fmu_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not a zip")
+    for fmu, word in [(tmp_path / "none.fmu", "FMU not found"), (bad, "not a valid FMU")]:
+        p = tether("optimise", *ARGS, "--workers", "2", "--fmu", str(fmu), "-o", str(tmp_path / "z"))
+        assert p.returncode == 1 and word in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
 def test_bad_options_are_clear_errors(tmp_path):
     for args, word in [(["--start", "20", "10"], "outside the bounds"), (["--k1n", "0.1"], "--start"),
                        (["--law", "lateral"], "longitudinal")]:

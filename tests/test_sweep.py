@@ -93,3 +93,11 @@ def test_diverged_runs_are_marked_not_fatal(tmp_path):
 def test_bad_sweep_options(tmp_path, args, word):
     p = tether("sweep", "backswing", *args, "--workers", "0", "-o", str(tmp_path))
     assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_invalid_fmu_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not a zip")
+    p = tether("sweep", "backswing", "--k1n", "0:1:2", "--k2n", "0:10:2", "--fmu", str(bad), "--workers", "2",
+               "-o", str(tmp_path))
+    assert p.returncode == 1 and "not a valid FMU" in p.stderr and "Traceback" not in p.stderr, p.stderr
