@@ -101,6 +101,7 @@ class Probe:
         return self.got[-1]
 
     def close(self):
+        self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
 

@@ -169,7 +169,10 @@ def test_live_run_equals_offline_closed_loop(two_runs, tmp_path):
     live, md = read_mcap(rec)
     cfg = RunConfig.from_metadata(md)
     off_path = tmp_path / "offline.mcap"
-    res = closedloop.simulate(cfg, record=off_path)
+    try:
+        res = closedloop.simulate(cfg, record=off_path)
+    finally:
+        closedloop.clear_cache()  # free the FMU instance now, not at interpreter exit
     assert not res.diverged, res.message
     offline, _ = read_mcap(off_path)
     for topic in (T.JOINT_STATES, T.EFFORT_COMMAND, T.PLANT_OUTPUTS):
