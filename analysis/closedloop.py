@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.options import RunConfig
-from fmu_tether.layout import O
+from fmu_tether.layout import N_SCALAR_OUT, O
 from ros_nodes.control import WinchController
 
 SOURCE = "tether simulate"
@@ -195,13 +195,21 @@ class _Recorder:
         self.writer = RecordingWriter(str(path), md)
         self.write = self.writer.write
         self.beads_every = int(cfg.beads_every)
+        self._ns = N_SCALAR_OUT
+        self._buf = np.zeros(len(plant.output_names))
         from msgs_conv.topics import EFFORT_COMMAND
 
         self.topic_command = EFFORT_COMMAND
 
     def state(self, k: int, stamp: int, plant) -> None:
         write = self.write
-        for topic, data in self.enc.step(stamp, plant.outputs(), beads=(k % self.beads_every == 0)):
+        beads = k % self.beads_every == 0
+        if beads:
+            a = plant.outputs()
+        else:  # only the scalars are encoded: skip reading the 3n bead outputs
+            a = self._buf
+            a[:self._ns] = plant.scalars()
+        for topic, data in self.enc.step(stamp, a, beads=beads):
             write(topic, data, stamp)
 
     def command(self, stamp: int, F: float) -> None:
