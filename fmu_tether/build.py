@@ -122,7 +122,9 @@ def model_description(n: int, digest: str | None = None) -> bytes:
 def _bundle_init(pkg: str, digest: str) -> str:
     return (
         f'"""tether-sim model code bundled into {MODEL_IDENTIFIER}.fmu (sources hash {digest})."""\n'
-        "KEEPALIVE = []  # references the entry module keeps alive (see there)\n"
+        "# scipy.linalg first: without it, a host process that ran this FMU intermittently\n"
+        "# aborted at exit ('corrupted double-linked list' in libgfortran's finaliser)\n"
+        "import scipy.linalg  # noqa: F401\n"
         "from . import numba_cache as _numba_cache\n\n"
         "_numba_cache.install(__path__[0], __name__)  # before any @njit(cache=True) module\n"
     )
@@ -131,11 +133,12 @@ def _bundle_init(pkg: str, digest: str) -> str:
 def _entry_module(pkg: str, n: int) -> str:
     return (
         f'"""Entry module of {MODEL_IDENTIFIER}.fmu: pythonfmu loads it by name (slavemodule.txt)."""\n'
-        f"from {pkg} import KEEPALIVE as _KEEPALIVE\n"
+        "import ctypes as _ctypes\n\n"
         f"from {pkg}.slave import TetherPlantBase as _TetherPlantBase\n\n"
         "# pythonfmu 0.7.0 re-executes this file for every instance with the module's dict as\n"
-        "# globals and then DECREFs that borrowed dict: one extra reference per execution.\n"
-        "_KEEPALIVE.append(globals())\n\n\n"
+        "# globals and then DECREFs that borrowed dict: add one reference per execution, owned\n"
+        "# by nobody (a reference held in a list would be released again at interpreter exit).\n"
+        "_ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))\n\n\n"
         f"class {MODEL_IDENTIFIER}(_TetherPlantBase):\n"
         f'    """{MODEL_IDENTIFIER} with n = {n} beads."""\n\n'
         f"    N_BEADS = {n}\n"

@@ -307,24 +307,30 @@ def rk4_try_sensors(y, y_new, p, F_act, n, h, nsub, buf, out, l_S_eq):
     OUT_SENSORS of :func:`compute_outputs_level`): one call per communication step."""
     st = rk4_try(y, y_new, p, F_act, n, h, nsub, buf)
     if st == 0:
-        compute_outputs_level(y_new, p, F_act, n, l_S_eq, out, OUT_SENSORS)
+        compute_outputs_work(y_new, p, F_act, n, l_S_eq, out, OUT_SENSORS, buf[5])
     return st
 
 
 def make_buffers(n: int) -> np.ndarray:
-    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work)."""
-    return np.zeros((6, max(L.state_size(n), 64)))
+    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work; each row at
+    least 128 long, so row 5 also serves :func:`compute_outputs_work`)."""
+    return np.zeros((6, max(L.state_size(n), 128)))
 
 
 @nb.njit(**_JIT)
 def mechanical_energy(y, p, n):
     """Total mechanical energy [J]: kinetic (translation + rotation), gravity incl. the
     rigid bodies' second-order term, and tether elastic energy (taut segments only when slack)."""
+    return mechanical_energy_work(y, p, n, np.zeros(64))
+
+
+@nb.njit(**_JIT)
+def mechanical_energy_work(y, p, n, work):
+    """:func:`mechanical_energy` with caller-provided scratch ``work`` (len >= 64): no allocation."""
     nb_ = n + 2
     iv = L.off_v(n)
     mu = p[L.P_MU]
     EA, l0, slack = p[L.P_EA], p[L.P_L0], p[L.P_SLACK]
-    work = np.zeros(64)
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
@@ -386,10 +392,18 @@ def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
     """Like :func:`compute_outputs`, for lazy callers: ``level`` OUT_SENSORS writes only the
     winch sensors (outputs 0 .. N_SENSOR_OUT-1), OUT_NO_ENERGY everything but ``E_mech``
     (the costliest output), OUT_ALL everything. ``out`` may be longer than the output array."""
+    compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, np.zeros(128))
+
+
+@nb.njit(**_JIT)
+def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
+    """:func:`compute_outputs_level` with caller-provided scratch ``work`` (len >= 128): no
+    allocation (the FMU calls this on every step)."""
     iv = L.off_v(n)
     ii = L.off_int(n)
     EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
-    work = np.zeros(64)
+    for k in range(64):
+        work[k] = 0.0
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
@@ -399,13 +413,18 @@ def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
     XS = y[0:3]
     VS = y[iv:iv + 3]
     rS = math.sqrt(XS[0] ** 2 + XS[1] ** 2 + XS[2] ** 2)
-    er = XS / rS
+    er, en, et = work[64:67], work[67:70], work[70:73]
+    s, sv = work[73:76], work[76:79]
+    for k in range(3):
+        er[k] = XS[k] / rS
     h0 = XS[1] * VS[2] - XS[2] * VS[1]
     h1 = XS[2] * VS[0] - XS[0] * VS[2]
     h2 = XS[0] * VS[1] - XS[1] * VS[0]
     hn = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-    en = np.array([h0 / hn, h1 / hn, h2 / hn])
-    et = np.array([en[1] * er[2] - en[2] * er[1], en[2] * er[0] - en[0] * er[2], en[0] * er[1] - en[1] * er[0]])
+    en[0], en[1], en[2] = h0 / hn, h1 / hn, h2 / hn
+    et[0] = en[1] * er[2] - en[2] * er[1]
+    et[1] = en[2] * er[0] - en[0] * er[2]
+    et[2] = en[0] * er[1] - en[1] * er[0]
     wO = hn / (rS * rS)  # frame angular rate about e_n
 
     # segment 0: station attachment -> bead 1 (or payload attachment when n = 0)
@@ -415,8 +434,9 @@ def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
     else:
         b1 = att_P
         vb1 = vatt_P
-    s = b1 - att_S
-    sv = vb1 - vatt_S
+    for k in range(3):
+        s[k] = b1[k] - att_S[k]
+        sv[k] = vb1[k] - vatt_S[k]
     l = math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
     ldot = (s[0] * sv[0] + s[1] * sv[1] + s[2] * sv[2]) / l
     # components in O and their rates relative to O: d/dt_O s = ds/dt - wO e_n x s
@@ -499,9 +519,9 @@ def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
     out[O_W_act] = y[ii + L.INT_W_ACT]
     out[O_W_diss] = y[ii + L.INT_W_DISS]
     if level == OUT_ALL:
-        out[O_E_mech] = mechanical_energy(y, p, n)
-    dd = y[ixP:ixP + 3] - XS
-    out[O_d_SP] = math.sqrt(dd[0] ** 2 + dd[1] ** 2 + dd[2] ** 2)
+        out[O_E_mech] = mechanical_energy_work(y, p, n, work[:64])
+    dd0, dd1, dd2 = y[ixP] - XS[0], y[ixP + 1] - XS[1], y[ixP + 2] - XS[2]
+    out[O_d_SP] = math.sqrt(dd0 ** 2 + dd1 ** 2 + dd2 ** 2)
     out[O_Omega_orb] = Om
 
 

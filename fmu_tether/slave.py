@@ -46,10 +46,8 @@ DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=800.0, step_size=0.1)
 def _survive_exception(slave) -> None:
     """Compensate pythonfmu's extra DECREF of class, instance and log queue on an exception
     (``handle_py_exception`` -> ``cleanPyObject``, repeated by the instance's destructor)."""
-    incref = ctypes.pythonapi.Py_IncRef
-    incref.argtypes = [ctypes.py_object]
     for obj in (type(slave), slave, slave.log_queue):
-        incref(obj)
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
 class TetherPlantBase(Fmi2Slave):
@@ -171,7 +169,7 @@ class TetherPlantBase(Fmi2Slave):
 
     def _refresh(self, level: int) -> None:
         m = self._model
-        dyn.compute_outputs_level(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, level)
+        dyn.compute_outputs_work(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, level, m.buf[5])
         self._stale_S = False
         if level != dyn.OUT_SENSORS:
             self._stale = False
@@ -223,7 +221,7 @@ class TetherPlantBase(Fmi2Slave):
                 self._refresh(dyn.OUT_SENSORS)
         elif self._stale_E and self._vr_E in vrs:
             m = self._model
-            self._reals[self._vr_E] = dyn.mechanical_energy(m.y, m.p, self.n)
+            self._reals[self._vr_E] = dyn.mechanical_energy_work(m.y, m.p, self.n, m.buf[5])
             self._stale_E = False
         r = self._reals
         try:

@@ -224,11 +224,6 @@ RAW = textwrap.dedent(r"""
     fmu.terminate()
     fmu.fmi2FreeInstance(fmu.component)
     print(json.dumps(results), flush=True)
-    # Leave without the C runtime's exit handlers: at exit, libgfortran's finaliser (loaded with
-    # scipy via numba) intermittently reports heap corruption after pythonfmu instances ran in
-    # the process, with or without errors (see docs/fmu.md, "Known issues").
-    import os
-    os._exit(0)
 """)
 
 
@@ -246,7 +241,7 @@ def test_raw_fmi_bad_inputs_error_status_and_message(fmu20, tmp_path):
     script.write_text(RAW)
     r = subprocess.run([sys.executable, str(script), str(fmu20), json.dumps(cases)],
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]  # incl. a clean interpreter exit
     res = json.loads(r.stdout.strip().splitlines()[-1])
     expect = {
         "L_T_zero": "invalid parameter L_T = 0.0: valid range (0, 1e+07] m",
