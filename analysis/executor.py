@@ -22,6 +22,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 from collections import OrderedDict
@@ -163,12 +164,17 @@ def preflight(cfg: RunConfig) -> None:
     """Load and close ``cfg``'s plant in this process, so that a missing or invalid FMU or a bad
     plant parameter is one clear error here rather than a dead worker pool.
     Raises ``PlantError``/``ParameterError``/``FileNotFoundError``/``ValueError``."""
-    plant = _load_plant(cfg)
-    _close_quietly(plant)
+    with _PLANTS.borrow(cfg):  # kept loaded (closing and re-loading FMUs is what we avoid)
+        pass
 
 
 def _init_worker(warm_items: list[dict]) -> None:
     """Pool initializer: load (and JIT) the plants of ``warm_items`` once in this worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+    _warm(warm_items)
+
+
+def _warm(warm_items: list[dict]) -> None:
     for item in warm_items:
         with _PLANTS.borrow(item_to_config(item)):
             pass
@@ -216,10 +222,24 @@ class SerialExecutor(Executor):
 
     def __init__(self, warm_items: list[dict] | None = None):
         self.workers = 1
-        _init_worker(list(warm_items or []))
+        _warm(list(warm_items or []))
 
     def map(self, fn, items):
-        return [fn(it) for it in items]
+        """Ctrl-C is deferred to the end of the running evaluation: raised inside the FMU's
+        own Python code it would look like a failed step, not an interrupt."""
+        if threading.current_thread() is not threading.main_thread():
+            return [fn(it) for it in items]
+        hit = []
+        old = signal.signal(signal.SIGINT, lambda *a: hit.append(1))
+        try:
+            out = []
+            for it in items:
+                out.append(fn(it))
+                if hit:
+                    raise KeyboardInterrupt
+            return out
+        finally:
+            signal.signal(signal.SIGINT, old)
 
     def close(self):
         pass
@@ -238,8 +258,18 @@ class LocalExecutor(Executor):
         self.workers = n
         self._pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
                                             initializer=_init_worker, initargs=(list(warm_items or []),))
-        if warm_items:
+        # start the workers now with SIGINT ignored (inherited through spawn/exec): Ctrl-C is
+        # the parent's business -- it stops the pool -- and never lands inside an FMU call
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
             self.start()
+        except BaseException:
+            self.terminate()
+            raise
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
 
     def start(self, timeout: float = 120.0) -> int:
         """Start every worker process now (each runs the initializer: FMU load + JIT), so that
@@ -258,10 +288,26 @@ class LocalExecutor(Executor):
         futures = [self._pool.submit(fn, it) for it in items]
         try:
             return [f.result() for f in futures]
-        except BaseException:
+        except Exception:
             for f in futures:
                 f.cancel()
             raise
+        except BaseException:  # KeyboardInterrupt / SystemExit: stop the workers at once
+            self.terminate()
+            raise
+
+    def terminate(self) -> None:
+        """Kill the worker processes now (running evaluations are lost) and drop the pool."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for pr in procs:
+            if pr.is_alive():
+                pr.terminate()
+        for pr in procs:
+            pr.join(timeout=5.0)
+        pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self):
         if self._pool is not None:

@@ -91,15 +91,17 @@ def batch_speedup(base: RunConfig, workers: list[int], runs: int = 16, repeat: i
 def report(title: str, rows: list[dict], t1: float) -> dict:
     print(f"\n== {title}")
     print(f"{'workers':>7} {'wall [s]':>9} {'start [s]':>9} {'runs':>5} {'iter':>4} {'batches':>7} {'run [s]':>7} "
-          f"{'ideal [s]':>9} {'eff':>5} {'load':>9}  result")
+          f"{'ideal [s]':>9} {'eff':>5} {'busy':>5} {'load':>9}  result")
     for r in rows:
         ideal = r["runs"] * t1 / r["workers"]
         print(f"{r['workers']:7d} {r['wall']:9.1f} {r['startup']:9.1f} {r['runs']:5d} {r['iterations']:4d} "
               f"{r['batches']:7d} {r['run_mean']:7.3f} {ideal:9.1f} {ideal / r['wall']:5.2f} "
+              f"{r['run_mean'] * r['runs'] / (r['workers'] * r['wall']):5.2f} "
               f"{r['load'][0]:4.1f}-{r['load'][1]:<4.1f}  k1/c1 = {r['k1n']:.5g}, k2/d1 = {r['k2n']:.5g}, "
               f"ratio {r['ratio']:.6f}")
     print("(run [s]: mean wall time of one run inside the workers -- it grows when the cores are shared; "
-          "ideal: runs x baseline / workers; load: 1-min load average before-after)")
+          "ideal: runs x baseline / workers; eff = ideal / wall; busy: fraction of the wall time the workers "
+          "spent in runs = runs x run / (workers x wall); load: 1-min load average before-after)")
     same = all((r["k1n"], r["k2n"], r["J_opt"]) == (rows[0]["k1n"], rows[0]["k2n"], rows[0]["J_opt"]) for r in rows)
     out = {"rows": rows, "identical_results": same}
     if len(rows) >= 2:

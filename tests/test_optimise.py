@@ -182,6 +182,51 @@ def test_bad_options_are_clear_errors(tmp_path):
         assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
 
 
+def _group_alive(pgid: int) -> list[int]:
+    alive = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                if int(fields[2]) == pgid and fields[0] != "Z":
+                    alive.append(int(d))
+            except (OSError, IndexError, ValueError):
+                pass
+    return alive
+
+
+@pytest.mark.parametrize("workers", ["2", "0"])
+def test_ctrl_c_stops_the_optimiser_and_its_workers(tmp_path, workers):
+    p = subprocess.Popen([sys.executable, "-m", "analysis.cli", "optimise", "backswing", "--t-end", "100",
+                          "--workers", workers, "-o", str(tmp_path / "int")], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        line = ""
+        while "iter   1" not in line and time.monotonic() - t0 < 120:  # inside the optimisation
+            line = p.stdout.readline()
+            if not line and p.poll() is not None:
+                break
+        assert "iter   1" in line, p.stderr.read()
+        os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+        rc = p.wait(timeout=30)
+        err = p.stderr.read()
+        assert rc == 130 and "interrupted" in err and "Traceback" not in err, err
+        t1 = time.monotonic()
+        while _group_alive(p.pid) and time.monotonic() - t1 < 10:
+            time.sleep(0.2)
+        assert not _group_alive(p.pid)  # no stray worker processes
+        assert not (tmp_path / "int" / "gains.yaml").exists()
+    finally:
+        if p.poll() is None or _group_alive(p.pid):
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait(timeout=10)
+
+
 # ---------------------------------------------------------------- ROS 2: the node and a live run
 def _stop(proc, timeout=10.0):
     if proc.poll() is None:
