@@ -259,3 +259,33 @@ def test_raw_fmi_bad_inputs_error_status_and_message(fmu20, tmp_path):
     sk = res["all_starts_stationkeeping"]
     assert sk["status"] == 0 and sk["got"][0] == 100.0e3 and sk["got"][1] == pytest.approx(100.0e3, rel=0.01)
     assert res["after"][0] == pytest.approx(20.0e3 * math.cos(0.6), rel=0.01)  # backswing, 0.6 rad ahead
+
+
+def test_tunable_and_fixed_parameters_during_the_simulation(fmu20, tmp_path, capsys):
+    """D_T is tunable (damping switched off mid-run stops the dissipation); L_T is fixed
+    (setting it after initialisation is an error naming it)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu20))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu20), unzipdir=str(tmp_path / "x")),
+                    modelIdentifier="TetherPlant", instanceName="tunable")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    for k in range(100):
+        fmu.doStep(k * 0.1, 0.1)
+    W1 = fmu.getReal([vr["W_diss"]])[0]
+    assert W1 > 0.0
+    fmu.setReal([vr["D_T"]], [0.0])
+    assert fmu.getReal([vr["D_T"]]) == [0.0]
+    for k in range(100, 200):
+        fmu.doStep(k * 0.1, 0.1)
+    W2 = fmu.getReal([vr["W_diss"]])[0]
+    assert abs(W2 - W1) < 1e-6 * W1  # no damping, taut tether: nothing dissipated
+    with pytest.raises(Exception, match="status 4"):
+        fmu.setReal([vr["L_T"]], [1.0e4])
+    assert "invalid parameter L_T = 10000.0: fixed after initialisation" in capsys.readouterr().err
+    fmu.fmi2FreeInstance(fmu.component)
