@@ -20,6 +20,12 @@ def backswing(t_end=30.0, k1n=0.0, k2n=10.0, **kw) -> RunConfig:
     return RunConfig(scenario="backswing", n=20, t_end=t_end, **kw).with_normalised_gains(k1n, k2n).validate()
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _free_cached_plants():
+    yield
+    C.clear_cache()  # plants simulate() loaded for itself
+
+
 @pytest.fixture(scope="module")
 def plant():
     p = C.load_plant(backswing())
