@@ -52,11 +52,14 @@ SCENARIOS: dict[str, dict] = {
         _n=50, _t_end=3, _t_end_unit="orbits",
         _doc="station-keeping: vertical tether, large longitudinal vibration (extra strain 3e-4)",
     ),
+    # strain_0 = 5e-4 (about 10 m): the paper's "small longitudinal vibrations" that excite the
+    # capsule's tumbling; without them this model keeps the capsule aligned with the tether
+    # (max |beta_P| 0.51 rad over 2 orbits, no inversion). See docs/model.md.
     "swing3d": dict(
         L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
-        theta_0=0.5, phi_0=0.3, strain_0=0.0,
+        theta_0=0.5, phi_0=0.3, strain_0=5.0e-4,
         _n=20, _t_end=2, _t_end_unit="orbits",
-        _doc="3-D swing: straight tether 0.5 rad ahead and 0.3 rad out of plane",
+        _doc="3-D swing: straight tether 0.5 rad ahead and 0.3 rad out of plane, small longitudinal vibration",
     ),
     "backswing": dict(
         L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,

@@ -82,18 +82,27 @@ def test_unperturbed_equilibrium_stays_put():
     assert np.max(np.abs(rec[:, O["l_S"]] - rec[:, O["l_S_eq"]])) < 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="the present plant model keeps the capsule aligned with the "
-                   "tether in swing3d (max |beta_P| about 0.51 rad over 2 orbits): no inversion as in "
-                   "the paper's Fig. 4 (see docs/fmu.md)")
 def test_swing3d_payload_tumbles():
-    Om, t, rec, _ = run_plant(20, "swing3d", None, t_end=float(int(2 * T_20)), h=1.0)
-    assert np.max(np.abs(rec[:, O["beta_P"]])) > math.pi / 2
+    """The swing3d preset (with its small longitudinal vibration, strain_0 = 5e-4): the tether
+    goes slack for moments and the capsule, free of its pendulum torque, inverts."""
+    Om, t, rec, _ = run_plant(20, "swing3d", None, t_end=1000.0, h=1.0)
+    beta = rec[:, O["beta_P"]]
+    assert np.max(np.abs(beta)) > math.pi / 2
+    assert np.min(rec[:, O["T_S"]]) == 0.0  # the slack episodes that release the capsule
+
+
+def test_swing3d_without_longitudinal_vibration_does_not_tumble():
+    """Counter-check of the mechanism: the same swing with strain_0 = 0 keeps the capsule
+    aligned with the tether (taut throughout, |beta_P| stays near the 0.5 rad swing)."""
+    Om, t, rec, _ = run_plant(20, "swing3d", {"strain_0": 0.0}, t_end=1000.0, h=1.0)
+    assert np.max(np.abs(rec[:, O["beta_P"]])) < 0.6
+    assert np.min(rec[:, O["T_S"]]) > 0.0
 
 
 def test_swing3d_swings_in_and_out_of_plane():
     """What swing3d does in this model: a large libration in both planes, the payload
     following the tether (its pitch tracks the tether's in-plane angle)."""
-    Om, t, rec, _ = run_plant(20, "swing3d", None, t_end=float(int(T_20)), h=1.0)
+    Om, t, rec, _ = run_plant(20, "swing3d", {"strain_0": 0.0}, t_end=float(int(T_20)), h=1.0)
     theta, phi, beta = rec[:, O["theta_S"]], rec[:, O["phi_S"]], rec[:, O["beta_P"]]
     assert theta[0] == pytest.approx(0.5, abs=1e-6) and phi[0] == pytest.approx(0.3, abs=1e-6)
     assert theta.min() < -0.4 and np.ptp(phi) > 0.4  # swings through the vertical in both planes
