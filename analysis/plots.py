@@ -59,6 +59,21 @@ def _orbits(run, t):
     return np.asarray(t, float) * run.omega_orb / (2.0 * math.pi)
 
 
+def _time_axis(run):
+    """(function t -> x, x label): orbits N for runs of half an orbit or more (as the paper),
+    seconds for shorter ones (the 800 s back-swing is 0.14 orbits)."""
+    t = np.asarray(run.outputs["t"], float)
+    if (t[-1] - t[0]) * run.omega_orb / (2.0 * math.pi) >= 0.5:
+        return (lambda tt: _orbits(run, tt)), "orbits $N$"
+    return (lambda tt: np.asarray(tt, float)), "time $t$ [s]"
+
+
+def _floor_ylim(ax, data_km, floor: float = 1e-3) -> None:
+    """Keep a (numerically) zero curve flat instead of blowing rounding noise up to full scale."""
+    if np.ptp(np.concatenate([np.ravel(d) for d in data_km])) < floor:
+        ax.set_ylim(-floor, floor)
+
+
 def _bead_series(run, q: str, bead: int):
     """(t, values) of bead ``bead`` (1-based) quantity q in r/u/w, or None if not recorded."""
     b = run.beads
@@ -101,19 +116,24 @@ def plot_stationkeeping(run, path=None, bead: int | None = None) -> Figure:
 
 def plot_swing(run, path=None, beads=SWING_BEADS) -> Figure:
     """The 3-D swing (paper Fig. 4): depth r_P [km], in-plane u and out-of-plane w [km] of the
-    payload and beads 7 and 14, payload pitch beta_P and roll gamma_P [rad] over orbits."""
+    payload and beads 7 and 14, payload pitch beta_P and roll gamma_P [rad] over orbits (over
+    seconds for runs shorter than half an orbit)."""
     run = _as_run(run)
     o = run.outputs
     fig, (a1, a2, a3, a4) = _figure(4, size=(8.0, 8.5), title=_title(run, "Three-dimensional swing"))
-    N = _orbits(run, o["t"])
+    X, xlabel = _time_axis(run)
+    N = X(o["t"])
     a1.plot(N, np.asarray(o["r_P"]) / 1e3, lw=0.8, color="C0", label="payload")
     a1.set_ylabel("depth $r_P$ [km]")
     for ax, q, name in ((a2, "u", "in-plane $u$ [km]"), (a3, "w", "out-of-plane $w$ [km]")):
-        ax.plot(N, np.asarray(o[f"{q}_P"]) / 1e3, lw=0.9, color="C0", label="payload")
+        curves = [np.asarray(o[f"{q}_P"]) / 1e3]
+        ax.plot(N, curves[0], lw=0.9, color="C0", label="payload")
         for c, b in zip(("C1", "C2", "C3"), beads):
             s = _bead_series(run, q, b)
             if s is not None:
-                ax.plot(_orbits(run, s[0]), s[1] / 1e3, lw=0.8, color=c, label=f"bead {b}")
+                curves.append(s[1] / 1e3)
+                ax.plot(X(s[0]), curves[-1], lw=0.8, color=c, label=f"bead {b}")
+        _floor_ylim(ax, curves)
         ax.set_ylabel(name)
         ax.legend(loc="upper right", fontsize=8, ncol=3)
     a4.plot(N, o["beta_P"], lw=0.7, color="C4", label=r"$\beta_P$ (pitch)")
@@ -121,7 +141,7 @@ def plot_swing(run, path=None, beads=SWING_BEADS) -> Figure:
     a4.axhline(math.pi / 2, color="k", lw=0.5, ls=":")
     a4.axhline(-math.pi / 2, color="k", lw=0.5, ls=":")
     a4.set_ylabel("payload angles [rad]")
-    a4.set_xlabel("orbits $N$")
+    a4.set_xlabel(xlabel)
     a4.legend(loc="upper right", fontsize=8, ncol=2)
     for a in (a1, a2, a3, a4):
         a.grid(alpha=0.3)

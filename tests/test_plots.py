@@ -99,3 +99,8 @@ def test_plot_run_picks_figures_by_scenario(runs, tmp_path):
     ps = plots.plot_run(runs["backswing_initial"], tmp_path)
     assert [p.name for p in ps] == ["backswing_initial_swing.png", "backswing_initial_energy.png"]
     assert all(p.stat().st_size > 10_000 for p in ps)
+    # the 800 s back-swing (0.14 orbits) is drawn over seconds; its zero out-of-plane motion stays flat
+    fig = plots.plot_swing(runs["backswing_initial"])
+    assert fig.axes[-1].get_xlabel() == "time $t$ [s]"
+    assert fig.axes[0].get_lines()[0].get_xdata()[-1] == pytest.approx(799.9)
+    assert fig.axes[2].get_ylim() == (-1e-3, 1e-3)
