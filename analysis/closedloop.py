@@ -156,6 +156,9 @@ def _plant_for(cfg: RunConfig, plant):
     if saved is None:
         if abs(plant.time) > 0.0:
             raise ValueError("the plant given to simulate() is not at t = 0 and has no saved initial state")
+        if getattr(plant, "params", None) is not None and dict(plant.params) != cfg.plant_values():
+            raise ValueError("the plant given to simulate() was instantiated with other plant parameters "
+                             "than the run's; load a new one")
         _T0[plant] = (key, plant.get_state())
         return plant
     if saved[0] != key:

@@ -58,6 +58,11 @@ def test_rewind_reproduces_a_fresh_plant_and_gains_matter(plant):
 def test_plant_with_other_parameters_is_refused(plant):
     with pytest.raises(ValueError, match="other plant parameters"):
         C.simulate(RunConfig(scenario="backswing", n=20, t_end=1.0, overrides={"D_T": 100.0}), plant=plant)
+    from fmu_tether.host import PlantFMU
+
+    with PlantFMU(C.fmu_path(backswing()), "backswing", {"M_P": 200.0}) as other:  # not loaded by closedloop
+        with pytest.raises(ValueError, match="other plant parameters"):
+            C.simulate(backswing(t_end=1.0), plant=other)
     with pytest.raises(ValueError, match="record_every"):
         C.simulate(backswing(t_end=1.0), plant=plant, record_every=0)
 
