@@ -131,11 +131,13 @@ def test_recording_format_and_criteria(plant, tmp_path):
 
 def test_parity_with_the_live_ros_run(tmp_path):
     """tether run (bridge + controller over DDS) and tether simulate: identical recordings."""
+    from analysis.live import free_domain_id
     from analysis.recording import read_recording
 
     live, sim = tmp_path / "live.mcap", tmp_path / "sim.mcap"
     args = ["backswing", "--t-end", "20", "--k1n", "-0.275", "--k2n", "101.08", "--no-progress"]
-    env = dict(os.environ)
+    # a domain no other DDS participant on this machine uses (concurrent test sessions)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     p = subprocess.run([sys.executable, "-m", "analysis.cli", "run", *args, "-o", str(live)], env=env,
                        capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr
