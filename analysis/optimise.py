@@ -362,6 +362,8 @@ def optimise(problem: Problem, executor: Executor, evaluate: Callable = evaluate
 
     def record(x, F, G, kind):
         k = p.to_k(x)
+        if history and (history[-1]["k1n"], history[-1]["k2n"]) == k:
+            return  # SLSQP reports its last iterate twice
         worst = float(np.max(F))
         g = G[int(np.argmax(F))] if robust else G[0]
         h = {"iteration": len(history), "k1n": k[0], "k2n": k[1], "f": worst,

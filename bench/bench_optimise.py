@@ -30,6 +30,34 @@ from analysis.executor import make_executor  # noqa: E402
 from analysis.options import RunConfig  # noqa: E402
 
 
+def _burn(n: int = 5_000_000) -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i
+    return time.perf_counter() - t0
+
+
+def machine_speedup(repeat: int = 3) -> float:
+    """What 2 processes get over 1 on this machine right now (a pure-Python loop, no I/O): the
+    ceiling for any 2-worker speed-up while other programs share the cores."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    best = 0.0
+    with cf.ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_burn, [10_000] * 2))
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            pool.submit(_burn).result()
+            t1 = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            list(pool.map(_burn, [5_000_000] * 2))
+            t2 = time.perf_counter() - t0
+            best = max(best, 2 * t1 / t2)
+    return best
+
+
 def single_eval(base: RunConfig, repeat: int = 3) -> float:
     cfg = base.with_normalised_gains(*O.DEFAULT_START)
     plant = load_plant(cfg)
@@ -124,7 +152,9 @@ def main() -> int:
     a = ap.parse_args()
     workers = [int(w) for w in a.workers.split(",")]
     print(f"bench_optimise: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
-    res = {}
+    res = {"machine_before": machine_speedup()}
+    print(f"machine: 2 busy processes vs 1 (pure-Python loop) -> {res['machine_before']:.2f}x "
+          f"(the ceiling for any 2-worker speed-up right now)")
     if not a.skip_nominal:
         base = RunConfig(scenario="backswing", t_end=a.t_end)
         t1 = single_eval(base)
@@ -146,6 +176,9 @@ def main() -> int:
         rows = [one(prob, w) for w in workers]
         res["robust"] = report(f"robust optimisation, 8 scenarios, {a.robust_t_end:g} s", rows, t1)
         res["robust"]["single_eval"] = t1
+    res["machine_after"] = machine_speedup()
+    print(f"\nmachine: 2 busy processes vs 1 -> {res['machine_after']:.2f}x at the end "
+          f"({res['machine_before']:.2f}x at the start)")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(res, f, indent=1)

@@ -159,6 +159,20 @@ def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):
     assert len(pids) == 2
 
 
+def test_robust_worst_case_on_the_real_closed_loop(tmp_path):
+    p = tether("optimise", "backswing", "--t-end", "20", "--robust", "--maxiter", "3", "--workers", "2",
+               "--no-record", "-o", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    h = json.loads((tmp_path / "history.json").read_text())
+    r = h["result"]
+    assert r["robust"] and len(r["cases"]) == 8 and len(h["problem"]["cases"]) == 8
+    assert {c["name"] for c in h["problem"]["cases"]} >= {"nominal", "M_P=136", "M_P=204", "step=0.02"}
+    assert r["ratio"] == max(r["case_ratios"]) < 1.0  # the worst case improved on the start's
+    assert all(len(it["f_cases"]) == 8 for it in h["history"])
+    assert h["history"][0]["f"] == 1.0  # every case scaled by its own value at the start
+    assert "worst ratio" in p.stdout and not (tmp_path / "initial.mcap").exists()
+
+
 def test_a_diverging_start_is_reported_not_crashed(tmp_path):
     p = tether("optimise", "backswing", "--t-end", "5", "--step", "0.5", "--set", "max_step=0.5",
                "--workers", "0", "-o", str(tmp_path / "x"))
