@@ -23,6 +23,7 @@ import math
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -171,7 +172,24 @@ def preflight(cfg: RunConfig) -> None:
 def _init_worker(warm_items: list[dict]) -> None:
     """Pool initializer: load (and JIT) the plants of ``warm_items`` once in this worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+    _die_with_parent()
     _warm(warm_items)
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGTERM this worker when the process that started it dies (even by SIGKILL), so a
+    killed optimiser leaves no idle workers behind. Elsewhere a no-op."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the parent died before prctl
+            os._exit(1)
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: rely on the pool's shutdown
+        pass
 
 
 def _warm(warm_items: list[dict]) -> None:
