@@ -160,7 +160,7 @@ def main() -> int:
         t1 = single_eval(base)
         print(f"baseline: one closed-loop run backswing {a.t_end:g} s at 0.01 s in this process: {t1:.3f} s")
         rows = [one(O.Problem(base), w) for w in workers]
-        res["nominal"] = report(f"nominal backswing optimisation, {a.t_end:g} s (bound on the speed-up: 1.5)", rows, t1)
+        res["nominal"] = report(f"nominal backswing optimisation, {a.t_end:g} s (structural bound on the speed-up: about 1.5)", rows, t1)
         res["nominal"]["single_eval"] = t1
         r = rows[-1]
         print(f"optimum k1/c1 = {r['k1n']:.6g}, k2/d1 = {r['k2n']:.6g}: J_L {r['J_start']:.8g} -> {r['J_opt']:.8g} "
