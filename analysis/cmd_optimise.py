@@ -161,8 +161,19 @@ def write_outputs(outdir: Path, prob: O.Problem, result: O.OptimResult, record: 
         except Exception as e:  # noqa: BLE001 - a figure must not lose the optimisation result
             log(f"tether optimise: overlay figure failed: {e}")
             paths.pop("overlay", None)
-    paths["history"].write_text(json.dumps(info, indent=1, default=_json_default))
+    paths["history"].write_text(json.dumps(_finite(info), indent=1, default=_json_default, allow_nan=False))
     return {k: str(v) for k, v in paths.items()}
+
+
+def _finite(o):
+    """Non-finite floats -> None (strict JSON), recursively."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
 
 
 def _json_default(o):
