@@ -73,6 +73,16 @@ def case1(repeat: int) -> None:
     kernel()
     t_kernel = best_of(kernel, repeat)
 
+    def kernel_outputs():  # the same model work as the FMU does: advance + every output, no FMI
+        y = y0.copy()
+        buf = dyn.make_buffers(n)
+        out = np.zeros(L.n_outputs(n) + 64)
+        for _ in range(steps):
+            dyn.rk4_advance(y, m.p, 0.0, n, 1.0, nsub, buf)
+            dyn.compute_outputs_level(y, m.p, 0.0, n, m.l_S_eq, out, dyn.OUT_ALL)
+    kernel_outputs()
+    t_kout = best_of(kernel_outputs, repeat)
+
     from fmpy import simulate_fmu
 
     def fmpy_sim():
@@ -94,10 +104,12 @@ def case1(repeat: int) -> None:
     t_sca = best_of(lowlevel(True), repeat) - t_init
     print(f"  internal RK4 steps per 1 s step: {nsub} (max_step {m.max_step:.4f} s)")
     print(f"  bare kernel (rk4_advance loop)       {t_kernel:7.3f} s  {t_end / t_kernel:9.0f}x real time")
+    print(f"  kernel + all outputs, no FMI         {t_kout:7.3f} s  {t_end / t_kout:9.0f}x real time")
     for label, t in (("fmpy.simulate_fmu (all outputs)", t_sim),
                      ("low-level API, all outputs", t_all),
                      ("low-level API, scalar outputs", t_sca)):
-        print(f"  {label:35s}  {t:7.3f} s  {t_end / t:9.0f}x real time  ratio to kernel {t / t_kernel:5.2f}")
+        print(f"  {label:35s}  {t:7.3f} s  {t_end / t:9.0f}x real time  ratio to bare kernel "
+              f"{t / t_kernel:5.2f}, to kernel + outputs (FMI overhead) {t / t_kout:5.2f}")
     print(f"  (instantiate + initialise, excluded above: {t_init * 1e3:.0f} ms)")
 
 
