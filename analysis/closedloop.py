@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.options import RunConfig
+from analysis.options import recording_metadata as _recording_metadata
 from fmu_tether.layout import N_SCALAR_OUT, O
 from ros_nodes.control import WinchController
 
@@ -170,17 +171,8 @@ def _plant_for(cfg: RunConfig, plant):
 
 # ------------------------------------------------------------- recording
 def recording_metadata(cfg: RunConfig, plant, source: str = SOURCE) -> dict[str, str]:
-    """The metadata record of a recording: everything needed to re-run the case."""
-    md = dict(cfg.to_metadata())
-    md.update({
-        "source": source,
-        "fmu_guid": str(plant.guid),
-        "orbital_rate": repr(float(plant.orbital_rate)),
-        "l_S_eq": repr(float(plant.l_S_eq)),
-        "n_steps": str(cfg.n_steps()),
-        "beads_every": str(cfg.beads_every),
-    })
-    return md
+    """The metadata record of a recording (:func:`analysis.options.recording_metadata`)."""
+    return _recording_metadata(cfg, plant, source)
 
 
 class _Recorder:

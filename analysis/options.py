@@ -176,3 +176,19 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     k2 = args.k2 if args.k2 is not None else (args.k2n if args.k2n is not None else DEFAULT_K2N) * d1
     cfg.gains = {"k1": k1, "k2": k2, "k3": args.k3, "k4": args.k4, "ks": args.ks}
     return cfg.validate()
+
+
+def recording_metadata(cfg: RunConfig, plant, source: str) -> dict[str, str]:
+    """The metadata record of a recording, the same for ``tether run`` (the bridge) and
+    ``tether simulate``: ``cfg.to_metadata()`` plus the FMU GUID, the plant's constants and
+    the source; everything needed to re-run the case."""
+    md = dict(cfg.to_metadata())
+    md.update({
+        "source": source,
+        "fmu_guid": str(plant.guid),
+        "orbital_rate": repr(float(plant.orbital_rate)),
+        "l_S_eq": repr(float(plant.l_S_eq)),
+        "n_steps": str(cfg.n_steps()),
+        "beads_every": str(cfg.beads_every),
+    })
+    return md

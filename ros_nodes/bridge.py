@@ -85,18 +85,11 @@ def _msg_class(type_name: str):
 
 
 def recording_metadata(cfg, plant, source: str = SOURCE) -> dict[str, str]:
-    """The metadata record: ``RunConfig.to_metadata()`` + FMU GUID and the plant's constants
-    (the same keys as ``tether simulate`` writes)."""
-    md = dict(cfg.to_metadata())
-    md.update({
-        "source": source,
-        "fmu_guid": str(plant.guid),
-        "orbital_rate": repr(float(plant.orbital_rate)),
-        "l_S_eq": repr(float(plant.l_S_eq)),
-        "n_steps": str(cfg.n_steps()),
-        "beads_every": str(cfg.beads_every),
-    })
-    return md
+    """The metadata record: the same keys as ``tether simulate`` writes
+    (:func:`analysis.options.recording_metadata`)."""
+    from analysis.options import recording_metadata as _recording_metadata
+
+    return _recording_metadata(cfg, plant, source)
 
 
 class _Signals:

@@ -19,21 +19,8 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "config" / "controller_example.yaml"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def free_domain():
-    """A ROS domain no other DDS participant on this machine uses (tests/conftest.py's id is
-    random and may collide with a concurrent test session)."""
-    from analysis.live import free_domain_id
-
-    old = os.environ.get("ROS_DOMAIN_ID")
-    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
-    try:
-        yield os.environ["ROS_DOMAIN_ID"]
-    finally:
-        if old is None:
-            os.environ.pop("ROS_DOMAIN_ID", None)
-        else:
-            os.environ["ROS_DOMAIN_ID"] = old
+#: every test here on a ROS domain no other DDS participant uses (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("free_domain")
 
 
 def bridge_cmd(*args):

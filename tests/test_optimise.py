@@ -31,21 +31,8 @@ def tether(*args, timeout=600):
                           timeout=timeout)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def free_domain():
-    """A ROS domain no other DDS participant on this machine uses (conftest's id is random and
-    may collide with a concurrent session: the parameter check must reach OUR controller)."""
-    from analysis.live import free_domain_id
-
-    old = os.environ.get("ROS_DOMAIN_ID")
-    os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())
-    try:
-        yield os.environ["ROS_DOMAIN_ID"]
-    finally:
-        if old is None:
-            os.environ.pop("ROS_DOMAIN_ID", None)
-        else:
-            os.environ["ROS_DOMAIN_ID"] = old
+#: every test here on a ROS domain no other DDS participant uses (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("free_domain")
 
 
 @pytest.fixture(scope="module")
