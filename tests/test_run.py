@@ -190,7 +190,8 @@ def test_paper_gains_stable_on_backswing(tmp_path):
 
 def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
     rec = tmp_path / "killed.mcap"
-    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "300", *PAPER,
+    # 3000 s = 300 000 steps, so the kill always lands mid-run, however fast the machine
+    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "3000", *PAPER,
            "-o", str(rec), "--timeout", "2", "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     kids = []
@@ -220,7 +221,7 @@ def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
     assert t_end - t_kill < 2 + 8  # the bridge's timeout plus shut-down
     msgs, md = read_mcap(rec)  # finished: readable with a summary
     n_js, n_cmd = len(msgs[T.JOINT_STATES]), len(msgs[T.EFFORT_COMMAND])
-    assert 0 < n_cmd < 30000 and n_js == n_cmd + 1  # everything up to the unanswered sample
+    assert 0 < n_cmd < 300000 and n_js == n_cmd + 1  # everything up to the unanswered sample
     assert md["status"] == "error" and int(md["steps_done"]) == n_cmd
     assert len(read_rosbags(rec)[T.EFFORT_COMMAND]) == n_cmd
     assert not any(alive(k) for k in kids)
@@ -228,7 +229,9 @@ def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
 
 def test_sigint_exits_130_without_stray_processes(tmp_path):
     rec = tmp_path / "interrupted.mcap"
-    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "300", *PAPER,
+    # 3000 s = 300 000 steps: far longer than the wait below even on a quiet machine
+    # (~130 us per step), so the interrupt always lands mid-run
+    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "3000", *PAPER,
            "-o", str(rec)]  # with the progress bar
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     kids = []
@@ -255,7 +258,7 @@ def test_sigint_exits_130_without_stray_processes(tmp_path):
     msgs, md = read_mcap(rec)
     assert md["status"] == "interrupted"
     n = len(msgs[T.EFFORT_COMMAND])
-    assert 0 < n < 30000 and len(msgs[T.JOINT_STATES]) in (n, n + 1)
+    assert 0 < n < 300000 and len(msgs[T.JOINT_STATES]) in (n, n + 1)
 
 
 def test_missing_and_invalid_fmu_are_clear_errors(tmp_path):
