@@ -4,7 +4,9 @@ the same run.
 * encode: ``msgs_conv.cdr.encode_joint_states`` vs rclpy (fill a ``sensor_msgs/JointState`` and
   ``rclpy.serialization.serialize_message`` it, and serialize-only of a ready message);
   also ``StepEncoder.step`` (all plant topics of one step);
-* write: ``RecordingWriter.write`` of pre-encoded messages vs the bare ``mcap`` writer;
+* write: ``RecordingWriter.write`` of pre-encoded messages vs the bare ``mcap`` writer
+  (``Writer.add_message``, same chunk size and zstd); also without compression (the
+  per-message path alone: the zstd cost is per chunk, the same in both);
 * read: ``analysis.recording.read_recording`` + ``series`` of the fixed-layout topics
   (clock, joint states, effort command, payload pose) vs rosbags (``AnyReader`` raw messages +
   typestore ``deserialize_cdr`` into the same arrays) and vs raw iteration with rosbags and mcap.
@@ -114,8 +116,8 @@ def make_messages(steps: int, beads_every: int = 10):
 def bench_write(msgs, path: str, repeat: int) -> None:
     from mcap.writer import Writer
 
-    def ours():
-        with RecordingWriter(path, {"bench": "1"}) as w:
+    def ours(compression="zstd"):
+        with RecordingWriter(path, {"bench": "1"}, compression=compression) as w:
             write = w.write
             for topic, data, t in msgs:
                 write(topic, data, t)
@@ -132,10 +134,13 @@ def bench_write(msgs, path: str, repeat: int) -> None:
             w.finish()
 
     n = len(msgs)
+    plain = best(lambda: ours("none"), repeat)
     base = best(bare, repeat)
+    zstd = best(ours, repeat)  # last: bench_read reads this (zstd) file
     print(f"write {n} pre-encoded messages (zstd chunks, indexes)")
     row("bare mcap.writer.Writer.add_message (baseline)", n, base)
-    row("msgs_conv.recording.RecordingWriter.write", n, best(ours, repeat), base)
+    row("msgs_conv.recording.RecordingWriter.write", n, zstd, base)
+    row("RecordingWriter.write, compression='none'", n, plain, base)
 
 
 def bench_read(path: str, repeat: int) -> None:

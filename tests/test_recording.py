@@ -24,7 +24,8 @@ from fmu_tether import layout as L
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.convert import StepEncoder
-from msgs_conv.recording import METADATA_NAME, RecordingWriteError, RecordingWriter
+from msgs_conv.recording import (DEFAULT_CHUNK_SIZE, METADATA_NAME, RecordingWriteError,
+                                  RecordingWriter)
 
 N_BEADS = 4
 H = 0.01
@@ -408,3 +409,148 @@ def test_writer_finishes_on_exception_and_rejects_bad_use(tmp_path):
         RecordingWriter(tmp_path / "y.mcap", {}, topics=["/foo"])
     with pytest.raises(RecordingWriteError, match="cannot create"):
         RecordingWriter(tmp_path / "no_dir" / "z.mcap", {})
+
+
+# ------------------------------------------- same bytes as mcap's Writer
+def _replay_with_mcap_writer(path, chunk_size, compression, messages) -> bytes:
+    """What ``mcap.writer.Writer`` writes for the same calls as RecordingWriter made for the file
+    at ``path`` (its header, metadata records, schemas, channels taken from that file)."""
+    import io
+
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        md = [(m.name, m.metadata) for m in reader.iter_metadata()]
+    out = io.BytesIO()
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+            "none": CompressionType.NONE}[compression]
+    w = Writer(out, chunk_size=chunk_size, compression=comp, index_types=IndexType.ALL,
+               repeat_channels=True, repeat_schemas=True, use_chunking=True,
+               use_statistics=True, use_summary_offsets=True)
+    w.start(profile=header.profile, library=header.library)
+    for name, m in md[:2]:  # tether_sim + rosbag2 (initial), right after the header
+        w.add_metadata(name, m)
+    ids, sids = {}, set()
+    for cid in sorted(summary.channels):  # the calls of RecordingWriter before this version
+        c = summary.channels[cid]
+        if c.schema_id not in sids:
+            s = summary.schemas[c.schema_id]
+            assert w.register_schema(s.name, s.encoding, s.data) == c.schema_id
+            sids.add(c.schema_id)
+        ids[c.topic] = w.register_channel(c.topic, c.message_encoding, c.schema_id, c.metadata)
+        assert ids[c.topic] == cid
+    seq = dict.fromkeys(ids, 0)
+    for topic, data, t in messages:
+        seq[topic] += 1
+        w.add_message(ids[topic], t, data, t, seq[topic])
+    for name, m in md[2:]:  # closing tether_sim (if any) + rosbag2 (final)
+        w.add_metadata(name, m)
+    w.finish()
+    return out.getvalue()
+
+
+def _messages(steps, n_beads=N_BEADS, shuffle_times=False):
+    enc = StepEncoder(n_beads)
+    msgs = []
+    for k in range(steps):
+        t = cdr.stamp_ns(k, H)
+        for topic, data in enc.step(t, _outputs(k), beads=(k % BEADS_EVERY == 0)):
+            msgs.append((topic, data, t))
+        msgs.append((T.EFFORT_COMMAND, enc.command(t, _F(k)), t))
+    if shuffle_times:  # log times out of order (across and within channels)
+        rng = np.random.default_rng(7)
+        msgs = [(tp, d, int(t) + int(rng.integers(-5 * 10**7, 5 * 10**7)) + 10**9)
+                for tp, d, t in msgs]
+    return msgs
+
+
+@pytest.mark.parametrize("chunk_size, compression, topics, shuffle", [
+    (64 * 1024, "zstd", None, False),
+    (1024, "zstd", None, True),            # many chunks, unordered log times
+    (200, "lz4", None, False),              # schemas/channels alone overflow the first chunk
+    (16 * 1024, "none", [T.CLOCK, T.BEADS, T.JOINT_STATES], False),
+    (512 * 1024, "zstd", [T.EFFORT_COMMAND, T.CLOCK], True),  # one chunk, written at close
+])
+def test_file_is_byte_identical_to_mcap_writer(tmp_path, chunk_size, compression, topics, shuffle):
+    msgs = _messages(150, shuffle_times=shuffle)
+    if topics is not None:
+        msgs = [m for m in msgs if m[0] in topics]
+        topics = list(reversed(topics))  # channel ids in the given order, not first-message order
+    p = tmp_path / "ours.mcap"
+    with RecordingWriter(p, META, topics=topics, chunk_size=chunk_size,
+                         compression=compression) as w:
+        for topic, data, t in msgs:
+            w.write(topic, data, t)
+        w.update_metadata({"status": "completed"})
+    assert w.counts == {t: sum(1 for m in msgs if m[0] == t) for t in w.topics}
+    ref = _replay_with_mcap_writer(p, chunk_size, compression, msgs)
+    assert p.read_bytes() == ref
+    from mcap.reader import make_reader
+
+    with open(p, "rb") as f:
+        bag = [yaml.safe_load(m.metadata["serialized_metadata"])
+               for m in make_reader(f).iter_metadata() if m.name == "rosbag2"][-1]
+    t0, t1 = min(m[2] for m in msgs), max(m[2] for m in msgs)  # open chunk included
+    assert bag["starting_time"]["nanoseconds_since_epoch"] == t0
+    assert bag["duration"]["nanoseconds"] == t1 - t0
+    assert bag["files"][0]["message_count"] == bag["message_count"] == len(msgs)
+    rec = read_recording(p)
+    assert rec.complete and rec.metadata["status"] == "completed"
+
+
+def test_empty_recordings_are_byte_identical_to_mcap_writer(tmp_path):
+    p = tmp_path / "empty.mcap"
+    with RecordingWriter(p, {"scenario": "none"}, topics=[T.CLOCK, T.JOINT_STATES]) as w:
+        pass  # no messages, no update_metadata: no chunk at all
+    assert p.read_bytes() == _replay_with_mcap_writer(p, DEFAULT_CHUNK_SIZE, "zstd", [])
+    rec = read_recording(p)
+    assert rec.complete and rec.metadata == {"scenario": "none"}
+
+
+def test_bad_message_leaves_the_chunk_intact(tmp_path):
+    p = tmp_path / "bad.mcap"
+    with RecordingWriter(p, {}, topics=[T.CLOCK]) as w:
+        w.write(T.CLOCK, cdr.encode_clock(0), 0)
+        with pytest.raises(TypeError):
+            w.write(T.CLOCK, "not bytes", 10)
+        with pytest.raises(Exception):
+            w.write(T.CLOCK, cdr.encode_clock(0), -1)  # log time is a u64
+        w.write(T.CLOCK, cdr.encode_clock(20), 20)
+    assert w.counts == {T.CLOCK: 2}
+    msgs = [(T.CLOCK, cdr.encode_clock(0), 0), (T.CLOCK, cdr.encode_clock(20), 20)]
+    assert p.read_bytes() == _replay_with_mcap_writer(p, DEFAULT_CHUNK_SIZE, "zstd", msgs)
+
+
+def test_finished_chunks_reach_the_file_before_close(tmp_path):
+    """Crash safety without killing anything: a chunk is in the file as soon as it is full."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    p = tmp_path / "open.mcap"
+    w = RecordingWriter(p, {"scenario": "open"}, topics=[T.CLOCK], chunk_size=4096)
+    try:
+        k = 0
+        while p.stat().st_size < 20_000:
+            t = cdr.stamp_ns(k, H)
+            w.write(T.CLOCK, cdr.encode_clock(t), t)
+            k += 1
+        got = []
+        with open(p, "rb") as f:
+            try:
+                for r in StreamReader(f, skip_magic=False).records:
+                    if isinstance(r, Message):
+                        got.append(r.log_time)
+            except EndOfFile:  # the file ends after the last finished chunk: no summary yet
+                pass
+        assert 0 < len(got) <= k and got == [cdr.stamp_ns(i, H) for i in range(len(got))]
+        rec = read_recording(p)
+        assert not rec.complete and rec.metadata == {"scenario": "open"}
+        assert len(rec.series(T.CLOCK)["t"]) == len(got)
+    finally:
+        w.close()
+    assert read_recording(p).complete
