@@ -114,28 +114,18 @@ def load_plant(cfg: RunConfig, instance_name: str = "plant"):
     plant = PlantFMU(str(path), cfg.scenario, dict(cfg.overrides), instance_name=instance_name)
     if plant.n != cfg.n:
         plant_n = plant.n
-        _close(plant)
+        plant.close()
         raise ValueError(f"{path} was built for n = {plant_n} beads, the run asks for n = {cfg.n}")
     _T0[plant] = (_param_key(cfg), plant.get_state())
     return plant
 
-
-def _close(plant) -> None:
-    for name in ("close", "terminate", "free"):
-        f = getattr(plant, name, None)
-        if callable(f):
-            try:
-                f()
-            except Exception:  # noqa: BLE001 - closing a broken FMU must not mask the result
-                pass
-            return
 
 
 def clear_cache() -> None:
     """Release the plants kept for re-use (also run at interpreter exit, so no FMU instance is
     left to be freed during interpreter finalisation)."""
     while _CACHE:
-        _close(_CACHE.pop(next(iter(_CACHE))))
+        _CACHE.pop(next(iter(_CACHE))).close()
 
 
 atexit.register(clear_cache)
@@ -150,7 +140,7 @@ def _plant_for(cfg: RunConfig, plant):
         if plant is None:
             plant = load_plant(cfg)
             while len(_CACHE) >= _CACHE_MAX:
-                _close(_CACHE.pop(next(iter(_CACHE))))
+                _CACHE.pop(next(iter(_CACHE))).close()
             _CACHE[ck] = plant
             return plant
     saved = _T0.get(plant)

@@ -396,20 +396,10 @@ def load_plant(cfg):
         raise BridgeError(f"cannot load the FMU {path}: {type(e).__name__}: {e}") from None
     if plant.n != cfg.n:
         n = plant.n
-        _close(plant)
+        plant.close()
         raise BridgeError(f"{path} was built for n = {n} beads, the run asks for n = {cfg.n}")
     return plant
 
-
-def _close(plant) -> None:
-    for name in ("close", "terminate", "free"):
-        f = getattr(plant, name, None)
-        if callable(f):
-            try:
-                f()
-            except Exception:  # noqa: BLE001
-                pass
-            return
 
 
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
@@ -481,7 +471,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             if ctx is not None:
                 rclpy.try_shutdown(context=ctx)
             if plant is not None:
-                _close(plant)
+                plant.close()
             signals.restore()
 
 
