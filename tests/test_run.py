@@ -78,6 +78,17 @@ def alive(pid):
         return False
 
 
+def reap(p, kids):
+    """Kill what a fault test started, whatever happened: the launcher's process group, and
+    any child seen alive (so no node outlives a failed assertion)."""
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.communicate()
+    for k in kids:
+        if alive(k):
+            os.kill(k, signal.SIGKILL)
+
+
 def cmdline(pid):
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as f:
@@ -210,12 +221,7 @@ def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
         out, err = p.communicate(timeout=60)
         t_end = time.monotonic()
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
-        for k in kids:
-            if alive(k):
-                os.kill(k, signal.SIGKILL)
+        reap(p, kids)
     assert p.returncode == 1, err
     assert "no effort command" in err and "stopped answering" in err
     assert t_end - t_kill < 2 + 8  # the bridge's timeout plus shut-down
@@ -246,12 +252,7 @@ def test_sigint_exits_130_without_stray_processes(tmp_path):
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=60)
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
-        for k in kids:
-            if alive(k):
-                os.kill(k, signal.SIGKILL)
+        reap(p, kids)
     assert p.returncode == 130, err
     assert not [k for k in kids if alive(k)], "stray processes"
     assert "Traceback" not in err
