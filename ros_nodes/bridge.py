@@ -37,6 +37,8 @@ import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from ros_nodes.signals import SignalFlag
+
 NODE_NAME = "tether_bridge"
 SOURCE = "tether run"
 
@@ -92,23 +94,12 @@ def recording_metadata(cfg, plant, source: str = SOURCE) -> dict[str, str]:
     return _recording_metadata(cfg, plant, source)
 
 
-class _Signals:
+class _Signals(SignalFlag):
     """SIGINT/SIGTERM set a flag that the loop checks (rclpy's own handlers are off)."""
-
-    def __init__(self):
-        self.signum = None
-        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def _handler(self, signum, frame):
-        self.signum = signum
 
     def check(self):
         if self.signum is not None:
             raise Interrupted(self.signum)
-
-    def restore(self):
-        for s, h in self._old.items():
-            signal.signal(s, h)
 
 
 class TetherBridge:

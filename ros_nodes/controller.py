@@ -36,6 +36,7 @@ from msgs_conv import cdr
 from msgs_conv import topics as T
 from ros_nodes import control as C
 from ros_nodes.qos import LeanSpinner, profile
+from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_controller"
 
@@ -126,23 +127,7 @@ class TetherController(Node):
         self.n_answered += 1
 
 
-class _Stop:
-    """SIGINT/SIGTERM set a flag; the spin loop polls it (rclpy's own handlers are off, so a
-    signal never lands inside rclpy's wait and the node always shuts down the same way)."""
-
-    def __init__(self):
-        self.signum = None
-        self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def _handler(self, signum, frame):
-        self.signum = signum
-
-    def restore(self):
-        for s, h in self._old.items():
-            signal.signal(s, h)
-
-
-def spin_until_signal(node: Node, stop: _Stop, poll: float = 0.1) -> None:
+def spin_until_signal(node: Node, stop: SignalFlag, poll: float = 0.1) -> None:
     """Serve ``node``'s callbacks until SIGINT/SIGTERM (checked at least every ``poll`` s).
 
     The subscriptions (joint states first) go through :class:`ros_nodes.qos.LeanSpinner`;
@@ -172,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tether-controller: error: unknown arguments {extra} (parameters go after --ros-args, "
               "e.g. --ros-args -p k2:=250.0)", file=sys.stderr)
         return 1
-    stop = _Stop()
+    stop = SignalFlag()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
