@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import PGRP, pids_where
 import yaml
 
 from analysis import optimise as O
@@ -184,17 +185,8 @@ def test_bad_options_are_clear_errors(tmp_path):
 
 
 def _group_alive(pgid: int) -> list[int]:
-    alive = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-                if int(fields[2]) == pgid and fields[0] != "Z":
-                    alive.append(int(d))
-            except (OSError, IndexError, ValueError):
-                pass
-    return alive
+    """Live (non-zombie) processes of a process group."""
+    return pids_where(PGRP, pgid, zombies=False)
 
 
 @pytest.mark.parametrize("workers", ["2", "0"])

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from msgs_conv import cdr
+from proc_helpers import PPID, pids_where
 from msgs_conv import topics as T
 
 H_NS = 10_000_000  # 0.01 s
@@ -56,17 +57,7 @@ def read_rosbags(path):
 
 def children_of(pid):
     """PIDs whose parent is pid (from /proc)."""
-    kids = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-                if int(fields[1]) == pid:
-                    kids.append(int(d))
-            except (OSError, IndexError, ValueError):
-                pass
-    return kids
+    return pids_where(PPID, pid)
 
 
 def alive(pid):
