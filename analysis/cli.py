@@ -52,5 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> None:
+    """Entry point of the ``tether`` script: :func:`main`, then
+    :func:`fmu_tether.host.exit_process` (a process that ran the FMU must skip the C-level exit
+    handlers, see there)."""
+    from fmu_tether.host import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -376,3 +376,31 @@ class PlantFMU:
             self.close()
         except Exception:
             pass
+
+
+def exit_process(code: int):
+    """End a process that has run the FMU: Python's own shutdown (non-daemon threads joined,
+    ``atexit`` handlers run: recordings and FMU instances closed, worker pools stopped), stdio
+    flushed, then ``os._exit(code)`` — skipping only the C-level exit handlers of the loaded
+    shared libraries.
+
+    Why: a process that ran the pythonfmu FMU intermittently aborts in those handlers
+    ("corrupted double-linked list", in libgfortran's finaliser; see docs/fmu.md) after all its
+    work is done, which turned a finished run into exit status -6. Used by the console scripts
+    (``tether``, ``tether-bridge``) and the test session; library code never calls it.
+    """
+    import sys
+    import threading
+
+    try:
+        shutdown = getattr(threading, "_shutdown", None)
+        if shutdown is not None:
+            shutdown()
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # noqa: BLE001 - a closed pipe must not keep the process alive
+                pass
+        os._exit(int(code) & 0xFF)

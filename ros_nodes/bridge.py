@@ -483,5 +483,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_SIGINT
 
 
+def console_main() -> None:
+    """Entry point of ``tether-bridge`` / ``ros2 run tether_sim bridge``: :func:`main`, then
+    :func:`fmu_tether.host.exit_process` (the bridge ran the FMU, see there)."""
+    from fmu_tether.host import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -28,3 +28,24 @@ def free_domain():
             os.environ.pop("ROS_DOMAIN_ID", None)
         else:
             os.environ["ROS_DOMAIN_ID"] = old
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """The test process ran the FMU in-process: end it like the console scripts do
+    (:func:`fmu_tether.host.exit_process`), after pytest has reported everything, so that the
+    intermittent abort in the shared libraries' C-level exit handlers cannot turn a green run
+    into exit status -6."""
+    import sys
+
+    if "fmu_tether.host" in sys.modules and _EXIT_STATUS in config.stash:
+        from fmu_tether.host import exit_process
+
+        exit_process(config.stash[_EXIT_STATUS])
+
+
+_EXIT_STATUS = pytest.StashKey[int]()
