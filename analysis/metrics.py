@@ -1,7 +1,7 @@
 """Criteria, energy decay, modal frequencies and extremes from sampled time series.
 
 Pure numpy/scipy on plain arrays (no recording, no ROS): the same functions serve recorded
-MCAP series (:mod:`analysis.cmd_analyse`), the offline closed loop and the tests.
+MCAP series (:mod:`analysis.report`), the offline closed loop and the tests.
 
 Units: time ``t`` [s], energies [J], criteria [J s], angles [rad], forces [N]. Frequencies are
 returned as angular rates [rad/s] and *normalised by the orbital rate* ``omega_orb`` (the paper's
@@ -23,6 +23,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy.optimize import least_squares
 
 __all__ = [
     "trapezoid", "window_integral", "J_E", "J_L", "integral_between", "relative_difference",
@@ -247,8 +248,6 @@ def _interp_peak(om, X, j):
 def _sine_fit(t, x, om0, dom, decaying=True):
     """Weighted variable-projection fit of x ~ c0 + c1*t + e^(-s*(t-tm))*(a cos + b sin)(om t).
     Returns (om, s, amplitude)."""
-    from scipy.optimize import least_squares
-
     tm = 0.5 * (t[0] + t[-1])
     tc = t - tm
     T = t[-1] - t[0]

@@ -1,6 +1,6 @@
 """Figures in the style of the paper (Dignath & Schiehlen 2000, Figs. 3-5), from recorded runs.
 
-Every function takes a *run* -- an :class:`analysis.cmd_analyse.RunData` (or anything with
+Every function takes a *run* -- an :class:`analysis.report.RunData` (or anything with
 ``outputs`` = dict of arrays with ``t`` [s] and the scalar FMU outputs, ``beads`` = dict with
 ``t``, ``r``, ``u``, ``w`` of shape (samples, n) or None, ``omega_orb`` [rad/s], ``label``) or
 a path to an MCAP recording -- draws with matplotlib's object API (no global pyplot state,
@@ -21,10 +21,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import savgol_filter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from analysis import metrics as M
+from analysis.report import load_run
 
 SWING_BEADS = (7, 14)  # the paper's Fig. 4 particles
 DPI = 110
@@ -32,8 +34,6 @@ DPI = 110
 
 def _as_run(run):
     if isinstance(run, (str, Path)):
-        from analysis.cmd_analyse import load_run
-
         return load_run(run)
     return run
 
@@ -174,8 +174,6 @@ def plot_energy(run, path=None) -> Figure:
 def _low_pass(t, x, period):
     """The low-frequency part of x: a quadratic Savitzky-Golay fit over one vibration period
     (no lag or bend at the ends of the record, unlike a moving average)."""
-    from scipy.signal import savgol_filter
-
     x = np.asarray(x, float)
     h = float(np.median(np.diff(t)))
     m = max(5, int(round(period / h)) | 1)  # odd window

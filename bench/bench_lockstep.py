@@ -82,7 +82,7 @@ PING = textwrap.dedent("""
 
 
 def free_env():
-    from analysis.live import run_environment
+    from cosim.live import run_environment
 
     return run_environment(dict(os.environ))
 
@@ -110,7 +110,7 @@ def lockstep(n: int, env: dict, record: bool, tmp: Path) -> tuple[float, float]:
     """(wall, bridge CPU) seconds per lock-step of `tether run backswing` (bridge loop only,
     from its own timers)."""
     out = tmp / f"bench_{random.randrange(1 << 30)}.mcap"
-    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", f"{n * 0.01:.2f}",
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", f"{n * 0.01:.2f}",
            "--step", "0.01", "--k1n", "-0.275", "--k2n", "101.08", "-o", str(out), "--no-progress"]
     if not record:
         cmd.append("--no-record")

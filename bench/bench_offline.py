@@ -4,7 +4,7 @@ Measured in one process, on one loaded FMU (numba compiled by a warm-up run firs
 
 1. baseline: the bare plant stepping -- ``plant.step(0.0, h)`` 80 000 times, no sensor read,
    no controller (what any loop around this FMU costs at least);
-2. :func:`analysis.closedloop.simulate` of ``backswing`` 800 s at h = 0.01 s with the paper's
+2. :func:`cosim.loop.simulate` of ``backswing`` 800 s at h = 0.01 s with the paper's
    optimised gains, no recording (the optimiser's evaluation); target <= 2 s wall;
 3. the same writing the full MCAP recording (every topic every step, as the bridge does);
 4. the same with ``record_every=10`` (the reference recordings).
@@ -34,8 +34,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of each measurement (default 3)")
     args = ap.parse_args(argv)
 
-    from analysis import closedloop as C
-    from analysis.options import RunConfig
+    from cosim import loop as C
+    from cosim.config import RunConfig
 
     cfg = RunConfig(scenario="backswing", n=20, t_end=args.t_end, step=args.step)
     cfg = cfg.with_normalised_gains(-0.275, 101.08).validate()

@@ -24,10 +24,10 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from analysis import optimise as O  # noqa: E402
-from analysis.closedloop import load_plant, simulate  # noqa: E402
-from analysis.executor import make_executor  # noqa: E402
-from analysis.options import RunConfig  # noqa: E402
+from optimisation import optimise as O  # noqa: E402
+from cosim.loop import load_plant, simulate  # noqa: E402
+from optimisation.executor import make_executor  # noqa: E402
+from cosim.config import RunConfig  # noqa: E402
 
 
 def _burn(n: int = 5_000_000) -> float:
@@ -92,7 +92,7 @@ def batch_speedup(base: RunConfig, workers: list[int], runs: int = 16, repeat: i
     """One executor batch of ``runs`` independent closed-loop runs (the shape of a robust
     gradient: 2 x 8 scenarios), on each worker count; best of ``repeat``, pools interleaved so
     that a change of the machine's load hits both alike."""
-    from analysis.executor import config_to_item, evaluate_config
+    from optimisation.executor import config_to_item, evaluate_config
 
     items = [config_to_item(base.with_normalised_gains(-0.1 * (i % 4), 10.0 + 5.0 * i)) for i in range(runs)]
     pools = {w: make_executor(workers=w, warm=base) for w in workers}

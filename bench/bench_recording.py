@@ -7,7 +7,7 @@ the same run.
 * write: ``RecordingWriter.write`` of pre-encoded messages vs the bare ``mcap`` writer
   (``Writer.add_message``, same chunk size and zstd); also without compression (the
   per-message path alone: the zstd cost is per chunk, the same in both);
-* read: ``analysis.recording.read_recording`` + ``series`` of the fixed-layout topics
+* read: ``msgs_conv.reader.read_recording`` + ``series`` of the fixed-layout topics
   (clock, joint states, effort command, payload pose) vs rosbags (``AnyReader`` raw messages +
   typestore ``deserialize_cdr`` into the same arrays) and vs raw iteration with rosbags and mcap.
 
@@ -26,12 +26,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from analysis.recording import read_recording  # noqa: E402
+from msgs_conv.reader import read_recording  # noqa: E402
 from fmu_tether import layout as L  # noqa: E402
 from msgs_conv import cdr  # noqa: E402
 from msgs_conv import topics as T  # noqa: E402
 from msgs_conv.convert import StepEncoder  # noqa: E402
-from msgs_conv.recording import RecordingWriter  # noqa: E402
+from msgs_conv.writer import RecordingWriter  # noqa: E402
 
 FIXED = (T.CLOCK, T.JOINT_STATES, T.EFFORT_COMMAND, T.PAYLOAD_POSE)
 
@@ -139,7 +139,7 @@ def bench_write(msgs, path: str, repeat: int) -> None:
     zstd = best(ours, repeat)  # last: bench_read reads this (zstd) file
     print(f"write {n} pre-encoded messages (zstd chunks, indexes)")
     row("bare mcap.writer.Writer.add_message (baseline)", n, base)
-    row("msgs_conv.recording.RecordingWriter.write", n, zstd, base)
+    row("msgs_conv.writer.RecordingWriter.write", n, zstd, base)
     row("RecordingWriter.write, compression='none'", n, plain, base)
 
 
@@ -197,7 +197,7 @@ def bench_read(path: str, repeat: int) -> None:
     row("rosbags AnyReader + deserialize_cdr into arrays (baseline)", n, base)
     row("rosbags AnyReader raw messages, no decoding", n, best(rosbags_raw, repeat), base)
     row("mcap make_reader().iter_messages raw, no decoding", n, best(mcap_raw, 1), base)
-    row("analysis.recording.read_recording + series (decoded arrays)", n, best(ours, repeat), base)
+    row("msgs_conv.reader.read_recording + series (decoded arrays)", n, best(ours, repeat), base)
 
 
 def main(argv=None) -> int:

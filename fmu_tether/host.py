@@ -13,9 +13,11 @@ low-level ``FMU2Slave`` used by the ROS bridge and the offline closed loop.
 Parameters are validated with :func:`fmu_tether.params.resolve` before the FMU is touched
 (:class:`~fmu_tether.params.ParameterError`); a missing/invalid FMU file or an FMI error
 status raises :class:`PlantError` with the FMU's own messages. The hot path (``step``,
-``sensors``) calls the FMI functions through pre-built ctypes arrays, and the simulation time
-of step k is exactly ``t0 + k*h`` (``t0`` = 0 unless h changed or a state was restored), so a
-ROS run and an offline run see identical floats.
+``sensors``) calls the FMI functions through pre-built ctypes arrays. Time is integer
+nanoseconds: the communication point of a step is ``t_ns*1e-9`` with ``t_ns`` the sum of
+the whole-ns steps taken, the same number the ROS header stamps carry, so stamps and FMU time
+never drift apart. ``fmi2DoStep`` is called with ``noSetFMUStatePriorCommunicationPoint =
+fmi2False`` because callers rewind with :meth:`PlantFMU.set_state`.
 
 pythonfmu instances are freed with ``fmi2FreeInstance`` but the shared library stays loaded
 for the life of the process (unloading and reloading it is not safe); an instance that
@@ -46,8 +48,8 @@ __all__ = ["PlantFMU", "PlantError", "PlantState", "ensure_fmu"]
 
 SENSOR_NAMES = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_HOST_MAGIC = b"TPH1"
-_HOST_HEAD = "<4sddq"
+_HOST_MAGIC = b"TPH2"
+_HOST_HEAD = "<4sq"  # magic, host time [ns]
 
 
 class PlantError(RuntimeError):
@@ -57,10 +59,10 @@ class PlantError(RuntimeError):
 class PlantState:
     """An FMU state taken by :meth:`PlantFMU.get_state` (valid until the plant is closed)."""
 
-    __slots__ = ("handle", "t0", "h", "k")
+    __slots__ = ("handle", "t_ns")
 
-    def __init__(self, handle, t0, h, k):
-        self.handle, self.t0, self.h, self.k = handle, t0, h, k
+    def __init__(self, handle, t_ns: int):
+        self.handle, self.t_ns = handle, int(t_ns)
 
 
 _EXTRACTED: dict[tuple, str] = {}
@@ -134,8 +136,12 @@ class PlantFMU:
         self._vr_scal = arr(L.SCALAR_NAMES)
         self._vr_beads = arr(self.output_names[L.N_SCALAR_OUT:])
         self._vr_sens = arr(SENSOR_NAMES)
-        self._vr_F = arr(["F_act"])
-        self._F = (c_double * 1)()
+        inputs = ["F_act"] + (["v_reel"] if "v_reel" in variables else [])
+        self._vr_in = arr(inputs)  # the real inputs step() sets: F_act, and v_reel if declared
+        self._n_in = len(inputs)
+        self._F = (c_double * self._n_in)()
+        self._vr_release = vr["release"] if "release" in variables else None
+        self._release = False
         self._sens = (c_double * len(SENSOR_NAMES))()
         self._out = np.zeros(len(self.output_names))
         self._scal = np.zeros(L.N_SCALAR_OUT)
@@ -179,7 +185,7 @@ class PlantFMU:
             self._alive = False
             raise PlantError(self._with_messages(f"initialisation failed: {exc}")) from None
         self._initialised = True
-        self._t0, self._h, self._k = 0.0, None, 0
+        self._t_ns, self._h, self._h_ns, self._h_s = 0, None, 0, 0.0
         self._check_parameters()
         sc = self.scalars()
         self.orbital_rate = float(sc[L.O["Omega_orb"]])
@@ -224,30 +230,58 @@ class PlantFMU:
     # ------------------------------------------------------------------ properties
     @property
     def time(self) -> float:
-        """Current simulation time [s] (exactly t0 + k*h)."""
-        return self._t0 + self._k * self._h if self._h is not None else self._t0
+        """Current simulation time [s]: ``time_ns * 1e-9``, the FMU's communication point."""
+        return self._t_ns * 1e-9
+
+    @property
+    def time_ns(self) -> int:
+        """Current simulation time [ns] (an integer: the sum of whole-ns steps)."""
+        return self._t_ns
 
     # ------------------------------------------------------------------ stepping
-    def step(self, F_act: float, h: float) -> bool:
-        """Hold F_act [N] over [t, t+h] and advance. False: fmi2Discard (diverged, state unchanged)."""
+    def _set_step(self, h: float) -> None:
+        h_ns = round(h * 1e9) if math.isfinite(h) else 0
+        if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
+            raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
+        self._h, self._h_ns, self._h_s = h, h_ns, h_ns * 1e-9
+
+    def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False) -> bool:
+        """Hold F_act [N] (and, if the FMU declares them, the pay-out rate ``v_reel`` [m/s] and
+        the ``release`` input) over [t, t+h] and advance. False: fmi2Discard (diverged, state
+        unchanged).
+
+        Time is kept in integer nanoseconds: h must be a whole number of ns (ValueError
+        otherwise); the FMU is called with ``currentCommunicationPoint = t_ns*1e-9`` and
+        ``communicationStepSize = h_ns*1e-9``, so the FMU's time after k steps is exactly
+        ``(k*h_ns)*1e-9``, the header stamp's time. ``noSetFMUStatePriorCommunicationPoint``
+        is False: the caller may rewind with :meth:`set_state`.
+        """
         if not self._alive:
             raise PlantError("the FMU instance is closed or failed")
         if h != self._h:
-            self._t0 = self.time
-            self._k = 0
-            self._h = h
-        self._F[0] = F_act
-        st = self._fSetReal(self._c, self._vr_F, 1, self._F)
+            self._set_step(h)
+        F = self._F
+        F[0] = F_act
+        if self._n_in > 1:
+            F[1] = v_reel
+            if self._vr_release is not None:
+                self._set_release(bool(release))
+        st = self._fSetReal(self._c, self._vr_in, self._n_in, F)
         if st > 1:
             self._fail("fmi2SetReal", st)
-        k = self._k
-        st = self._fDoStep(self._c, self._t0 + k * h, h, 1)
+        t_ns = self._t_ns
+        st = self._fDoStep(self._c, t_ns * 1e-9, self._h_s, 0)
         if st <= 1:
-            self._k = k + 1
+            self._t_ns = t_ns + self._h_ns
             return True
         if st == 2:
             return False
         self._fail("fmi2DoStep", st)
+
+    def _set_release(self, release: bool) -> None:
+        if release != self._release:
+            self._fmu.setBoolean([self._vr_release], [release])
+            self._release = release
 
     # ------------------------------------------------------------------ outputs
     def _get(self, vrs, buf) -> None:
@@ -286,7 +320,7 @@ class PlantFMU:
             self._fmu.fmi2GetFMUstate(self._c, byref(handle))
         except Exception as exc:
             raise PlantError(self._with_messages(f"fmi2GetFMUstate failed: {exc}")) from None
-        s = PlantState(handle, self._t0, self._h, self._k)
+        s = PlantState(handle, self._t_ns)
         self._states.append(s)
         return s
 
@@ -295,7 +329,7 @@ class PlantFMU:
             self._fmu.fmi2SetFMUstate(self._c, s.handle)
         except Exception as exc:
             raise PlantError(self._with_messages(f"fmi2SetFMUstate failed: {exc}")) from None
-        self._t0, self._h, self._k = s.t0, s.h, s.k
+        self._t_ns = s.t_ns
 
     def serialize_state(self) -> bytes:
         """The current state as bytes (host time bookkeeping + the FMU's raw serialisation)."""
@@ -306,8 +340,7 @@ class PlantFMU:
             raise PlantError(self._with_messages(f"fmi2SerializeFMUstate failed: {exc}")) from None
         finally:
             self._free_state(s)
-        h = self._h if self._h is not None else math.nan
-        return struct.pack(_HOST_HEAD, _HOST_MAGIC, self._t0, h, self._k) + blob
+        return struct.pack(_HOST_HEAD, _HOST_MAGIC, self._t_ns) + blob
 
     def deserialize_state(self, data: bytes) -> None:
         """Restore a state from :meth:`serialize_state` bytes (or a raw FMU serialisation).
@@ -317,22 +350,20 @@ class PlantFMU:
         if data[:4] == _HOST_MAGIC:
             if len(data) < hs:
                 raise ValueError("state bytes too short")
-            _, t0, h, k = struct.unpack(_HOST_HEAD, data[:hs])
+            _, t_ns = struct.unpack(_HOST_HEAD, data[:hs])
             blob = data[hs:]
         else:
-            blob, t0, h, k = data, None, None, 0
+            blob, t_ns = data, None
         n, t, _F = snapshot_header(blob)  # ValueError on garbage
         if n != self.n:
             raise ValueError(f"state of an n = {n} plant, this FMU has n = {self.n}")
-        if t0 is None:
-            t0, h = t, None
-        if h is not None and math.isnan(h):
-            h = None
+        if t_ns is None:
+            t_ns = round(t * 1e9)
         try:
             handle = self._fmu.deSerializeFMUstate(blob)
         except Exception as exc:
             raise PlantError(self._with_messages(f"fmi2DeSerializeFMUstate failed: {exc}")) from None
-        s = PlantState(handle, t0, h, k)
+        s = PlantState(handle, t_ns)
         self._states.append(s)
         try:
             self.set_state(s)

@@ -20,8 +20,10 @@ Messages (see DESIGN.md, "ROS 2 interface"):
   ``tether_roll`` (``phi_S`` [rad], ``dphi_S`` [rad/s], effort 0): :func:`encode_joint_states`
   (the pitch/roll joints are free pivots, so their effort is exactly zero, and JointState wants
   equally long arrays)
-* ``sensor_msgs/JointState`` command: joint ``winch``, effort ``F_act`` [N], empty position and
-  velocity: :func:`encode_effort_command`
+* ``sensor_msgs/JointState`` command: joint ``winch`` (effort ``F_act`` [N], velocity
+  ``v_reel`` [m/s], position 0), joint ``release`` (position 1.0 = release, 0.0 = hold):
+  :func:`encode_command` (decoded by :func:`decode_command`; commands of older recordings with
+  the ``winch`` joint only decode with v_reel = 0, release = False)
 * ``geometry_msgs/PoseStamped`` payload pose in frame ``station_orbital``:
   :func:`encode_payload_pose`
 * ``geometry_msgs/PoseArray`` bead positions in ``station_orbital``: :func:`encode_beads`
@@ -64,6 +66,9 @@ NS_PER_S = 1_000_000_000
 
 STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll")
 COMMAND_JOINT_NAME = "winch"
+#: the joints of the command: ``winch`` (effort F_act, velocity v_reel) and ``release``
+#: (position 1.0 = release, 0.0 = hold)
+COMMAND_JOINT_NAMES = (COMMAND_JOINT_NAME, "release")
 FRAME_ORBITAL = "station_orbital"
 JOINT_STATES_FRAME = ""  # joint states carry no spatial frame
 
@@ -232,8 +237,9 @@ def _state_layout() -> FixedLayout:
 
 def _command_layout() -> FixedLayout:
     lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
-    lay.string_seq((COMMAND_JOINT_NAME,))
-    lay.f64_seq(()).f64_seq(()).f64_seq(("F_act",))
+    lay.string_seq(COMMAND_JOINT_NAMES)
+    lay.f64_seq(("position_winch", "release")).f64_seq(("v_reel", "velocity_release"))
+    lay.f64_seq(("F_act", "effort_release"))
     return lay
 
 
@@ -268,11 +274,12 @@ assert CLOCK_LAYOUT.pack_order() == ["HDR", "sec", "nanosec"]
 assert STATE_LAYOUT.pack_order() == [
     "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "C1", "dl_S", "dtheta_S",
     "dphi_S", "C2", "T_S", "effort_pitch", "effort_roll"], STATE_LAYOUT.pack_order()
-assert COMMAND_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "F_act"]
+assert COMMAND_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "position_winch", "release", "C1",
+                                       "v_reel", "velocity_release", "C2", "F_act", "effort_release"]
 assert POSE_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "x", "y", "z",
                                     "qx", "qy", "qz", "qw"]
 _SC0, _SC1, _SC2 = _STATE_C
-(_CC0,) = _CMD_C
+_CC0, _CC1, _CC2 = _CMD_C
 (_PC0,) = _POSE_C
 _pack_clock = _CLOCK.pack
 _pack_state = _STATE.pack
@@ -300,10 +307,18 @@ def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
                        _SC2, T_S, 0.0, 0.0)
 
 
-def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:
-    """sensor_msgs/JointState command: joint ``winch``, effort F_act [N], stamp of the sample."""
+def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
+    """sensor_msgs/JointState command answering the sample stamped stamp_ns [ns]: joint
+    ``winch`` with effort F_act [N] and velocity v_reel [m/s] (pay-out rate), joint
+    ``release`` with position 1.0 (release) or 0.0 (hold); the other entries are 0."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
-    return _pack_cmd(_HDR, sec, nsec, _CC0, F_act)
+    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, 1.0 if release else 0.0, _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
+
+
+def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:
+    """:func:`encode_command` with no pay-out and no release."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, 0.0, _CC1, 0.0, 0.0, _CC2, F_act, 0.0)
 
 
 def ruw_to_position(r, u, w):
@@ -542,6 +557,9 @@ def decode_joint_states(buf):
 _CMD_SIZE = COMMAND_LAYOUT.size
 _CMD_FIX = struct.Struct("<iI")
 _CMD_F = COMMAND_LAYOUT.offsets["F_act"]
+_CMD_V = COMMAND_LAYOUT.offsets["v_reel"]
+_CMD_R = COMMAND_LAYOUT.offsets["release"]
+_f64_at = struct.Struct("<d").unpack_from
 
 
 def _const_runs(layout: FixedLayout):
@@ -575,19 +593,37 @@ _is_our_command = _run_checker(_CMD_CONST_RUNS)
 _is_our_state = _run_checker(_STATE_CONST_RUNS)
 
 
-def decode_effort_command(buf) -> tuple[int, float]:
-    """JointState command -> (stamp_ns, F_act [N]): the effort of joint ``winch``."""
+def decode_command(buf) -> tuple[int, float, float, bool]:
+    """JointState command -> (stamp_ns, F_act [N], v_reel [m/s], release): the effort and
+    velocity of joint ``winch`` and the position of joint ``release`` (> 0.5: release).
+    A command without velocities or without the ``release`` joint (recordings made before
+    they existed) reads as v_reel = 0, release = False."""
     # fast path: our own layout (rclpy may append estimator slack at the end, ignored)
     if len(buf) >= _CMD_SIZE and _is_our_command(buf):
         sec, nsec = _CMD_FIX.unpack_from(buf, 4)
-        return sec * NS_PER_S + nsec, struct.unpack_from("<d", buf, _CMD_F)[0]
-    t, _, names, _, _, eff = decode_joint_state_msg(buf)
+        return (sec * NS_PER_S + nsec, _f64_at(buf, _CMD_F)[0], _f64_at(buf, _CMD_V)[0],
+                _f64_at(buf, _CMD_R)[0] > 0.5)
+    t, _, names, pos, vel, eff = decode_joint_state_msg(buf)
     if COMMAND_JOINT_NAME not in names:
         raise CdrError(f"effort command has no joint {COMMAND_JOINT_NAME!r} (joints {names})")
     i = names.index(COMMAND_JOINT_NAME)
     if i >= len(eff):
         raise CdrError(f"effort command has {len(eff)} efforts for joints {names}")
-    return t, float(eff[i])
+    v_reel = float(vel[i]) if i < len(vel) else 0.0
+    release = False
+    if "release" in names:
+        j = names.index("release")
+        release = j < len(pos) and float(pos[j]) > 0.5
+    return t, float(eff[i]), v_reel, release
+
+
+def decode_effort_command(buf) -> tuple[int, float]:
+    """JointState command -> (stamp_ns, F_act [N]): the effort of joint ``winch``."""
+    if len(buf) >= _CMD_SIZE and _is_our_command(buf):
+        sec, nsec = _CMD_FIX.unpack_from(buf, 4)
+        return sec * NS_PER_S + nsec, _f64_at(buf, _CMD_F)[0]
+    t, F, _, _ = decode_command(buf)
+    return t, F
 
 
 def decode_pose_stamped(buf):
@@ -651,10 +687,10 @@ def decode_outputs(buf):
 __all__ = [
     "CdrError", "ENCAPSULATION", "FixedLayout", "LAYOUTS", "BeadsEncoder", "OutputsEncoder",
     "stamp_ns", "ns_to_msg_time", "msg_time_to_ns",
-    "encode_clock", "encode_joint_states", "encode_effort_command", "encode_payload_pose",
+    "encode_clock", "encode_joint_states", "encode_command", "encode_effort_command", "encode_payload_pose",
     "encode_beads", "encode_outputs", "pitch_roll_to_quaternion", "quaternion_to_pitch_roll",
     "ruw_to_position", "position_to_ruw",
-    "decode_clock", "decode_joint_state_msg", "decode_joint_states", "decode_effort_command",
+    "decode_clock", "decode_joint_state_msg", "decode_joint_states", "decode_command", "decode_effort_command",
     "decode_pose_stamped", "decode_payload_pose", "decode_pose_array", "decode_beads",
     "decode_float64_multiarray", "decode_outputs",
 ]

@@ -8,7 +8,8 @@ topic                          fields (FMU output names, :mod:`fmu_tether.layout
                                velocity ``dl_S``, effort ``T_S``), ``tether_pitch`` (``theta_S``,
                                ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0)
 ``/tether/winch/effort_command`` ``header.stamp`` = t_k of the answered sample; joint ``winch``,
-                               effort = FMU input ``F_act``
+                               effort = FMU input ``F_act``, velocity = ``v_reel``; joint
+                               ``release``, position 1.0/0.0 = input ``release``
 ``/tether/payload/pose``       frame ``station_orbital`` (LVLH); position (x, y, z) = (``u_P``,
                                ``-w_P``, ``r_P``), orientation ``q_y(-beta_P) q_x(gamma_P)``
                                (see :mod:`msgs_conv.cdr`)
@@ -88,9 +89,10 @@ class StepEncoder:
         i = self._i_pose
         return cdr.encode_payload_pose(stamp_ns, s[i[0]], s[i[1]], s[i[2]], s[i[3]], s[i[4]])
 
-    def command(self, stamp_ns: int, F_act: float) -> bytes:
-        """/tether/winch/effort_command answering the sample stamped stamp_ns."""
-        return cdr.encode_effort_command(stamp_ns, float(F_act))
+    def command(self, stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
+        """/tether/winch/effort_command answering the sample stamped stamp_ns (winch effort
+        F_act [N], velocity v_reel [m/s]; joint ``release`` position 1/0)."""
+        return cdr.encode_command(stamp_ns, float(F_act), float(v_reel), bool(release))
 
     def pose(self, stamp_ns: int, outputs) -> bytes:
         """/tether/payload/pose."""

@@ -1,26 +1,24 @@
 """ROS 2 bridge node ``tether_bridge`` (console script ``tether-bridge``,
-``ros2 run tether_sim bridge``): steps the plant FMU in lock-step with the controller and
-records every topic to an MCAP file.
+``ros2 run tether_sim bridge``): steps the plant FMU in lock-step with the controller over
+DDS and records every topic to an MCAP file.
 
-The loop (identical, message for message, to ``analysis.closedloop.simulate``): for
-k = 0 .. N-1 with ``stamp = k * round(h * 1e9)`` ns and FMU time k*h:
-
-1. read the plant's outputs at t_k;
-2. publish ``/tether/winch/joint_states`` stamped t_k (first, so the controller starts at
-   once), then ``/clock`` = t_k, ``/tether/payload/pose``, ``/tether/plant/outputs`` and, every
-   ``beads_every`` steps, ``/tether/beads``; write them to the recording (log time = t_k);
-3. wait for ``/tether/winch/effort_command`` stamped t_k (other stamps are ignored); write
-   the received bytes to the recording (log time t_k). No command within ``--timeout`` s is an
-   error that ends the run (exit 1); ``/clock`` is never used for the handshake;
-4. hold F_act over [t_k, t_k + h]: ``plant.step(F_act, h)``; a refused step (fmi2Discard)
-   ends the run as diverged (exit 3).
+A thin shell: the loop is :func:`cosim.loop.run_loop` (the same loop ``tether simulate``
+runs), with :class:`DdsTransport` reaching the controller node. Per sample t_k
+(``k * round(h*1e9)`` ns, the plant's own time) the transport publishes
+``/tether/winch/joint_states`` first (so the controller starts at once), then ``/clock``,
+``/tether/payload/pose``, ``/tether/plant/outputs`` and (every ``beads_every`` steps)
+``/tether/beads``, and waits for ``/tether/winch/effort_command`` stamped t_k (other stamps
+are ignored; an unanswered sample is re-published after ``resend`` s). The received bytes
+are what the recording holds; the decoded command (F_act, v_reel, release) is what the plant
+gets. No command within ``--timeout`` s is an error that ends the run (exit 1); ``/clock`` is
+never used for the handshake. A refused step (fmi2Discard) ends the run as diverged (exit 3).
 
 Before step 0 the bridge waits (``--discovery-timeout``) until a controller has matched both
 lock-step topics. Exit codes: 0 done, 1 error (timeout, FMU/parameter error, missing FMU),
 3 diverged, 130 SIGINT (143 SIGTERM). The recording is finished on every path.
 
 Configuration: the run options of ``tether run`` (scenario, ``--t-end``, ``--step``, gains,
-``--set``...), or ``--config run.json`` holding a :class:`analysis.options.RunConfig` as JSON
+``--set``...), or ``--config run.json`` holding a :class:`cosim.config.RunConfig` as JSON
 (what ``tether run`` passes). Progress: ``--progress`` prints ``PROGRESS <k> <N>`` lines on
 stdout (at most every 0.2 s).
 """
@@ -28,29 +26,45 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
-import math
 import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
+try:
+    import rclpy
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load
+    raise SystemExit(130) from None
+
+from cosim.config import add_run_arguments, config_from_args, load_config
+from cosim.loop import run_loop
+from cosim.plants import load_plant
+from cosim.recorder import Recorder
+from cosim.transport import Transport, TransportError
+from fmu_tether import params as P
+from fmu_tether.host import exit_process
+from msgs_conv import cdr
+from msgs_conv import topics as T
+from msgs_conv.writer import RecordingWriteError
+from ros_nodes.control import Command
+from ros_nodes.qos import LeanSpinner, profile
 from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_bridge"
 SOURCE = "tether run"
 
 EXIT_OK, EXIT_ERROR, EXIT_DIVERGED, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 3, 130, 143
+EXIT_CODES = {"ok": EXIT_OK, "diverged": EXIT_DIVERGED, "error": EXIT_ERROR}
 
 
-class BridgeError(RuntimeError):
-    """A run that cannot go on (timeout, FMU error): exit 1 with this message."""
-
-
-class Diverged(RuntimeError):
-    """The plant refused a step: exit 3."""
+class BridgeError(TransportError):
+    """A run that cannot go on (timeout, several controllers): exit 1 with this message."""
 
 
 class Interrupted(RuntimeError):
@@ -68,30 +82,9 @@ class BridgeOptions:
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
 
 
-@dataclass
-class BridgeResult:
-    steps: int
-    n_steps: int
-    wall: float  # s, loop wall time
-    t: float  # s, simulation time reached
-    message: str
-    rc: int
-    cpu: float = 0.0  # s, CPU time of the bridge process over the loop (DDS threads included)
-    rec: float = 0.0  # s, wall time spent in the recording's write calls
-    duplicates: int = 0  # extra commands for already answered samples (e.g. two controllers)
-
-
 def _msg_class(type_name: str):
     pkg, _, name = type_name.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
-def recording_metadata(cfg, plant, source: str = SOURCE) -> dict[str, str]:
-    """The metadata record: the same keys as ``tether simulate`` writes
-    (:func:`analysis.options.recording_metadata`)."""
-    from analysis.options import recording_metadata as _recording_metadata
-
-    return _recording_metadata(cfg, plant, source)
 
 
 class _Signals(SignalFlag):
@@ -106,17 +99,8 @@ class TetherBridge:
     """The bridge's ROS side: raw publishers of every topic, the command subscription."""
 
     def __init__(self, context=None):
-        import rclpy
-        from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-        from rclpy.executors import SingleThreadedExecutor
-
-        from msgs_conv import topics as T
-        from ros_nodes.qos import LeanSpinner, profile
-
-        from msgs_conv import cdr
-
         self.T = T
-        self._decode = cdr.decode_effort_command
+        self._decode = cdr.decode_command
         self.node = rclpy.create_node(NODE_NAME, context=context, start_parameter_services=False)
         self.pub_matched = 0
         self.sub_matched = 0
@@ -135,11 +119,10 @@ class TetherBridge:
         self.executor.add_node(self.node)
         self.spinner = LeanSpinner(self.node, [self.sub])
         self.want = None  # stamp [ns] of the sample waiting for its command
-        self.reply = None  # (F_act, bytes) of the command for `want`
+        self.reply = None  # (Command, bytes) of the command for `want`
         self.duplicates = 0
         self.bad = 0
         self.last_bad = ""
-        self.result_steps = 0  # steps completed (for messages on every exit path)
 
     # ---- callbacks
     def _on_pub_matched(self, info) -> None:
@@ -150,13 +133,13 @@ class TetherBridge:
 
     def _on_command(self, data: bytes) -> None:
         try:
-            stamp, F = self._decode(data)
+            stamp, F, v_reel, release = self._decode(data)
         except ValueError as e:
             self.bad += 1
             self.last_bad = str(e)
             return
         if stamp == self.want and self.reply is None:
-            self.reply = (F, data)
+            self.reply = (Command(F, v_reel, release), data)
         else:
             self.duplicates += 1  # a stale or repeated answer: ignored
 
@@ -194,35 +177,22 @@ class TetherBridge:
             self.node.destroy_node()
 
 
-def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, signals: _Signals,
-                 out=sys.stdout) -> BridgeResult:
-    """The lock-step loop (module docstring). Raises BridgeError / Diverged / Interrupted;
-    returns a BridgeResult when all steps are done."""
-    from msgs_conv import cdr
-    from msgs_conv.convert import StepEncoder
+class DdsTransport(Transport):
+    """The controller over DDS: publish the sample's messages, wait for the answer."""
 
-    T = bridge.T
-    h = float(cfg.step)
-    N = cfg.n_steps()
-    enc = StepEncoder(plant.n)
-    beads_every = int(cfg.beads_every)
-    pub = {t: p.publish for t, p in bridge.pubs.items()}
-    pub_js = pub[T.JOINT_STATES]
-    write = writer.write if writer is not None else None
-    spin = bridge.spin
-    stamp_ns = cdr.stamp_ns
-    timeout, resend = float(opts.timeout), float(opts.resend)
-    last_progress = 0.0
-    perf = time.perf_counter
-    t_rec = 0.0  # s spent writing the recording
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    bridge.result_steps = 0
-    resends = 0
-    for k in range(N):
-        stamp = stamp_ns(k, h)
-        outputs = plant.outputs()
-        msgs = enc.step(stamp, outputs, beads=(k % beads_every == 0))
+    needs_messages = True
+
+    def __init__(self, bridge: TetherBridge, opts: BridgeOptions, signals: _Signals):
+        self.bridge = bridge
+        self.signals = signals
+        self.timeout, self.resend = float(opts.timeout), float(opts.resend)
+        self.pub = {t: p.publish for t, p in bridge.pubs.items()}
+        self.pub_js = self.pub[T.JOINT_STATES]
+        self.resends = 0
+        self.k = 0  # samples answered
+
+    def answer(self, stamp: int, plant, msgs):
+        bridge, pub_js = self.bridge, self.pub_js
         bridge.want, bridge.reply = stamp, None
         js = None
         for topic, data in msgs:  # joint states first, the rest while the controller works
@@ -232,93 +202,37 @@ def run_lockstep(bridge: TetherBridge, plant, cfg, writer, opts: BridgeOptions, 
                 break
         if js is None:
             raise BridgeError("the step encoder produced no joint-state message")
+        pub = self.pub
         for topic, data in msgs:
             if topic != T.JOINT_STATES:
                 pub[topic](data)
-        if write is not None:
-            tw = perf()
-            for topic, data in msgs:
-                write(topic, data, stamp)
-            t_rec += perf() - tw
-        # wait for the answer
         t_wait = time.monotonic()
-        t_resend = t_wait + resend
+        t_resend = t_wait + self.resend
+        spin = bridge.spin
         while bridge.reply is None:
             spin(0.1)
             if bridge.reply is not None:
                 break
-            signals.check()
+            self.signals.check()
             now = time.monotonic()
-            if now - t_wait > timeout:
-                bridge.result_steps = k
+            if now - t_wait > self.timeout:
                 extra = f"; {bridge.bad} malformed commands ({bridge.last_bad})" if bridge.bad else ""
-                raise BridgeError(f"no effort command for the sample at t = {stamp * 1e-9:.6g} s (step {k}) "
-                                  f"within {timeout:g} s: the controller stopped answering{extra}")
+                raise BridgeError(f"no effort command for the sample at t = {stamp * 1e-9:.6g} s (step {self.k}) "
+                                  f"within {self.timeout:g} s: the controller stopped answering{extra}")
             if now > t_resend:
                 pub_js(js)
-                resends += 1
-                t_resend = now + resend
-        if bridge.duplicates > resends + 3:  # each re-sent sample may be answered twice, no more
-            bridge.result_steps = k
+                self.resends += 1
+                t_resend = now + self.resend
+        if bridge.duplicates > self.resends + 3:  # each re-sent sample may be answered twice, no more
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            raise BridgeError(f"{bridge.duplicates} extra commands by step {k}: more than one controller is "
+            raise BridgeError(f"{bridge.duplicates} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
-        F, data = bridge.reply
-        if write is not None:
-            tw = perf()
-            write(T.EFFORT_COMMAND, data, stamp)
-            t_rec += perf() - tw
-        if not math.isfinite(F):
-            bridge.result_steps = k
-            raise Diverged(f"the controller answered a non-finite force at t = {stamp * 1e-9:.6g} s")
-        if not plant.step(F, h):
-            bridge.result_steps = k
-            raise Diverged(f"the plant diverged in the step from t = {stamp * 1e-9:.6g} s "
-                           f"(fmi2Discard; F_act = {F:.6g} N)")
-        bridge.result_steps = k + 1
-        if opts.progress:
-            now = time.perf_counter()
-            if now - last_progress > 0.2:
-                last_progress = now
-                print(f"PROGRESS {k + 1} {N}", file=out, flush=True)
-        if signals.signum is not None:
-            signals.check()
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
-    if opts.progress:
-        print(f"PROGRESS {N} {N}", file=out, flush=True)
-    return BridgeResult(steps=N, n_steps=N, wall=wall, cpu=cpu, rec=t_rec, t=N * h, rc=EXIT_OK, duplicates=bridge.duplicates,
-                        message=f"completed {N} steps of {h:g} s to t = {N * h:g} s")
+        self.k += 1
+        return bridge.reply
 
 
 # ---------------------------------------------------------------- config and CLI
-def load_config(path: str):
-    """A RunConfig from a JSON file (the ``config`` metadata format); ValueError if invalid."""
-    from analysis.options import RunConfig
-
-    try:
-        d = json.loads(Path(path).read_text())
-    except OSError as e:
-        raise ValueError(f"cannot read config {path}: {e.strerror}") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"config {path} is not valid JSON: {e}") from None
-    if not isinstance(d, dict):
-        raise ValueError(f"config {path} must hold a JSON object")
-    known = {f.name for f in fields(RunConfig)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ValueError(f"config {path}: unknown keys {unknown}; known: {sorted(known)}")
-    try:
-        cfg = RunConfig(**d)
-    except TypeError as e:
-        raise ValueError(f"config {path}: {e}") from None
-    return cfg.validate()
-
-
 def build_parser() -> argparse.ArgumentParser:
-    from analysis.options import add_run_arguments
-    from fmu_tether import params as P
-
     p = argparse.ArgumentParser(
         prog="tether-bridge",
         description="Bridge node: steps the TetherPlant FMU in lock-step with tether-controller over "
@@ -343,8 +257,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_and_options(argv: list[str]):
     """Parse the non-ROS arguments into (RunConfig, BridgeOptions); ValueError if invalid."""
-    from analysis.options import config_from_args
-
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.config:
@@ -366,96 +278,85 @@ def config_and_options(argv: list[str]):
                               progress=args.progress)
 
 
-def load_plant(cfg):
-    """PlantFMU for cfg (cfg.fmu or the cached build); ValueError/BridgeError with a reason."""
-    from fmu_tether.host import PlantError, PlantFMU, ensure_fmu
-    from fmu_tether.params import ParameterError
-
-    if cfg.fmu:
-        path = Path(cfg.fmu)
-        if not path.is_file():
-            raise BridgeError(f"FMU not found: {path}")
-    else:
-        path = Path(ensure_fmu(n=cfg.n))
-    try:
-        plant = PlantFMU(str(path), scenario=cfg.scenario, overrides=dict(cfg.overrides), instance_name="plant")
-    except ParameterError:
-        raise
-    except PlantError as e:
-        raise BridgeError(f"cannot load the FMU {path}: {e}") from None
-    except Exception as e:  # noqa: BLE001 - e.g. not a zip file, not an FMU: one clear message
-        raise BridgeError(f"cannot load the FMU {path}: {type(e).__name__}: {e}") from None
-    if plant.n != cfg.n:
-        n = plant.n
-        plant.close()
-        raise BridgeError(f"{path} was built for n = {n} beads, the run asks for n = {cfg.n}")
-    return plant
-
-
-
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
                err=sys.stderr) -> int:
-    """Load the plant, start the node, run the loop, finish the recording; return the exit code.
+    """Load the plant, start the node, run :func:`cosim.loop.run_loop` over DDS, finish the
+    recording; return the exit code.
 
     The recording gets a second metadata record ``status`` (ok | diverged | error |
     interrupted), ``steps_done`` and ``message`` when it is closed.
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from fmu_tether.host import PlantError
-    from msgs_conv.recording import RecordingWriteError, RecordingWriter
-
     signals = _Signals()
-    plant = writer = bridge = None
-    ctx = None
-    status, message, rc = "error", "", EXIT_ERROR
+    plant = rec = bridge = ctx = None
+    steps = 0
+    in_loop = False
 
     def say(msg: str) -> None:
         print(f"tether-bridge: {msg}", file=err, flush=True)
+
+    def closing(status: str, message: str) -> None:
+        if rec is not None:
+            rec.writer.update_metadata({"status": status, "message": message, "steps_done": str(steps)})
 
     try:
         try:
             plant = load_plant(cfg)
             if opts.output is not None:
-                writer = RecordingWriter(opts.output, recording_metadata(cfg, plant))
-        except (BridgeError, ValueError, RecordingWriteError) as e:
+                rec = Recorder(opts.output, cfg, plant, SOURCE)
+        except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR
         ctx = rclpy.Context()
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         bridge = TetherBridge(context=ctx)
         N = cfg.n_steps()
+        last = [0.0]
+
+        def progress(k: int) -> None:
+            nonlocal steps
+            steps = k
+            if opts.progress:
+                now = time.perf_counter()
+                if now - last[0] > 0.2 or k == N:
+                    last[0] = now
+                    print(f"PROGRESS {k} {N}", file=out, flush=True)
+
         try:
             waited = bridge.wait_for_controller(opts.discovery_timeout, signals)
             say(f"controller matched after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
                 f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
-            res = run_lockstep(bridge, plant, cfg, writer, opts, signals, out=out)
-            status, rc = "ok", EXIT_OK
-            message = res.message + (f"; ignored {res.duplicates} repeated commands" if res.duplicates else "")
-            per = 1e6 / max(res.steps, 1)
-            say(message + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
-                f"bridge CPU {res.cpu * per:.0f} us/step; recording {res.rec * per:.1f} us/step)")
+            in_loop = True  # from here on the loop finishes the recording on every path
+            res = run_loop(cfg, plant, DdsTransport(bridge, opts, signals), rec, progress=progress,
+                           check=signals.check)
         except Interrupted as e:
-            status, rc = "interrupted", (EXIT_SIGINT if e.signum == signal.SIGINT else EXIT_SIGTERM)
-            message = f"{e} at step {bridge.result_steps} of {N}"
+            message = f"{e} at step {steps} of {N}"
+            if not in_loop:
+                closing("interrupted", message)
             say(message + "; recording finished")
-        except Diverged as e:
-            status, rc, message = "diverged", EXIT_DIVERGED, str(e)
-            say(f"diverged: {e}; the recording holds the run up to that step")
-        except (BridgeError, PlantError, RecordingWriteError, OSError) as e:
-            status, rc = "error", EXIT_ERROR
-            message = (f"FMU error at step {bridge.result_steps}: {e}" if isinstance(e, PlantError) else
-                       f"recording failed at step {bridge.result_steps}: {e}" if isinstance(e, (RecordingWriteError, OSError))
-                       else str(e))
-            say(f"error: {message}; the recording holds the run up to that step")
+            return EXIT_SIGINT if e.signum == signal.SIGINT else EXIT_SIGTERM
+        except BridgeError as e:  # before the loop: no controller
+            closing("error", str(e))
+            say(f"error: {e}; the recording holds the run up to that step")
+            return EXIT_ERROR
+        except (RecordingWriteError, OSError) as e:
+            say(f"error: recording failed at step {steps}: {e}")
+            return EXIT_ERROR
+        rc = EXIT_CODES[res.status]
+        if res.status == "ok":
+            dup = bridge.duplicates
+            per = 1e6 / max(res.steps, 1)
+            say(res.message + (f"; ignored {dup} repeated commands" if dup else "")
+                + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
+                f"bridge CPU {res.cpu * per:.0f} us/step; recording {res.rec * per:.1f} us/step)")
+        elif res.status == "diverged":
+            say(f"diverged: {res.message}; the recording holds the run up to that step")
+        else:
+            say(f"error: {res.message}; the recording holds the run up to that step")
         return rc
     finally:
         try:
-            if writer is not None:
-                writer.update_metadata({"status": status, "message": message,
-                                        "steps_done": str(bridge.result_steps if bridge else 0)})
-                writer.close()
+            if rec is not None:
+                rec.close()
         finally:
             if bridge is not None:
                 bridge.close()
@@ -467,8 +368,6 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
-
     argv = sys.argv if argv is None else argv
     ros_argv = list(argv)
     try:
@@ -486,8 +385,6 @@ def main(argv: list[str] | None = None) -> int:
 def console_main() -> None:
     """Entry point of ``tether-bridge`` / ``ros2 run tether_sim bridge``: :func:`main`, then
     :func:`fmu_tether.host.exit_process` (the bridge ran the FMU, see there)."""
-    from fmu_tether.host import exit_process
-
     exit_process(main())
 
 

@@ -26,8 +26,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 LAWS = ("longitudinal", "lateral", "nonlinear", "off")
+
+
+class Command(NamedTuple):
+    """The controller's answer to one sample, held by the plant over [t_k, t_k + h]:
+    ``F_act`` [N] winch force, ``v_reel`` [m/s] commanded pay-out rate (0: none),
+    ``release`` (True: release the capsule)."""
+
+    F_act: float
+    v_reel: float = 0.0
+    release: bool = False
 
 
 @dataclass(frozen=True)
@@ -159,7 +170,8 @@ def stamp_to_time(stamp_ns: int) -> float:
 class WinchController:
     """PT1 filters on the six winch sensors, one control law, saturation.
 
-    ``update(t, l_S, dl_S, theta, dtheta, phi, dphi) -> F_act`` [N]: t [s] sample time, l_S [m]
+    ``update(t, l_S, dl_S, theta, dtheta, phi, dphi) -> F_act`` [N] (:meth:`command`: the same
+as a :class:`Command`): t [s] sample time, l_S [m]
     length of segment 0, dl_S [m/s], theta/phi [rad] in-plane/out-of-plane inclination of
     segment 0, dtheta/dphi [rad/s]. The interval h is taken from consecutive sample times.
     A repeated sample time returns the previous force unchanged (no filter update); a time
@@ -175,14 +187,6 @@ class WinchController:
         self.n_samples = 0
 
     # ---- parameters
-    @classmethod
-    def from_config(cls, cfg) -> "WinchController":
-        """From an :class:`analysis.options.RunConfig` (law, gains, tau, limits, l_ref)."""
-        g = cfg.gains
-        return cls(law=cfg.law, k1=g.get("k1", 0.0), k2=g.get("k2", 0.0), k3=g.get("k3", 0.0),
-                   k4=g.get("k4", 0.0), ks=g.get("ks", 0.0), tau=cfg.tau, f_min=cfg.f_min,
-                   f_max=cfg.f_max, l_ref=cfg.reference_length())
-
     def set_params(self, **kw) -> None:
         """Change parameters (validated all together; ValueError with a reason, nothing changed).
 
@@ -231,6 +235,12 @@ class WinchController:
         self.F_prev = F
         self.n_samples += 1
         return F
+
+    def command(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
+                phi: float = 0.0, dphi: float = 0.0) -> Command:
+        """The answer to the sample at time t [s]: :meth:`update`'s force as a :class:`Command`
+        (no pay-out, no release: the laws of the paper command the force only)."""
+        return Command(self.update(t, l_S, dl_S, theta, dtheta, phi, dphi))
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

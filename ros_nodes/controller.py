@@ -3,7 +3,9 @@
 
 Event-driven: every sample on ``/tether/winch/joint_states`` (reliable, keep-last) is answered
 in the subscription callback by one ``/tether/winch/effort_command`` message whose
-``header.stamp`` is the sample's stamp (the bridge's lock-step handshake). The control code is
+``header.stamp`` is the sample's stamp (the bridge's lock-step handshake), carrying the
+controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_reel, joint
+``release``). The control code is
 :class:`ros_nodes.control.WinchController` (PT1 filter, law, saturation), called with
 ``t = stamp_ns * 1e-9``.
 
@@ -29,6 +31,7 @@ try:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly, as on a later signal
     raise SystemExit(0) from None
 
@@ -75,8 +78,6 @@ class TetherController(Node):
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
 
-        from sensor_msgs.msg import JointState
-
         # raw CDR in and out (msgs_conv.cdr): no message objects on the hot path
         self._pub = self.create_publisher(JointState, T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
         self._sub = self.create_subscription(JointState, T.JOINT_STATES, self._on_sample,
@@ -118,12 +119,12 @@ class TetherController(Node):
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
-            F = self.ctrl.update(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
-                                 float(vel[1]), float(pos[2]), float(vel[2]))
+            cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
+                                    float(vel[1]), float(pos[2]), float(vel[2]))
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        self._pub.publish(cdr.encode_effort_command(stamp_ns, F))
+        self._pub.publish(cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release))
         self.n_answered += 1
 
 

@@ -17,7 +17,7 @@ def free_domain():
     """A ROS domain no other DDS participant on this machine uses (the id above is random and
     may collide with a concurrent test session); modules that start nodes use it for all their
     tests (``pytestmark = pytest.mark.usefixtures("free_domain")``)."""
-    from analysis.live import free_domain_id
+    from cosim.live import free_domain_id
 
     old = os.environ.get("ROS_DOMAIN_ID")
     os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from analysis import cli
-from analysis.cmd_analyse import AnalysisError, load_run, summarise
+from tether_cli import main as cli
+from analysis.report import AnalysisError, load_run, summarise
 
 REC = Path(__file__).resolve().parent.parent / "recordings"
 SK, SW = REC / "stationkeeping.mcap", REC / "swing3d.mcap"
@@ -74,7 +74,7 @@ def test_cli_table_json_and_figures(tmp_path, capsys):
 
 
 def _analyse(*args):
-    return subprocess.run([sys.executable, "-m", "analysis.cli", "analyse", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "tether_cli.main", "analyse", *map(str, args)],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -101,7 +101,7 @@ def test_bad_input_truncated_is_analysed_with_a_warning(tmp_path, capsys):
 
 def test_bad_input_missing_topic(tmp_path, capsys):
     from msgs_conv import cdr
-    from msgs_conv.recording import RecordingWriter
+    from msgs_conv.writer import RecordingWriter
 
     p = tmp_path / "clock_only.mcap"
     with RecordingWriter(p, {"scenario": "backswing"}, topics=["/clock"]) as w:

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis import closedloop as C
-from analysis.options import RunConfig
+from cosim import loop as C
+from cosim import plants
+from cosim.config import RunConfig
 
 PAPER_OPT = (-0.275, 101.08)
 
@@ -23,12 +24,12 @@ def backswing(t_end=30.0, k1n=0.0, k2n=10.0, **kw) -> RunConfig:
 @pytest.fixture(scope="module", autouse=True)
 def _free_cached_plants():
     yield
-    C.clear_cache()  # plants simulate() loaded for itself
+    plants.clear_cache()  # plants simulate() loaded for itself
 
 
 @pytest.fixture(scope="module")
 def plant():
-    p = C.load_plant(backswing())
+    p = plants.load_plant(backswing())
     try:
         yield p
     finally:
@@ -43,7 +44,7 @@ def test_rewind_reproduces_a_fresh_plant_and_gains_matter(plant):
     assert r1.J_E == r2.J_E and r1.J_L == r2.J_L
     r3 = C.simulate(backswing(k1n=PAPER_OPT[0], k2n=PAPER_OPT[1]), plant=plant)
     assert r3.J_L != r1.J_L and max(abs(r3.F_min), r3.F_max) > max(abs(r1.F_min), r1.F_max)
-    fresh = C.load_plant(cfg)
+    fresh = plants.load_plant(cfg)
     try:
         r4 = C.simulate(cfg, plant=fresh)
     finally:
@@ -60,7 +61,7 @@ def test_plant_with_other_parameters_is_refused(plant):
         C.simulate(RunConfig(scenario="backswing", n=20, t_end=1.0, overrides={"D_T": 100.0}), plant=plant)
     from fmu_tether.host import PlantFMU
 
-    with PlantFMU(C.fmu_path(backswing()), "backswing", {"M_P": 200.0}) as other:  # not loaded by closedloop
+    with PlantFMU(plants.fmu_path(backswing()), "backswing", {"M_P": 200.0}) as other:  # not loaded by closedloop
         with pytest.raises(ValueError, match="other plant parameters"):
             C.simulate(backswing(t_end=1.0), plant=other)
     with pytest.raises(ValueError, match="record_every"):
@@ -77,7 +78,7 @@ def test_divergence_is_reported_not_raised(tmp_path):
     assert res.diverged_at is not None and 0.0 < res.diverged_at < 100.0
     assert res.steps == round(res.diverged_at / 0.5) and "diverged" in res.message
     assert not math.isnan(res.J_E) and not math.isnan(res.J_L)
-    from analysis.recording import read_recording
+    from msgs_conv.reader import read_recording
 
     r = read_recording(rec)
     assert r.complete and r.metadata["status"] == "diverged"
@@ -105,14 +106,15 @@ def test_recording_format_and_criteria(plant, tmp_path):
             names = msg.layout.dim[0].label.split(",")
             d = dict(zip(names, msg.data))
             E.append(d["E_kin_rel"]), W.append(d["W_T"]), J.append(d["J_E"]), t.append(ts * 1e-9)
-    assert counts == {"/clock": N, "/tether/winch/joint_states": N, "/tether/winch/effort_command": N,
-                      "/tether/payload/pose": N, "/tether/plant/outputs": N, "/tether/beads": N // 50}
+    # the states t_0 .. t_N (the final state at t_N has no command after it)
+    assert counts == {"/clock": N + 1, "/tether/winch/joint_states": N + 1, "/tether/winch/effort_command": N,
+                      "/tether/payload/pose": N + 1, "/tether/plant/outputs": N + 1, "/tether/beads": N // 50 + 1}
     t = np.array(t)
-    assert t[0] == 0.0 and t[-1] == pytest.approx(39.99) and np.allclose(np.diff(t), 0.01)
+    assert t[0] == 0.0 and t[-1] == 40.0 and np.allclose(np.diff(t), 0.01)
     trap = float(np.sum(0.5 * (np.add(E[1:], E[:-1]) + np.add(W[1:], W[:-1])) * np.diff(t)))
     fmu = J[-1] - J[0]
     assert abs(trap - fmu) / fmu < 1e-3
-    assert res.J_E > J[-1]  # the result is the integral at t_N, one step after the last sample
+    assert res.J_E == J[-1]  # the recording ends at t_N: its last J_E is the result
     with open(path, "rb") as f:
         r = make_reader(f)
         md = {}
@@ -131,26 +133,33 @@ def test_recording_format_and_criteria(plant, tmp_path):
 
 def test_parity_with_the_live_ros_run(tmp_path):
     """tether run (bridge + controller over DDS) and tether simulate: identical recordings."""
-    from analysis.live import free_domain_id
-    from analysis.recording import read_recording
+    from cosim.live import free_domain_id
+    from msgs_conv.reader import read_recording
 
     live, sim = tmp_path / "live.mcap", tmp_path / "sim.mcap"
     args = ["backswing", "--t-end", "20", "--k1n", "-0.275", "--k2n", "101.08", "--no-progress"]
     # a domain no other DDS participant on this machine uses (concurrent test sessions)
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    p = subprocess.run([sys.executable, "-m", "analysis.cli", "run", *args, "-o", str(live)], env=env,
+    p = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", *args, "-o", str(live)], env=env,
                        capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr
-    q = subprocess.run([sys.executable, "-m", "analysis.cli", "simulate", *args, "-o", str(sim)], env=env,
+    q = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", *args, "-o", str(sim)], env=env,
                        capture_output=True, text=True, timeout=240)
     assert q.returncode == 0, q.stderr
     a, b = read_recording(live), read_recording(sim)
     assert a.metadata["source"] == "tether run" and b.metadata["source"] == "tether simulate"
     oa, ob = a.series("/tether/plant/outputs"), b.series("/tether/plant/outputs")
-    assert len(oa["t"]) == len(ob["t"]) == 2000
-    J_a, J_b = oa["J_E"][-1], ob["J_E"][-1]
-    assert abs(J_a - J_b) <= 1e-9 * abs(J_a)
-    assert abs(oa["J_L"][-1] - ob["J_L"][-1]) <= 1e-9 * abs(oa["J_L"][-1])
+    assert len(oa["t"]) == len(ob["t"]) == 2001 and oa["t"][-1] == ob["t"][-1] == 20.0  # ends at t_N
+    # one loop: the criteria agree exactly, and tether analyse reports at t_N exactly what the
+    # run itself returned (the outcome record holds the loop's SimResult)
+    from analysis.report import load_run, summarise
+
+    for rec, series in ((a, oa), (b, ob)):
+        outcome = json.loads(rec.metadata["outcome"])
+        s = summarise(load_run(rec.path))
+        assert s["J_E"] == outcome["J_E"] == series["J_E"][-1] and s["J_L"] == outcome["J_L"]
+        assert s["t_end"] == 20.0
+    assert oa["J_E"][-1] == ob["J_E"][-1] and oa["J_L"][-1] == ob["J_L"][-1]
     Fa, Fb = a.series("/tether/winch/effort_command")["F_act"], b.series("/tether/winch/effort_command")["F_act"]
     assert np.max(np.abs(Fa)) > 1.0 and np.array_equal(Fa, Fb)  # the same forces, bit for bit
     for k in ("config", "plant_params", "fmu_guid", "l_S_eq", "orbital_rate", "gains"):
@@ -159,7 +168,7 @@ def test_parity_with_the_live_ros_run(tmp_path):
 
 def test_cli_simulate_summary_and_bad_input(tmp_path):
     out = tmp_path / "s.mcap"
-    cmd = [sys.executable, "-m", "analysis.cli", "simulate", "backswing", "--t-end", "5", "--no-progress"]
+    cmd = [sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "5", "--no-progress"]
     p = subprocess.run(cmd + ["-o", str(out)], capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr
     assert "J_E [J s]" in p.stdout and "completed 500 steps" in p.stdout and out.stat().st_size > 0

@@ -109,11 +109,12 @@ def test_normalised_gains_roundtrip_and_paper_values():
     assert math.isnan(C.absolute_to_normalised(1.0, 1.0, dict(v, D_T=0.0), 20)[1])
 
 
-def test_from_config_uses_reference_length():
-    from analysis.options import RunConfig
+def test_controller_parameters_use_reference_length():
+    """cosim.config.controller_parameters, the one config -> controller mapping."""
+    from cosim.config import RunConfig, controller_parameters
     cfg = RunConfig(scenario="backswing", law="longitudinal", tau=0.5,
                     gains=dict(k1=-9.0, k2=262.0, k3=0.0, k4=0.0, ks=0.0))
-    c = C.WinchController.from_config(cfg)
+    c = C.WinchController(**controller_parameters(cfg))
     p = c.params()
     assert p["l_ref"] == pytest.approx(cfg.reference_length()) and p["l_ref"] > 20e3 / 21
     assert p["k1"] == -9.0 and p["tau"] == 0.5 and p["law"] == "longitudinal"

@@ -37,7 +37,7 @@ def test_interface(fmu20):
         assert plant.time == 0.0
         for k in range(1, 51):
             assert plant.step(0.5, H)
-        assert plant.time == 50 * H  # exactly k*h, not an accumulated sum
+        assert plant.time_ns == 50 * 10_000_000
         out = plant.outputs()
         assert out.shape == (L.n_outputs(20),) and np.all(np.isfinite(out))
         assert np.array_equal(plant.scalars(), out[:L.N_SCALAR_OUT])
@@ -48,13 +48,36 @@ def test_interface(fmu20):
         assert out[L.O["W_act"]] != 0.0  # the input reached the model
 
 
-def test_time_is_exactly_k_times_h(fmu20):
+def test_time_is_integer_ns_and_stamps_never_drift(fmu20):
+    """h = 0.1 s is no binary fraction: k*h (float) and the stamp k*h_ns drift apart. The FMU
+    is called at t_k = (k*h_ns)*1e-9 exactly -- the stamp's time -- with fmi2DoStep's
+    noSetFMUStatePriorCommunicationPoint = False (the loop rewinds with set_state), and the
+    FMU's own time (in its state snapshot) is the stamp's time after every step."""
+    from fmu_tether.model import snapshot_header
+
+    h, h_ns, N = 0.1, 100_000_000, 300
+    assert any(k * h != (k * h_ns) * 1e-9 for k in range(N))  # the premise: float k*h drifts
     with PlantFMU(fmu20) as plant:
-        for _ in range(1234):
-            plant.step(0.0, H)
-        assert plant.time == 1234 * H
-        plant.step(0.0, 0.5)  # a different step: t0 + k*h from here
-        assert plant.time == 1234 * H + 0.5
+        real = plant._fDoStep
+        calls = []
+
+        def do_step(c, t, step, no_set_prior):  # the real FMI call, its arguments recorded
+            calls.append((t, step, no_set_prior))
+            return real(c, t, step, no_set_prior)
+
+        plant._fDoStep = do_step
+        for k in range(N):
+            assert plant.time_ns == k * h_ns and plant.time == (k * h_ns) * 1e-9
+            assert plant.step(1.0, h)
+        assert [c[0] for c in calls] == [(k * h_ns) * 1e-9 for k in range(N)]
+        assert {c[1] for c in calls} == {h_ns * 1e-9} and {int(c[2]) for c in calls} == {0}
+        _, t_fmu, _ = snapshot_header(plant.serialize_state()[12:])
+        assert abs(t_fmu - N * h_ns * 1e-9) <= 4e-15 * N * h  # the FMU's time: the stamp's, to an ulp
+        with pytest.raises(ValueError, match="whole number of nanoseconds"):
+            plant.step(0.0, 1.0 / 3.0)
+        with pytest.raises(ValueError, match="whole number of nanoseconds"):
+            plant.step(0.0, -0.01)
+        assert plant.time_ns == N * h_ns  # the refused steps changed nothing
 
 
 def test_bad_parameters_rejected_before_the_fmu(fmu20):
@@ -110,12 +133,12 @@ def test_get_set_state_reproduces_bitwise(fmu20):
             d = run(other, 30)
             assert other.time == plant.time
         assert np.array_equal(c, d)
-        assert b"pickle" not in blob and blob[:4] == b"TPH1"
+        assert b"pickle" not in blob and blob[:4] == b"TPH2"
 
         with pytest.raises(ValueError):
             plant.deserialize_state(b"garbage" * 10)
         with pytest.raises(ValueError, match="wrong size|n = "):  # a state of an n = 21 plant
-            plant.deserialize_state(blob[:28] + blob[28:].replace(b"\x14\x00\x00\x00", b"\x15\x00\x00\x00", 1))
+            plant.deserialize_state(blob[:12] + blob[12:].replace(b"\x14\x00\x00\x00", b"\x15\x00\x00\x00", 1))
         assert plant.step(0.0, H)  # a rejected state changed nothing
 
 
@@ -123,7 +146,7 @@ def test_state_with_nan_is_refused_by_the_fmu(fmu20):
     import struct
     with PlantFMU(fmu20) as plant:
         blob = bytearray(plant.serialize_state())
-        head = struct.calcsize("<4sddq") + struct.calcsize("<4sidd")
+        head = struct.calcsize("<4sq") + struct.calcsize("<4sidd")
         blob[head:head + 8] = struct.pack("<d", math.nan)
         with pytest.raises(PlantError, match="non-finite"):
             plant.deserialize_state(bytes(blob))
@@ -265,6 +288,7 @@ def test_tunable_and_fixed_parameters_during_the_simulation(fmu20, tmp_path, cap
     """D_T is tunable (damping switched off mid-run stops the dissipation); L_T is fixed
     (setting it after initialisation is an error naming it)."""
     from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(fmu20))
@@ -285,7 +309,7 @@ def test_tunable_and_fixed_parameters_during_the_simulation(fmu20, tmp_path, cap
         fmu.doStep(k * 0.1, 0.1)
     W2 = fmu.getReal([vr["W_diss"]])[0]
     assert abs(W2 - W1) < 1e-6 * W1  # no damping, taut tether: nothing dissipated
-    with pytest.raises(Exception, match="status 4"):
+    with pytest.raises(FMICallException, match="status 4"):
         fmu.setReal([vr["L_T"]], [1.0e4])
     assert "invalid parameter L_T = 10000.0: fixed after initialisation" in capsys.readouterr().err
     fmu.fmi2FreeInstance(fmu.component)

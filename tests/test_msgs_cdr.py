@@ -107,13 +107,29 @@ def test_joint_states_exact_and_round_trip(t):
 
 
 @pytest.mark.parametrize("t", STAMPS)
-def test_effort_command_exact_and_round_trip(t):
-    F = float(RNG.normal() * 100)
-    ours = cdr.encode_effort_command(t, F)
-    msg = JointState(header=Header(stamp=_time(t)), name=["winch"], effort=[F])
-    _assert_exact(ours, msg, cdr.COMMAND_LAYOUT.padding)
-    assert _rosbags_bytes("sensor_msgs/msg/JointState", msg) == ours
-    assert cdr.decode_effort_command(ours) == (t, F)
+def test_command_exact_and_round_trip(t):
+    """The command (winch effort F_act, velocity v_reel, joint release) is byte for byte
+    what rclpy and rosbags serialise, and decodes to the same floats."""
+    F, v = float(RNG.normal() * 100), float(RNG.normal())
+    for release in (False, True):
+        ours = cdr.encode_command(t, F, v, release)
+        msg = JointState(header=Header(stamp=_time(t)), name=["winch", "release"],
+                         position=[0.0, 1.0 if release else 0.0], velocity=[v, 0.0], effort=[F, 0.0])
+        _assert_exact(ours, msg, cdr.COMMAND_LAYOUT.padding)
+        assert _rosbags_bytes("sensor_msgs/msg/JointState", msg) == ours
+        assert cdr.decode_command(ours) == (t, F, v, release)
+        assert cdr.decode_effort_command(ours) == (t, F)
+    assert cdr.encode_effort_command(t, F) == cdr.encode_command(t, F, 0.0, False)
+
+
+def test_command_of_old_recordings_decodes():
+    """A command with the winch joint only (recordings made before v_reel/release) reads as
+    no pay-out, no release, the same F_act bits."""
+    F = -1234.5678901234567
+    old = bytes(serialization.serialize_message(JointState(header=Header(stamp=_time(10**7)), name=["winch"],
+                                                           effort=[F])))
+    assert cdr.decode_command(old) == (10**7, F, 0.0, False)
+    assert cdr.decode_effort_command(old) == (10**7, F)
 
 
 def test_decoders_accept_rclpy_buffers_with_slack_and_garbage_padding():
@@ -121,12 +137,15 @@ def test_decoders_accept_rclpy_buffers_with_slack_and_garbage_padding():
     for k in range(20):
         F = float(k) - 3.5
         ref = bytes(serialization.serialize_message(
-            JointState(header=Header(stamp=_time(k * 10**7)), name=["winch"], effort=[F])))
+            JointState(header=Header(stamp=_time(k * 10**7)), name=["winch", "release"], position=[0.0, 1.0],
+                       velocity=[0.5, 0.0], effort=[F, 0.0])))
         assert cdr.decode_effort_command(ref) == (k * 10**7, F)
+        assert cdr.decode_command(ref) == (k * 10**7, F, 0.5, True)
         garbage = bytearray(ref)
         for p in cdr.COMMAND_LAYOUT.padding:
             garbage[p] = 0xAB  # another serializer's padding: must take the generic path
         assert cdr.decode_effort_command(bytes(garbage)) == (k * 10**7, F)
+        assert cdr.decode_command(bytes(garbage)) == (k * 10**7, F, 0.5, True)
     # joints in another order and another command layout (position/velocity given too)
     msg = JointState(header=Header(stamp=_time(5)), name=["tether_roll", "winch", "tether_pitch"],
                      position=[3.0, 1.0, 2.0], velocity=[6.0, 4.0, 5.0], effort=[9.0, 7.0, 8.0])
@@ -225,7 +244,7 @@ def test_quaternion_convention_reproduces_the_fmu_angles():
         b3, g3 = cdr.quaternion_to_pitch_roll(*(-2.5 * np.asarray(q)))
         assert _wrap(b3 - beta) == pytest.approx(0.0, abs=1e-12)
         assert g3 == pytest.approx(gamma, abs=1e-12)
-    # vectorised (how analysis.recording uses it)
+    # vectorised (how msgs_conv.reader uses it)
     Q = np.array([cdr.pitch_roll_to_quaternion(b, g) for b, g in zip(betas, gammas)])
     B, G = cdr.quaternion_to_pitch_roll(Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3])
     assert B.shape == G.shape == betas.shape

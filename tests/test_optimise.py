@@ -19,16 +19,16 @@ import pytest
 from proc_helpers import PGRP, pids_where
 import yaml
 
-from analysis import optimise as O
-from analysis.executor import config_to_item, evaluate_config, make_executor
-from analysis.options import RunConfig
+from optimisation import optimise as O
+from optimisation.executor import config_to_item, evaluate_config, make_executor
+from cosim.config import RunConfig
 
 T = 50.0
 ARGS = ["backswing", "--t-end", str(T)]
 
 
 def tether(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "analysis.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "tether_cli.main", *args], capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -81,7 +81,7 @@ def test_optimiser_moves_converges_and_reports(opt):
 
 
 def test_outputs_recordings_and_overlay(opt):
-    from analysis.recording import read_recording
+    from msgs_conv.reader import read_recording
 
     d, r = opt["dir"], opt["res"]
     g = yaml.safe_load((d / "gains.yaml").read_text())["tether_controller"]["ros__parameters"]
@@ -140,7 +140,7 @@ def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):
         with make_executor(scheduler=cluster.scheduler_address, warm=base) as ex:
             assert ex.workers == 2
             r = O.optimise(O.Problem(base), ex, progress=False)
-            pids = {x["pid"] for x in ex.map(__import__("analysis.executor").executor.worker_info, range(4))}
+            pids = {x["pid"] for x in ex.map(__import__("optimisation.executor").executor.worker_info, range(4))}
     loc = opt["res"]
     assert (r.k1n, r.k2n, r.J_opt, r.iterations) == (loc["k1n"], loc["k2n"], loc["J_opt"], loc["iterations"])
     assert [h["f"] for h in r.history] == [h["f"] for h in opt["hist"]["history"]]
@@ -191,7 +191,7 @@ def _group_alive(pgid: int) -> list[int]:
 
 @pytest.mark.parametrize("workers", ["2", "0"])
 def test_ctrl_c_stops_the_optimiser_and_its_workers(tmp_path, workers):
-    p = subprocess.Popen([sys.executable, "-m", "analysis.cli", "optimise", "backswing", "--t-end", "100",
+    p = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "optimise", "backswing", "--t-end", "100",
                           "--workers", workers, "-o", str(tmp_path / "int")], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -266,7 +266,7 @@ def test_gains_yaml_loads_into_the_controller_node(opt):
 
 
 def test_live_run_with_the_optimised_gains_reproduces_the_criterion(opt, tmp_path):
-    from analysis.recording import read_recording
+    from msgs_conv.reader import read_recording
 
     r = opt["res"]
     rec = tmp_path / "live.mcap"

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import yaml
 
-from analysis import optimise as O
-from analysis.cmd_optimise import _yaml_float, gains_yaml
-from analysis.cmd_sweep import parse_axis
-from analysis.executor import item_to_config, make_executor
-from analysis.options import RunConfig
+from optimisation import optimise as O
+from optimisation.results import _yaml_float, gains_yaml
+from optimisation.sweep import parse_axis
+from optimisation.executor import item_to_config, make_executor
+from cosim.config import RunConfig
 
 BASE = RunConfig(scenario="backswing", t_end=10.0)
 K_MIN = (-0.3, 80.0)  # minimum of the smooth stand-in

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from analysis import plots
-from analysis.cmd_analyse import load_run
+from analysis.report import load_run
 
 REC = Path(__file__).resolve().parent.parent / "recordings"
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -1,4 +1,4 @@
-"""RecordingWriter + analysis.recording against independent readers (rosbags, mcap, mcap_ros2).
+"""RecordingWriter + msgs_conv.reader against independent readers (rosbags, mcap, mcap_ros2).
 
 Recordings are written from a deterministic synthetic trajectory through the real StepEncoder
 (no FMU needed: the writer and reader only see bytes), read back by rosbags' AnyReader and
@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 import yaml
 
-from analysis.recording import RecordingError, read_recording
+from msgs_conv.reader import RecordingError, read_recording
 from fmu_tether import layout as L
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.convert import StepEncoder
-from msgs_conv.recording import (DEFAULT_CHUNK_SIZE, METADATA_NAME, RecordingWriteError,
+from msgs_conv.writer import (DEFAULT_CHUNK_SIZE, METADATA_NAME, RecordingWriteError,
                                   RecordingWriter)
 
 N_BEADS = 4
@@ -104,8 +104,8 @@ def test_rosbags_opens_and_deserializes(rec_path):
                 assert list(msg.velocity) == [a[L.O["dl_S"]], a[L.O["dtheta_S"]], a[L.O["dphi_S"]]]
                 assert msg.effort[0] == a[L.O["T_S"]]
             elif c.topic == T.EFFORT_COMMAND:
-                assert list(msg.name) == ["winch"] and len(msg.position) == 0
-                assert list(msg.effort) == [_F(k)]
+                assert list(msg.name) == ["winch", "release"] and list(msg.position) == [0.0, 0.0]
+                assert list(msg.effort) == [_F(k), 0.0] and list(msg.velocity) == [0.0, 0.0]
             elif c.topic == T.PAYLOAD_POSE:
                 assert msg.header.frame_id == T.FRAME_ORBITAL
                 p = msg.pose.position  # LVLH: (x, y, z) = (u, -w, r)
@@ -237,12 +237,18 @@ def test_foreign_layout_falls_back_to_generic_decoders(tmp_path):
             js = JointState(header=hdr, name=["winch", "tether_pitch", "tether_roll"],
                             position=[k + 0.5, 2.0, 3.0], velocity=[4.0, 5.0, 6.0],
                             effort=[7.0 * k, 0.0, 0.0])
-            cmd = JointState(header=hdr, name=["winch"], effort=[-1.0 * k])
+            cmd = JointState(header=hdr, name=["winch", "release"], position=[0.0, float(k % 2)],
+                             velocity=[0.25 * k, 0.0], effort=[-1.0 * k, 0.0])
             w.write(T.JOINT_STATES, bytes(serialization.serialize_message(js)), t)
             w.write(T.EFFORT_COMMAND, bytes(serialization.serialize_message(cmd)), t)
     rec = read_recording(p)
-    assert len(rec.messages(T.EFFORT_COMMAND)[0][1]) > cdr.COMMAND_LAYOUT.size  # rclpy slack
-    np.testing.assert_array_equal(rec.series(T.EFFORT_COMMAND)["F_act"], -np.arange(50.0))
+    # rclpy's bytes (padding not zeroed) are not ours: the generic decoder reads them
+    assert any(data != cdr.encode_command(t, -1.0 * k, 0.25 * k, k % 2 == 1)
+               for k, (t, data) in enumerate(rec.messages(T.EFFORT_COMMAND)))
+    c = rec.series(T.EFFORT_COMMAND)
+    np.testing.assert_array_equal(c["F_act"], -np.arange(50.0))
+    np.testing.assert_array_equal(c["v_reel"], 0.25 * np.arange(50.0))
+    np.testing.assert_array_equal(c["release"], np.arange(50) % 2 == 1)
     s = rec.series(T.JOINT_STATES)
     np.testing.assert_array_equal(s["l_S"], np.arange(50) + 0.5)
     np.testing.assert_array_equal(s["T_S"], 7.0 * np.arange(50))
@@ -329,10 +335,10 @@ def test_truncated_copy_recovers_partial_data(rec_path, tmp_path):
         for key in ("t_ns", "l_S", "T_S"):  # a prefix of the full recording
             np.testing.assert_array_equal(js[key], full[key][:m])
         assert len(rec.series(T.EFFORT_COMMAND)["F_act"]) > 0
-    # rosbags refuses such a file (no footer): documented in msgs_conv.recording
-    from rosbags.highlevel import AnyReader
+    # rosbags refuses such a file (no footer): documented in msgs_conv.writer
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
-    with pytest.raises(Exception):
+    with pytest.raises(AnyReaderError, match="end magic"):
         with AnyReader([tmp_path / "cut0.75.mcap"], default_typestore=_typestore()) as r:
             list(r.messages())
 
@@ -341,7 +347,7 @@ WRITER_SCRIPT = textwrap.dedent("""
     import sys
     from msgs_conv import cdr
     from msgs_conv import topics as T
-    from msgs_conv.recording import RecordingWriter
+    from msgs_conv.writer import RecordingWriter
     w = RecordingWriter(sys.argv[1], {"scenario": "killed"}, topics=[T.JOINT_STATES, T.CLOCK],
                         chunk_size=16 * 1024)
     k = 0
@@ -517,7 +523,7 @@ def test_bad_message_leaves_the_chunk_intact(tmp_path):
         w.write(T.CLOCK, cdr.encode_clock(0), 0)
         with pytest.raises(TypeError):
             w.write(T.CLOCK, "not bytes", 10)
-        with pytest.raises(Exception):
+        with pytest.raises(RecordingWriteError, match="log time -1 .* unsigned 64-bit"):
             w.write(T.CLOCK, cdr.encode_clock(0), -1)  # log time is a u64
         w.write(T.CLOCK, cdr.encode_clock(20), 20)
     assert w.counts == {T.CLOCK: 2}

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.usefixtures("free_domain")
 
 
 def tether_run(*args, timeout=240):
-    cmd = [sys.executable, "-m", "analysis.cli", "run", *args, "--no-progress"]
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", *args, "--no-progress"]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
@@ -151,8 +151,9 @@ def test_two_runs_give_identical_payloads(two_runs):
 
 def test_live_run_equals_offline_closed_loop(two_runs, tmp_path):
     """The offline loop (tether simulate's library function) mirrors the bridge exactly."""
-    closedloop = pytest.importorskip("analysis.closedloop")
-    from analysis.options import RunConfig
+    from cosim import loop as closedloop
+    from cosim import plants
+    from cosim.config import RunConfig
 
     (rec, _), _ = two_runs
     live, md = read_mcap(rec)
@@ -161,7 +162,7 @@ def test_live_run_equals_offline_closed_loop(two_runs, tmp_path):
     try:
         res = closedloop.simulate(cfg, record=off_path)
     finally:
-        closedloop.clear_cache()  # free the FMU instance now, not at interpreter exit
+        plants.clear_cache()  # free the FMU instance now, not at interpreter exit
     assert not res.diverged, res.message
     offline, _ = read_mcap(off_path)
     for topic in (T.JOINT_STATES, T.EFFORT_COMMAND, T.PLANT_OUTPUTS):
@@ -193,7 +194,7 @@ def test_paper_gains_stable_on_backswing(tmp_path):
 def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
     rec = tmp_path / "killed.mcap"
     # 3000 s = 300 000 steps, so the kill always lands mid-run, however fast the machine
-    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "3000", *PAPER,
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "3000", *PAPER,
            "-o", str(rec), "--timeout", "2", "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     kids = []
@@ -228,7 +229,7 @@ def test_sigint_exits_130_without_stray_processes(tmp_path):
     rec = tmp_path / "interrupted.mcap"
     # 3000 s = 300 000 steps: far longer than the wait below even on a quiet machine
     # (~130 us per step), so the interrupt always lands mid-run
-    cmd = [sys.executable, "-m", "analysis.cli", "run", "backswing", "--t-end", "3000", *PAPER,
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "3000", *PAPER,
            "-o", str(rec)]  # with the progress bar
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     kids = []
@@ -300,7 +301,7 @@ def test_isolated_environment_and_free_domain(monkeypatch):
     import random
     import socket
 
-    from analysis import live
+    from cosim import live
 
     env = live.run_environment({"ROS_DOMAIN_ID": "42", "PATH": "/bin"})
     assert env["ROS_DOMAIN_ID"] == "42" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
@@ -327,8 +328,8 @@ def test_isolated_environment_and_free_domain(monkeypatch):
 def test_controller_params_file_from_config(tmp_path):
     import yaml
 
-    from analysis import live
-    from analysis.options import RunConfig
+    from cosim import live
+    from cosim.config import RunConfig
 
     cfg = RunConfig(scenario="backswing", tau=0.5).with_normalised_gains(-0.275, 101.08)
     p = yaml.safe_load(live.write_controller_yaml(cfg, tmp_path / "c.yaml").read_text())

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from matplotlib.colors import LogNorm
 
-from analysis.cmd_sweep import best_cell, plot_heatmap
-from analysis.executor import config_to_item, evaluate_config
-from analysis.options import RunConfig
+from optimisation.sweep import best_cell, plot_heatmap
+from optimisation.executor import config_to_item, evaluate_config
+from cosim.config import RunConfig
 
 
 def tether(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "analysis.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "tether_cli.main", *args], capture_output=True, text=True,
                           timeout=timeout)
 
 

@@ -11,19 +11,25 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
 
 from fmu_tether import params as P
+from ros_nodes.control import LAWS, segment_constants, validate_params
 
-LAWS = ("longitudinal", "lateral", "nonlinear", "off")
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
 DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
 
 
-# (c1, d1) of one segment: defined once, next to the control laws that use it
-from ros_nodes.control import segment_constants  # noqa: E402,F401
+def step_ns(h: float) -> int:
+    """The communication step h [s] in integer ns; ValueError unless h is a positive whole
+    number of nanoseconds (stamps and FMU time are both k * step_ns(h))."""
+    h_ns = round(h * 1e9) if (isinstance(h, (int, float)) and math.isfinite(h)) else 0
+    if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
+        raise ValueError(f"--step must be > 0 s and a whole number of nanoseconds, not {h!r}")
+    return h_ns
 
 
 @dataclass
@@ -81,8 +87,7 @@ class RunConfig:
         self.plant_values()
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, not {self.law!r}")
-        if not (self.step > 0 and math.isfinite(self.step)):
-            raise ValueError(f"--step must be > 0 s, not {self.step}")
+        step_ns(self.step)
         if self.horizon() <= 0:
             raise ValueError("--t-end must be > 0 s")
         if not (self.tau > 0):
@@ -117,6 +122,48 @@ class RunConfig:
     def from_metadata(cls, md: dict[str, str]) -> "RunConfig":
         d = json.loads(md["config"])
         return cls(**d)
+
+
+def controller_parameters(cfg: RunConfig) -> dict:
+    """The controller's parameters for a run (:mod:`ros_nodes.control` names: law, k1..ks,
+    tau, f_min, f_max, l_ref = :meth:`RunConfig.reference_length`), validated. The one
+    mapping used by the in-process controller, the ROS node's parameter file and gains.yaml."""
+    g = cfg.gains
+    params = {"law": cfg.law, "k1": float(g.get("k1", 0.0)), "k2": float(g.get("k2", 0.0)),
+              "k3": float(g.get("k3", 0.0)), "k4": float(g.get("k4", 0.0)), "ks": float(g.get("ks", 0.0)),
+              "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
+              "l_ref": float(cfg.reference_length())}
+    validate_params(None, **params)
+    return params
+
+
+def load_config(path) -> RunConfig:
+    """A validated RunConfig from a JSON file holding its fields (what ``tether run`` hands
+    the bridge); ValueError naming the file and the cause."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise ValueError(f"cannot read config {path}: {e.strerror}") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"config {path} is not valid JSON: {e}") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"config {path} must hold a JSON object")
+    known = {f.name for f in fields(RunConfig)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ValueError(f"config {path}: unknown keys {unknown}; known: {sorted(known)}")
+    try:
+        cfg = RunConfig(**d)
+    except TypeError as e:
+        raise ValueError(f"config {path}: {e}") from None
+    return cfg.validate()
+
+
+def write_config(cfg: RunConfig, path) -> Path:
+    """The RunConfig as a JSON file (read back by :func:`load_config`)."""
+    path = Path(path)
+    path.write_text(json.dumps(asdict(cfg), sort_keys=True))
+    return path
 
 
 def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = True) -> None:

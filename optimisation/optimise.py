@@ -39,9 +39,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.optimize import minimize
 
-from analysis.executor import Executor, config_to_item, evaluate_config
-from analysis.options import DEFAULT_K1N, DEFAULT_K2N, RunConfig
+from cosim.config import DEFAULT_K1N, DEFAULT_K2N, RunConfig
+from optimisation.executor import Executor, config_to_item, evaluate_config
 
 CRITERIA = {
     "J_L": "int (0.5*M_P*(dd/dt)^2 + W_T) dt, d = |x_P - x_S| (longitudinal criterion) [J s]",
@@ -150,7 +151,7 @@ class Objective:
     """Criterion values of gain points over all cases, through an executor, with a cache.
 
     ``evaluate`` is the function the workers run on a work item (default
-    :func:`analysis.executor.evaluate_config`, the real closed loop).
+    :func:`optimisation.executor.evaluate_config`, the real closed loop).
     """
 
     def __init__(self, problem: Problem, executor: Executor, evaluate: Callable = evaluate_config,
@@ -344,8 +345,6 @@ def _run(call, history, p: Problem):
 def optimise(problem: Problem, executor: Executor, evaluate: Callable = evaluate_config,
              progress: bool = True, log: Callable[[str], None] | None = None) -> OptimResult:
     """Run SLSQP from ``problem.start``; every evaluation goes through ``executor``."""
-    from scipy.optimize import minimize
-
     log = log or (lambda s: print(s, flush=True))
     say = log if progress else (lambda s: None)
     t0 = time.perf_counter()

@@ -1,7 +1,6 @@
-"""``tether analyse REC.mcap [more.mcap] [--plots DIR] [--json]``: criteria, frequencies,
-extremes and the paper's figures from MCAP recordings.
+"""The report of ``tether analyse``: criteria, frequencies, extremes of MCAP recordings.
 
-Library side (usable from Python): :func:`load_run` reads a recording into a :class:`RunData`,
+:func:`load_run` reads a recording into a :class:`RunData`,
 :func:`summarise` computes every metric as a plain dict, :func:`format_summary` makes the
 table. Bad input -- a missing file, a file that is not MCAP, a recording without the topics
 the analysis needs -- is a one-line error and exit code 2; a truncated recording (its writer
@@ -9,16 +8,15 @@ died before ``finish()``) is analysed as far as it goes, with a warning.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from analysis import metrics as M
+from msgs_conv.reader import RecordingError, read_recording
 
 #: topics the analysis needs; beads are optional (string mode, bead curves)
 REQUIRED_TOPICS = ("/tether/plant/outputs",)
@@ -75,8 +73,6 @@ def _omega_from(metadata: dict, outputs: dict) -> float:
 
 def load_run(path, label: str | None = None) -> RunData:
     """Read a recording (raises :class:`AnalysisError` with a one-line reason)."""
-    from analysis.recording import RecordingError, read_recording
-
     p = Path(path)
     if not p.exists():
         raise AnalysisError(f"{p}: no such file")
@@ -224,11 +220,11 @@ def summarise(run: RunData) -> dict:
     return s
 
 
-def _jsonable(x):
+def jsonable(x):
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
+        return {k: jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, (np.floating, float)):
         return float(x) if math.isfinite(x) else None  # JSON has no inf/nan: null
     if isinstance(x, np.integer):
@@ -291,50 +287,3 @@ def format_summary(summaries: list[dict]) -> str:
 
 
 # ---------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recordings", nargs="+", metavar="REC.mcap", help="MCAP recordings of tether run/simulate")
-    p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR (with two recordings also an "
-                                                  "initial-vs-optimised overlay)")
-    p.add_argument("--labels", nargs="+", help="labels of the recordings in figures (default: file stems)")
-    p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of the table")
-
-
-def run(args: argparse.Namespace) -> int:
-    labels = args.labels or []
-    if labels and len(labels) != len(args.recordings):
-        print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
-        return 2
-    runs = []
-    for i, path in enumerate(args.recordings):
-        try:
-            r = load_run(path, labels[i] if labels else None)
-        except AnalysisError as e:
-            print(f"tether analyse: error: {e}", file=sys.stderr)
-            return 2
-        for w in r.warnings:
-            print(f"tether analyse: warning: {w}", file=sys.stderr)
-        runs.append(r)
-    summaries = [summarise(r) for r in runs]
-    figures = []
-    if args.plots:
-        from analysis import plots
-
-        out = Path(args.plots)
-        for r in runs:
-            figures += [str(p) for p in plots.plot_run(r, out)]
-        if len(runs) == 2:
-            p = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png"
-            plots.plot_overlay(runs[0], runs[1], p, labels=(runs[0].label, runs[1].label))
-            figures.append(str(p))
-    try:
-        if args.json:
-            doc = {"recordings": summaries, "figures": figures}
-            print(json.dumps(_jsonable(doc), indent=2, sort_keys=False, allow_nan=False))
-        else:
-            print(format_summary(summaries))
-            for f in figures:
-                print(f"figure: {f}")
-        sys.stdout.flush()
-    except BrokenPipeError:  # e.g. piped into head
-        sys.stderr.close()
-    return 0

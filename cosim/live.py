@@ -12,7 +12,6 @@ exit 1. Children are killed if they do not stop within a grace period.
 """
 from __future__ import annotations
 
-import json
 import os
 import queue
 import random
@@ -22,12 +21,13 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
+from tqdm import tqdm
 
-from analysis.options import RunConfig
+from cosim.config import RunConfig, controller_parameters, write_config
 
 #: Fast DDS ports of domain d: 7400 + 250*d .. +249 (discovery and user traffic, RTPS spec)
 _PB, _DG = 7400, 250
@@ -74,26 +74,12 @@ def run_environment(env: dict | None = None) -> dict:
     return env
 
 
-def controller_parameters(cfg: RunConfig) -> dict:
-    """The controller's ROS parameters for a run (``l_ref`` = the plant's equilibrium length)."""
-    g = cfg.gains
-    return {"law": cfg.law, "k1": float(g.get("k1", 0.0)), "k2": float(g.get("k2", 0.0)),
-            "k3": float(g.get("k3", 0.0)), "k4": float(g.get("k4", 0.0)), "ks": float(g.get("ks", 0.0)),
-            "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
-            "l_ref": float(cfg.reference_length()), "use_sim_time": True}
-
-
 def write_controller_yaml(cfg: RunConfig, path) -> Path:
-    """A ``--params-file`` for ``tether_controller`` with the run's law, gains and l_ref."""
+    """A ``--params-file`` for ``tether_controller`` with the run's law, gains and l_ref
+    (:func:`cosim.config.controller_parameters`, plus ``use_sim_time``)."""
     path = Path(path)
-    path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": controller_parameters(cfg)}},
-                                   sort_keys=False))
-    return path
-
-
-def write_config_json(cfg: RunConfig, path) -> Path:
-    path = Path(path)
-    path.write_text(json.dumps(asdict(cfg), sort_keys=True))
+    params = dict(controller_parameters(cfg), use_sim_time=True)
+    path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": params}}, sort_keys=False))
     return path
 
 
@@ -140,9 +126,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     130/143 interrupted). Raises ValueError for an invalid configuration before anything starts.
     """
     cfg.validate()
-    from ros_nodes.control import validate_params
-
-    validate_params(None, **{k: v for k, v in controller_parameters(cfg).items() if k != "use_sim_time"})
+    controller_parameters(cfg)  # ValueError for parameters the controller would refuse
     n_steps = cfg.n_steps()
     h = float(cfg.step)
     env = run_environment(env)
@@ -171,7 +155,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
 
     with tempfile.TemporaryDirectory(prefix="tether_run_") as tmp:
         params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml")
-        config = write_config_json(cfg, Path(tmp) / "run.json")
+        config = write_config(cfg, Path(tmp) / "run.json")
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
                    "--log-level", controller_log_level]
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
@@ -194,8 +178,6 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
             if signals_seen:  # arrived while the children were starting
                 forward(signals_seen[0])
             if progress:
-                from tqdm import tqdm
-
                 bar = tqdm(total=round(n_steps * h, 6), unit="s", desc=f"run {cfg.scenario}", file=err,
                            mininterval=0.3, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}<{remaining}]")
             ctl_dead = False

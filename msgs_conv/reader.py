@@ -47,7 +47,7 @@ import numpy as np
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
-from msgs_conv.recording import METADATA_NAME
+from msgs_conv.writer import METADATA_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -403,12 +403,15 @@ def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.nda
     if type_name == "sensor_msgs/msg/JointState" and topic == T.EFFORT_COMMAND:
         a = _fixed(datas, cdr.COMMAND_LAYOUT)
         if a is not None:
-            return _times({"F_act": a["F_act"].copy()}, _stamp(a), log_ns)
+            return _times({"F_act": a["F_act"].copy(), "v_reel": a["v_reel"].copy(),
+                           "release": a["release"] > 0.5}, _stamp(a), log_ns)
         t = np.empty(n, np.int64)
         F = np.empty(n)
+        v = np.empty(n)
+        rel = np.empty(n, bool)
         for i, d in enumerate(datas):
-            t[i], F[i] = cdr.decode_effort_command(d)
-        return _times({"F_act": F}, t, log_ns)
+            t[i], F[i], v[i], rel[i] = cdr.decode_command(d)
+        return _times({"F_act": F, "v_reel": v, "release": rel}, t, log_ns)
     if type_name == "sensor_msgs/msg/JointState":
         keys = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
         a = _fixed(datas, cdr.STATE_LAYOUT)

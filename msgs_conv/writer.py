@@ -23,7 +23,7 @@ finished chunk to the operating system at once (no user-space buffering), so a w
 that is killed (SIGKILL, power cut aside) leaves a file that ends after its last complete chunk
 plus perhaps a partial one. Such a file has no summary and no end magic: seeking readers
 (``rosbags``, ``ros2 bag``) refuse it, but mcap's non-seeking stream reader -- and
-:func:`analysis.recording.read_recording`, which uses it -- recover every message up to the last
+:func:`msgs_conv.reader.read_recording`, which uses it -- recover every message up to the last
 complete chunk (at most ``chunk_size`` bytes of messages are lost). :meth:`RecordingWriter.close`
 (also on exceptions in a ``with`` block) always writes the summary.
 
@@ -272,7 +272,11 @@ class RecordingWriter:
             try:
                 buf += pack(5, head_len + len(data), cid, seq, log_time_ns, log_time_ns)
                 buf += data
-            except BaseException:  # bad data or time: leave the chunk as it was
+            except struct.error:  # a time that is no u64: leave the chunk as it was
+                del buf[offset:]
+                raise RecordingWriteError(f"log time {log_time_ns!r} of a message on {topic} is not an "
+                                          "unsigned 64-bit number of ns") from None
+            except BaseException:  # bad data: leave the chunk as it was
                 del buf[offset:]
                 raise
             counts[topic] = seq

@@ -1,4 +1,4 @@
-"""``tether sweep SCENARIO --k1n A:B:N --k2n A:B:N``: the criterion over a grid of gains.
+"""The gain sweep behind ``tether sweep``: the criterion over a grid of gains.
 
 Every grid point is a closed-loop run (through the same executor as the optimiser: local
 processes or a Dask cluster). Writes, per scenario, ``sweep_<scenario>.csv`` (one row per
@@ -8,19 +8,22 @@ the paper's optimum marked).
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from analysis import optimise as O
-from analysis.options import RunConfig, add_run_arguments, config_from_args
-from fmu_tether import params as P
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+from tqdm import tqdm
+
+from cosim.config import RunConfig
+from optimisation import optimise as O
+from optimisation.executor import config_to_item, evaluate_config
 
 
 def parse_axis(text: str, name: str) -> np.ndarray:
@@ -49,36 +52,8 @@ def parse_axis(text: str, name: str) -> np.ndarray:
     return vals
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = (f"criteria: J_L = {O.CRITERIA['J_L']}\n          J_E = {O.CRITERIA['J_E']}\n"
-                "example: tether sweep backswing --k1n -0.5:0.5:5 --k2n 0:400:9 --workers 2 -o out/sweep")
-    add_run_arguments(p)
-    for a in p._actions:  # the gains are the design variables here: hide the single-value options
-        if a.dest in ('k1', 'k2'):
-            a.help = argparse.SUPPRESS
-    # --k1n/--k2n are grids here: replace the single-value options of add_run_arguments
-    p.conflict_handler = "resolve"
-    # let a grid that starts with a minus sign (--k1n -0.5:0:3) be a value, as a negative number is
-    p._negative_number_matcher = re.compile(r"^-\.?\d[\d.:,eE+-]*(log)?$")
-    s = p.add_argument_group("sweep")
-    s.add_argument("--k1n", dest="grid_k1n", required=True, metavar="A:B:N", help="grid of k1/c1")
-    s.add_argument("--k2n", dest="grid_k2n", required=True, metavar="A:B:N", help="grid of k2/d1")
-    s.add_argument("--scenarios", nargs="+", default=[], choices=sorted(P.SCENARIOS), metavar="SCENARIO",
-                   help="further scenarios to sweep with the same options (one grid and figure each)")
-    s.add_argument("--criterion", choices=sorted(O.CRITERIA), default="J_L", help="criterion of the heat-map (default J_L)")
-    s.add_argument("--mark", nargs=2, type=float, metavar=("K1N", "K2N"), action="append", default=[],
-                   help="mark a point on the heat-map (repeatable), e.g. the optimiser's result")
-    x = p.add_mutually_exclusive_group()
-    x.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores; 0 = here)")
-    x.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://host:8786")
-    p.add_argument("-o", "--output", default=None, metavar="DIR", help="output directory (default sweep_<scenario>)")
-
-
 def sweep(configs: dict[str, RunConfig], k1n: np.ndarray, k2n: np.ndarray, executor, evaluate=None) -> dict:
     """Evaluate every (scenario, k1n, k2n) in one batch; returns ``{scenario: grid dict}``."""
-    from analysis.executor import config_to_item, evaluate_config
-
     evaluate = evaluate or evaluate_config
     keys, items = [], []
     for name, cfg in configs.items():
@@ -158,10 +133,6 @@ def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
     such as 0, 10, 25, ... 1000 stay readable); each cell is annotated with J/J_best; diverged
     cells are grey with a red x; the best cell (star), the paper's optimum (circle) and any
     ``marks`` (diamonds) are placed by interpolation between the grid values."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
     k1, k2 = np.asarray(grid["k1n"], float), np.asarray(grid["k2n"], float)
     J = np.asarray(grid[criterion], float)
     fig = Figure(figsize=(1.6 + 0.62 * max(k2.size, 5), 1.5 + 0.45 * max(k1.size, 5)), dpi=110, layout="constrained")
@@ -210,69 +181,8 @@ def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
     return fig
 
 
-def run(args) -> int:
-    from analysis.executor import make_executor, preflight
-
-    try:
-        if args.k1 is not None or args.k2 is not None:
-            raise ValueError("the sweep varies the gains: give grids with --k1n A:B:N --k2n A:B:N, not --k1/--k2")
-        k1n = parse_axis(args.grid_k1n, "k1n")
-        k2n = parse_axis(args.grid_k2n, "k2n")
-        names = [args.scenario] + [s for s in args.scenarios if s != args.scenario]
-        configs = {}
-        for name in names:
-            a = argparse.Namespace(**vars(args))
-            a.scenario = name
-            a.n = args.n
-            a.k1 = a.k2 = None
-            a.k1n = a.k2n = None
-            configs[name] = config_from_args(a)
-            if configs[name].law != "longitudinal":
-                raise ValueError("the sweep varies the longitudinal law's k1, k2: use --law longitudinal")
-    except ValueError as e:
-        print(f"tether sweep: {e}", file=sys.stderr)
-        return 2
-    outdir = Path(args.output or f"sweep_{args.scenario}")
-    outdir.mkdir(parents=True, exist_ok=True)
-    n_runs = len(configs) * k1n.size * k2n.size
-    try:
-        for cfg in configs.values():
-            preflight(cfg)
-    except (ValueError, OSError, RuntimeError) as e:  # ParameterError, PlantError, missing FMU
-        print(f"tether sweep: {e}", file=sys.stderr)
-        return 1
-    try:
-        ex = make_executor(workers=args.workers, scheduler=args.scheduler, warm=list(configs.values()))
-    except (RuntimeError, ValueError, OSError) as e:
-        print(f"tether sweep: {e}", file=sys.stderr)
-        return 1
-    print(f"tether sweep: {n_runs} closed-loop runs on {ex.describe()}", flush=True)
-    try:
-        grids = _sweep_with_progress(configs, k1n, k2n, ex)
-    except (RuntimeError, OSError) as e:  # a worker died, the cluster went away, an FMU error
-        print(f"tether sweep: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
-    finally:
-        ex.close()
-    for name, g in grids.items():
-        stem = outdir / f"sweep_{name}"
-        files = write_grid(g, args.criterion, stem)
-        png = stem.with_suffix(".png")
-        plot_heatmap(g, args.criterion, png, marks=args.mark)
-        b = best_cell(g, args.criterion)
-        nd = int(np.asarray(g["diverged"]).sum())
-        best = (f"best cell k1/c1 = {b['k1n']:.4g}, k2/d1 = {b['k2n']:.4g}: {args.criterion} = {b[args.criterion]:.8g}"
-                if b else "every cell diverged")
-        print(f"{name}: {best}; {nd} diverged of {k1n.size * k2n.size}")
-        for f in [*files, png]:
-            print(f"  {f}")
-    return 0
-
-
-def _sweep_with_progress(configs, k1n, k2n, ex):
+def sweep_with_progress(configs, k1n, k2n, ex):
     """Grid by rows of k1n so a progress bar moves (each row is one parallel batch)."""
-    from tqdm import tqdm
-
     grids = None
     with tqdm(total=len(k1n), desc="sweep", unit="row", file=sys.stderr) as bar:
         for i, a in enumerate(k1n):

@@ -6,18 +6,19 @@
     ex.close()
 
 Work items and results are plain data (dicts of str/float/bool/None built from
-:class:`analysis.options.RunConfig`), so nothing read from a file is ever unpickled and a
+:class:`cosim.config.RunConfig`), so nothing read from a file is ever unpickled and a
 worker on another machine needs only this package installed.
 
 Each worker process keeps its loaded plants (``PlantFMU`` instances, one per distinct plant
 parameter set and concurrently running evaluation) in a module-level cache: the FMU is extracted, instantiated and its
 numba kernel compiled once per worker, and every later evaluation is a rewind to t = 0 plus a
-run (:func:`analysis.closedloop.simulate` with ``plant=``). The local pool warms this cache in
+run (:func:`cosim.loop.simulate` with ``plant=``). The local pool warms this cache in
 its initializer; on Dask the cache fills on a worker's first task (or through ``warm``).
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import json
 import math
 import multiprocessing as mp
@@ -31,7 +32,9 @@ from contextlib import contextmanager
 from dataclasses import asdict
 from typing import Any, Callable, Iterable
 
-from analysis.options import RunConfig
+from cosim.config import RunConfig
+from cosim.loop import simulate
+from cosim.plants import load_plant
 
 #: at most this many plants (distinct parameter sets) stay loaded per worker thread
 PLANT_CACHE_SIZE = 16
@@ -56,8 +59,6 @@ def _plant_key(cfg: RunConfig) -> str:
 
 
 def _load_plant(cfg: RunConfig):
-    from analysis.closedloop import load_plant
-
     return load_plant(cfg, instance_name="evaluation")
 
 
@@ -138,8 +139,6 @@ def evaluate_config(item: dict) -> dict:
     "diverged_at", "message", "steps", "wall", "pid"}``; criteria of a diverged run are NaN
     (the optimiser turns them into a penalty). Bad input raises ValueError in the caller.
     """
-    from analysis.closedloop import simulate
-
     cfg = item_to_config(item)
     t0 = time.perf_counter()
     with _PLANTS.borrow(cfg) as plant:
@@ -182,8 +181,6 @@ def _die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return
     try:
-        import ctypes
-
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
         if os.getppid() == 1:  # the parent died before prctl

@@ -1,6 +1,6 @@
 """``tether simulate SCENARIO [run options] [-o rec.mcap]``: the closed loop in one process.
 
-A thin layer over :func:`analysis.closedloop.simulate`: the real FMU run by fmpy and the
+A thin layer over :func:`cosim.loop.simulate`: the real FMU run by fmpy and the
 winch controller (:mod:`ros_nodes.control`) in lock-step, exactly as ``tether run`` does over
 DDS, with the same MCAP recording. Prints a one-screen summary; exit codes: 0 done,
 2 bad input (options, parameters, output path), 3 the run diverged (the recording, if any,
@@ -13,7 +13,11 @@ import math
 import sys
 from pathlib import Path
 
-from analysis.options import add_run_arguments, config_from_args
+from cosim.config import add_run_arguments, config_from_args
+from cosim.loop import simulate
+from cosim.plants import clear_cache
+from fmu_tether.host import PlantError
+from fmu_tether.params import ParameterError
 
 EXIT_OK, EXIT_USAGE, EXIT_DIVERGED = 0, 2, 3
 
@@ -49,8 +53,6 @@ def _fmt_summary(cfg, res) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fmu_tether.params import ParameterError
-
     def err(msg: str) -> int:
         print(f"tether simulate: error: {msg}", file=sys.stderr)
         return EXIT_USAGE
@@ -68,11 +70,6 @@ def run(args: argparse.Namespace) -> int:
             return err(f"{p} exists; choose another -o/--output or pass --overwrite")
         if not p.parent.is_dir():
             return err(f"directory {p.parent} does not exist")
-    from analysis.closedloop import simulate
-    from fmu_tether.host import PlantError
-
-    from analysis.closedloop import clear_cache
-
     try:
         res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every)
     except (ValueError, ParameterError, PlantError, FileNotFoundError) as e:

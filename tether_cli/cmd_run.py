@@ -1,7 +1,7 @@
 """``tether run SCENARIO``: the live system -- controller and bridge as separate ROS 2
 processes over DDS, lock-stepped, recording every topic to an MCAP file.
 
-A thin layer over :func:`analysis.live.run_live`. The recording defaults to
+A thin layer over :func:`cosim.live.run_live`. The recording defaults to
 ``<scenario>_live.mcap`` in the current directory (never overwritten unless ``--overwrite``).
 Exit code: the bridge's (0 done, 1 error, 3 plant diverged, 130 Ctrl-C).
 """
@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from analysis.options import add_run_arguments, config_from_args
+from cosim.config import add_run_arguments, config_from_args
+from cosim.live import run_live
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,8 +31,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from analysis.live import run_live
-
     try:
         cfg = config_from_args(args)
         if not (args.timeout > 0 and args.discovery_timeout > 0):

@@ -1,6 +1,6 @@
 """The ``tether`` command: a thin dispatcher over library functions.
 
-Each sub-command lives in its own module ``analysis.cmd_<name>`` exposing
+Each sub-command lives in its own module ``tether_cli.cmd_<name>`` exposing
 ``add_arguments(parser)`` and ``run(args) -> int``; modules are imported only when used, so
 ``tether --help`` stays fast and a command's heavy imports never slow the others.
 """
@@ -12,12 +12,12 @@ import sys
 
 #: sub-command -> (module, one-line help)
 COMMANDS = {
-    "build-fmu": ("analysis.cmd_build", "build TetherPlant.fmu (FMI 2.0 co-simulation)"),
-    "run": ("analysis.cmd_run", "live closed loop: bridge + controller as ROS 2 processes, MCAP recording"),
-    "simulate": ("analysis.cmd_simulate", "the same closed loop in one process (no DDS), same recording"),
-    "analyse": ("analysis.cmd_analyse", "criteria, frequencies and figures from MCAP recordings"),
-    "optimise": ("analysis.cmd_optimise", "SQP optimisation of the winch gains"),
-    "sweep": ("analysis.cmd_sweep", "criterion over a grid of gains, with a heat-map"),
+    "build-fmu": ("tether_cli.cmd_build", "build TetherPlant.fmu (FMI 2.0 co-simulation)"),
+    "run": ("tether_cli.cmd_run", "live closed loop: bridge + controller as ROS 2 processes, MCAP recording"),
+    "simulate": ("tether_cli.cmd_simulate", "the same closed loop in one process (no DDS), same recording"),
+    "analyse": ("tether_cli.cmd_analyse", "criteria, frequencies and figures from MCAP recordings"),
+    "optimise": ("tether_cli.cmd_optimise", "SQP optimisation of the winch gains"),
+    "sweep": ("tether_cli.cmd_sweep", "criterion over a grid of gains, with a heat-map"),
 }
 
 

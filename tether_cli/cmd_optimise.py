@@ -1,27 +1,21 @@
-"""``tether optimise SCENARIO``: SQP (SLSQP) optimisation of the longitudinal winch gains.
+"""``tether optimise SCENARIO``: SQP (SLSQP) optimisation of the longitudinal winch gains
+(argparse over :mod:`optimisation.optimise` and :mod:`optimisation.results`).
 
-Writes into the output directory:
-
-* ``gains.yaml`` -- ROS 2 parameter file for the controller node ``tether_controller``
-  (``tether-controller --ros-args --params-file DIR/gains.yaml``); the normalised gains are
-  comments;
-* ``history.json`` -- the problem, every iteration (gains, criterion, gradient) and the result;
-* ``initial.mcap``, ``optimised.mcap`` -- recordings of the start and the optimised run
-  (``tether simulate``'s format; nominal scenario);
-* ``overlay.png`` -- the two runs on one figure (depth around the cut-off, W_T decay).
+Writes into the output directory: ``gains.yaml`` (ROS 2 parameter file for
+``tether_controller``), ``history.json``, ``initial.mcap``/``optimised.mcap`` (recordings of the
+start and the optimised run) and ``overlay.png``.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import time
-from dataclasses import asdict
 from pathlib import Path
 
-from analysis import optimise as O
-from analysis.options import RunConfig, add_run_arguments, config_from_args, segment_constants
+from cosim.config import add_run_arguments, config_from_args
+from optimisation import optimise as O
+from optimisation.executor import make_executor, preflight
+from optimisation.results import write_outputs
 
 EPILOG = f"""criteria (time integrals over [0, t_end], computed inside the FMU):
   J_L = {O.CRITERIA['J_L']}   (default)
@@ -73,44 +67,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no per-iteration lines")
 
 
-def _yaml_float(v: float) -> str:
-    """A float YAML (and the ROS 2 parameter parser) reads back exactly, always as a double."""
-    s = repr(float(v))
-    if "inf" in s or "nan" in s:
-        raise ValueError(f"cannot write a non-finite gain {v} to the parameter file")
-    if "e" in s and "." not in s.split("e")[0]:
-        m, e = s.split("e")
-        s = f"{m}.0e{e}"
-    elif "e" not in s and "." not in s:
-        s += ".0"
-    if "e" in s:  # YAML 1.1 floats need a signed exponent
-        m, e = s.split("e")
-        if not e.startswith(("+", "-")):
-            s = f"{m}e+{e}"
-    return s
-
-
-def gains_yaml(cfg: RunConfig, result: O.OptimResult | None = None, node: str = "tether_controller") -> str:
-    """ROS 2 parameter YAML for the controller node with ``cfg``'s law and gains."""
-    c1, d1 = segment_constants(cfg.plant_values(), cfg.n)
-    k1n, k2n = cfg.normalised_gains()
-    lines = [f"# tether optimise {cfg.scenario}: gains for the ROS 2 winch controller",
-             f"# usage: tether-controller --ros-args --params-file gains.yaml",
-             f"# normalised gains: k1/c1 = {k1n!r}, k2/d1 = {k2n!r}",
-             f"#   (c1 = EA_T/l0 = {c1!r} N/m, d1 = D_T/l0 = {d1!r} N s/m, n = {cfg.n})"]
-    if result is not None:
-        lines += [f"# criterion {result.criterion}{' (robust worst case)' if result.robust else ''}: "
-                  f"start {result.J_start!r}, optimum {result.J_opt!r}, ratio {result.ratio!r}",
-                  f"# step {cfg.step!r} s, t_end {cfg.horizon()!r} s; paper optimum (-0.275, 101.08)"]
-    g = cfg.gains
-    params = [("law", cfg.law), ("k1", _yaml_float(g["k1"])), ("k2", _yaml_float(g["k2"])),
-              ("k3", _yaml_float(g.get("k3", 0.0))), ("k4", _yaml_float(g.get("k4", 0.0))),
-              ("ks", _yaml_float(g.get("ks", 0.0))), ("l_ref", _yaml_float(cfg.reference_length())),
-              ("tau", _yaml_float(cfg.tau)), ("f_min", _yaml_float(cfg.f_min)), ("f_max", _yaml_float(cfg.f_max))]
-    lines += [f"{node}:", "  ros__parameters:"] + [f"    {k}: {v}" for k, v in params]
-    return "\n".join(lines) + "\n"
-
-
 def problem_from_args(args) -> O.Problem:
     for flag in ("k1", "k2", "k1n", "k2n"):
         if getattr(args, flag, None) is not None:
@@ -126,72 +82,7 @@ def problem_from_args(args) -> O.Problem:
     return prob.check()
 
 
-def write_outputs(outdir: Path, prob: O.Problem, result: O.OptimResult, record: bool = True,
-                  log=print) -> dict:
-    """gains.yaml, history.json and (``record``) the two recordings and the overlay."""
-    outdir.mkdir(parents=True, exist_ok=True)
-    cfg0 = prob.base.with_normalised_gains(*prob.start)
-    cfg1 = prob.base.with_normalised_gains(result.k1n, result.k2n)
-    paths = {"gains": outdir / "gains.yaml", "history": outdir / "history.json"}
-    paths["gains"].write_text(gains_yaml(cfg1, result))
-    info = {"problem": {"base": asdict(prob.base), "criterion": prob.criterion, "start": prob.start,
-                        "bounds": prob.bounds, "scale": prob.scale, "fd": prob.fd, "fd_step": prob.fd_step,
-                        "cases": [asdict(c) for c in prob.cases], "maxiter": prob.maxiter, "ftol": prob.ftol},
-            "result": {k: v for k, v in result.to_json().items() if k != "history"},
-            "history": result.history}
-    if record:
-        from analysis.closedloop import simulate
-
-        runs = {}
-        for name, cfg in (("initial", cfg0), ("optimised", cfg1)):
-            path = outdir / f"{name}.mcap"
-            t0 = time.perf_counter()
-            r = simulate(cfg, record=str(path), progress=True)
-            runs[name] = {"path": str(path), "J_E": r.J_E, "J_L": r.J_L, "diverged": r.diverged,
-                          "wall": time.perf_counter() - t0}
-            paths[name] = path
-        info["recordings"] = runs
-        try:
-            from analysis.plots import plot_overlay
-
-            paths["overlay"] = outdir / "overlay.png"
-            plot_overlay(str(paths["initial"]), str(paths["optimised"]), str(paths["overlay"]),
-                         labels=(f"initial ({prob.start[0]:g}, {prob.start[1]:g})",
-                                 f"optimised ({result.k1n:.4g}, {result.k2n:.4g})"))
-        except Exception as e:  # noqa: BLE001 - a figure must not lose the optimisation result
-            log(f"tether optimise: overlay figure failed: {e}")
-            paths.pop("overlay", None)
-    paths["history"].write_text(json.dumps(_finite(info), indent=1, default=_json_default, allow_nan=False))
-    return {k: str(v) for k, v in paths.items()}
-
-
-def _finite(o):
-    """Non-finite floats -> None (strict JSON), recursively."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    return o
-
-
-def _json_default(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    try:
-        import numpy as np
-
-        if isinstance(o, np.generic):
-            return o.item()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(o)
-
-
 def run(args) -> int:
-    from analysis.executor import make_executor, preflight
-
     try:
         prob = problem_from_args(args)
     except ValueError as e:

@@ -4,6 +4,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from fmu_tether.build import build_fmu, fmu_guid
+from fmu_tether.params import ParameterError
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=20,
@@ -17,9 +20,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fmu_tether.build import build_fmu, fmu_guid
-    from fmu_tether.params import ParameterError
-
     try:
         path = build_fmu(args.n, args.output)
     except ParameterError as exc:
@@ -30,7 +30,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print(f"wrote {path} (n = {args.n}, GUID {fmu_guid(args.n)})")
     if args.validate:
-        from fmpy.validation import validate_fmu
+        from fmpy.validation import validate_fmu  # only with --validate: loads the XML schema machinery
+
         problems = validate_fmu(str(path))
         for problem in problems:
             print(f"  problem: {problem}", file=sys.stderr)

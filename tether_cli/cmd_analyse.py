@@ -1,0 +1,61 @@
+"""``tether analyse REC.mcap [more.mcap] [--plots DIR] [--json]``: criteria, frequencies,
+extremes and the paper's figures from MCAP recordings (argparse over :mod:`analysis.report`
+and :mod:`analysis.plots`). Bad input is a one-line error and exit code 2; a truncated
+recording is analysed as far as it goes, with a warning.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from analysis import plots
+from analysis.report import AnalysisError, format_summary, jsonable, load_run, summarise
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("recordings", nargs="+", metavar="REC.mcap", help="MCAP recordings of tether run/simulate")
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR (with two recordings also an "
+                                                  "initial-vs-optimised overlay)")
+    p.add_argument("--labels", nargs="+", help="labels of the recordings in figures (default: file stems)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    labels = args.labels or []
+    if labels and len(labels) != len(args.recordings):
+        print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
+        return 2
+    runs = []
+    for i, path in enumerate(args.recordings):
+        try:
+            r = load_run(path, labels[i] if labels else None)
+        except AnalysisError as e:
+            print(f"tether analyse: error: {e}", file=sys.stderr)
+            return 2
+        for w in r.warnings:
+            print(f"tether analyse: warning: {w}", file=sys.stderr)
+        runs.append(r)
+    summaries = [summarise(r) for r in runs]
+    figures = []
+    if args.plots:
+        out = Path(args.plots)
+        for r in runs:
+            figures += [str(p) for p in plots.plot_run(r, out)]
+        if len(runs) == 2:
+            p = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png"
+            plots.plot_overlay(runs[0], runs[1], p, labels=(runs[0].label, runs[1].label))
+            figures.append(str(p))
+    try:
+        if args.json:
+            doc = {"recordings": summaries, "figures": figures}
+            print(json.dumps(jsonable(doc), indent=2, sort_keys=False, allow_nan=False))
+        else:
+            print(format_summary(summaries))
+            for f in figures:
+                print(f"figure: {f}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into head
+        sys.stderr.close()
+    return 0
