@@ -67,7 +67,7 @@ def test_manual_workflow_with_example_params(tmp_path):
     assert res.returncode == 0, res.stderr
     assert ctl.returncode == 0 and "Traceback" not in ctl_err
     msgs, md = read(rec)
-    assert len(msgs[T.JOINT_STATES]) == len(msgs[T.EFFORT_COMMAND]) == 300
+    assert len(msgs[T.JOINT_STATES]) == 301 and len(msgs[T.EFFORT_COMMAND]) == 300  # + the state at t_N
     params = yaml.safe_load(EXAMPLE.read_text())["tether_controller"]["ros__parameters"]
     params.pop("use_sim_time")
     # the example file holds the paper's gains and the equilibrium l_ref of backswing

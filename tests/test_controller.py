@@ -124,9 +124,10 @@ def test_commands_answer_samples_with_their_stamp_and_yaml_gains(probe, params_y
             l_S, dl_S = 953.0 + 0.1 * k, 0.02 * (k % 7) - 0.05
             cmd = probe.sample(stamp, l_S, dl_S, theta=0.1, dtheta=0.001)
             assert cmd.header.stamp.sec * 1_000_000_000 + cmd.header.stamp.nanosec == stamp
-            assert list(cmd.name) == [T.COMMAND_JOINT]
+            assert list(cmd.name) == [T.COMMAND_JOINT, "release"]
             F = ref.update(C.stamp_to_time(stamp), l_S, dl_S, 0.1, 0.001)
             assert cmd.effort[0] == F  # the same code, bit for bit
+            assert cmd.velocity[0] == 0.0 and cmd.position[1] == 0.0  # no pay-out, no release
         assert any(abs(c.effort[0]) > 1.0 for c in probe.got)
     finally:
         rc, out, err = stop(proc)

@@ -93,7 +93,7 @@ def test_outputs_recordings_and_overlay(opt):
     for name in ("initial", "optimised"):
         rec = read_recording(d / f"{name}.mcap")
         out = rec.series("/tether/plant/outputs")
-        assert len(out["t"]) == int(round(T / 0.01)) and rec.complete
+        assert len(out["t"]) == int(round(T / 0.01)) + 1 and out["t"][-1] == T and rec.complete  # ends at t_N
         md = rec.metadata_value("gains_normalised")
         md = json.loads(md) if isinstance(md, str) else md
         want = (0.0, 10.0) if name == "initial" else (r["k1n"], r["k2n"])
@@ -270,11 +270,14 @@ def test_live_run_with_the_optimised_gains_reproduces_the_criterion(opt, tmp_pat
 
     r = opt["res"]
     rec = tmp_path / "live.mcap"
-    # one step more than the optimiser's horizon: the last recorded sample is the state at T
-    p = tether("run", "backswing", "--t-end", repr(T + 0.01), "--k1", repr(r["k1"]), "--k2", repr(r["k2"]),
+    # the same horizon: the recording ends with the state at T, the optimiser's criterion exactly
+    p = tether("run", "backswing", "--t-end", repr(T), "--k1", repr(r["k1"]), "--k2", repr(r["k2"]),
                "-o", str(rec), "--no-progress", timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     out = read_recording(rec).series("/tether/plant/outputs")
-    assert out["t"][-1] == pytest.approx(T, abs=1e-9)
+    assert out["t"][-1] == T
     J_live = float(out["J_L"][-1])
-    assert abs(J_live - r["J_opt"]) <= 1e-9 * abs(r["J_opt"]), (J_live, r["J_opt"])
+    assert J_live == r["J_opt"], (J_live, r["J_opt"])
+    from analysis.report import load_run, summarise
+
+    assert summarise(load_run(rec))["J_L"] == r["J_opt"]  # tether analyse reports the same

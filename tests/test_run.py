@@ -106,16 +106,17 @@ def test_run_records_one_message_per_step(two_runs):
     assert "completed" in res.stderr and str(rec) in res.stderr
     msgs, md = read_mcap(rec)
     js, cmd = msgs[T.JOINT_STATES], msgs[T.EFFORT_COMMAND]
-    assert len(js) == len(cmd) == 2000
+    assert len(js) == 2001 and len(cmd) == 2000  # the state at t_N has no command after it
     for topic in (T.CLOCK, T.PAYLOAD_POSE, T.PLANT_OUTPUTS):
-        assert len(msgs[topic]) == 2000, topic
-    assert len(msgs[T.BEADS]) == 20  # every 100 steps
+        assert len(msgs[topic]) == 2001, topic
+    assert len(msgs[T.BEADS]) == 21  # every 100 steps, t_N included
+    assert cdr.decode_joint_states(js[-1][2])[0] == js[-1][0] == 2000 * H_NS
     for k, ((lt_s, pt_s, s), (lt_c, pt_c, c)) in enumerate(zip(js, cmd)):
         stamp_s = cdr.decode_joint_states(s)[0]
         stamp_c, F = cdr.decode_effort_command(c)
         assert stamp_s == stamp_c == lt_s == pt_s == lt_c == pt_c == k * H_NS
         assert np.isfinite(F)
-    assert [cdr.decode_clock(m[2]) for m in msgs[T.CLOCK]] == [k * H_NS for k in range(2000)]
+    assert [cdr.decode_clock(m[2]) for m in msgs[T.CLOCK]] == [k * H_NS for k in range(2001)]
     # the force is not trivially zero with the paper's gains
     assert max(abs(cdr.decode_effort_command(c)[1]) for _, _, c in cmd) > 0.1
     # self-describing: scenario, gains, FMU GUID, source, outcome
@@ -128,12 +129,12 @@ def test_run_recording_readable_by_rosbags(two_runs):
     (rec, _), _ = two_runs
     msgs = read_rosbags(rec)
     js, cmd = msgs[T.JOINT_STATES], msgs[T.EFFORT_COMMAND]
-    assert len(js) == len(cmd) == 2000
+    assert len(js) == 2001 and len(cmd) == 2000
     for (t_s, s), (t_c, c) in zip(js, cmd):
         assert t_s == t_c
         assert (s.header.stamp.sec, s.header.stamp.nanosec) == (c.header.stamp.sec, c.header.stamp.nanosec)
-        assert list(s.name) == ["winch", "tether_pitch", "tether_roll"] and list(c.name) == ["winch"]
-        assert len(c.effort) == 1
+        assert list(s.name) == ["winch", "tether_pitch", "tether_roll"] and list(c.name) == ["winch", "release"]
+        assert len(c.effort) == 2 and c.velocity[0] == 0.0 and c.position[1] == 0.0
     l_S = np.array([m.position[0] for _, m in js])
     assert np.all(np.isfinite(l_S)) and 900 < l_S.min() < l_S.max() < 1100  # segment 0 of 20 km / 21
     assert msgs[T.PAYLOAD_POSE][0][1].header.frame_id == T.FRAME_ORBITAL
@@ -178,7 +179,7 @@ def test_paper_gains_stable_on_backswing(tmp_path):
     res = tether_run("backswing", "--t-end", "120", *PAPER, "-o", str(rec), "--beads-every", "1000")
     assert res.returncode == 0, res.stderr
     msgs, _ = read_mcap(rec)
-    assert len(msgs[T.JOINT_STATES]) == 12000
+    assert len(msgs[T.JOINT_STATES]) == 12001
     st = np.array([np.r_[cdr.decode_joint_states(m[2])[1], cdr.decode_joint_states(m[2])[3][:1]]
                    for m in msgs[T.JOINT_STATES]])
     l_S, T_S = st[:, 0], st[:, 3]
