@@ -141,7 +141,7 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
                 recorder.state(stamp, msgs)
             if sample_every and k % sample_every == 0:
                 out = plant.outputs()
-                keep_t.append(stamp * 1e-9)
+                keep_t.append(stamp / 1e9)
                 keep.append([out[i] for i in idx])
             try:
                 cmd, data = answer(stamp, plant, msgs)
@@ -188,13 +188,13 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     if status == "ok" and not (math.isfinite(J_E_end) and math.isfinite(J_L_end)):
         status, message = "diverged", "the FMU's criteria are not finite"
     diverged = status != "ok"
-    t_end = k_done * h_ns * 1e-9
+    t_end = k_done * h_ns / 1e9
     if not diverged:
         if recorder is not None:  # the final state at t_N, no command after it
             recorder.state(N * h_ns, state_msgs(N, N * h_ns))
         if sample_every and N % sample_every == 0:
             out = plant.outputs()
-            keep_t.append(N * h_ns * 1e-9)
+            keep_t.append(N * h_ns / 1e9)
             keep.append([out[i] for i in idx])
         message = f"completed {N} steps of {h:g} s to t = {t_end:g} s"
     samples = {}

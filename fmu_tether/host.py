@@ -14,7 +14,7 @@ Parameters are validated with :func:`fmu_tether.params.resolve` before the FMU i
 (:class:`~fmu_tether.params.ParameterError`); a missing/invalid FMU file or an FMI error
 status raises :class:`PlantError` with the FMU's own messages. The hot path (``step``,
 ``sensors``) calls the FMI functions through pre-built ctypes arrays. Time is integer
-nanoseconds: the communication point of a step is ``t_ns*1e-9`` with ``t_ns`` the sum of
+nanoseconds: the communication point of a step is ``t_ns/1e9`` with ``t_ns`` the sum of
 the whole-ns steps taken, the same number the ROS header stamps carry, so stamps and FMU time
 never drift apart. ``fmi2DoStep`` is called with ``noSetFMUStatePriorCommunicationPoint =
 fmi2False`` because callers rewind with :meth:`PlantFMU.set_state`.
@@ -230,8 +230,9 @@ class PlantFMU:
     # ------------------------------------------------------------------ properties
     @property
     def time(self) -> float:
-        """Current simulation time [s]: ``time_ns * 1e-9``, the FMU's communication point."""
-        return self._t_ns * 1e-9
+        """Current simulation time [s]: ``time_ns / 1e9`` (correctly rounded), the FMU's
+        communication point."""
+        return self._t_ns / 1e9
 
     @property
     def time_ns(self) -> int:
@@ -243,7 +244,7 @@ class PlantFMU:
         h_ns = round(h * 1e9) if math.isfinite(h) else 0
         if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
             raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
-        self._h, self._h_ns, self._h_s = h, h_ns, h_ns * 1e-9
+        self._h, self._h_ns, self._h_s = h, h_ns, h_ns / 1e9
 
     def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False) -> bool:
         """Hold F_act [N] (and, if the FMU declares them, the pay-out rate ``v_reel`` [m/s] and
@@ -251,9 +252,10 @@ class PlantFMU:
         unchanged).
 
         Time is kept in integer nanoseconds: h must be a whole number of ns (ValueError
-        otherwise); the FMU is called with ``currentCommunicationPoint = t_ns*1e-9`` and
-        ``communicationStepSize = h_ns*1e-9``, so the FMU's time after k steps is exactly
-        ``(k*h_ns)*1e-9``, the header stamp's time. ``noSetFMUStatePriorCommunicationPoint``
+        otherwise); the FMU is called with ``currentCommunicationPoint = t_ns/1e9`` and
+        ``communicationStepSize = h_ns/1e9`` (both correctly rounded: ``h_ns/1e9 == h``), so
+        the FMU's time after k steps is the header stamp ``k*h_ns`` in seconds, never a
+        float sum. ``noSetFMUStatePriorCommunicationPoint``
         is False: the caller may rewind with :meth:`set_state`.
         """
         if not self._alive:
@@ -270,7 +272,7 @@ class PlantFMU:
         if st > 1:
             self._fail("fmi2SetReal", st)
         t_ns = self._t_ns
-        st = self._fDoStep(self._c, t_ns * 1e-9, self._h_s, 0)
+        st = self._fDoStep(self._c, t_ns / 1e9, self._h_s, 0)
         if st <= 1:
             self._t_ns = t_ns + self._h_ns
             return True

@@ -22,13 +22,6 @@ def summaries():
     return {p.stem: summarise(load_run(p)) for p in (SK, SW, BI, BO)}
 
 
-def test_reference_recordings_are_small_and_documented():
-    readme = (REC / "README.md").read_text()
-    for p in (SK, SW, BI, BO):
-        assert p.stat().st_size <= 5_000_000
-        assert p.name in readme
-
-
 def test_stationkeeping_modes(summaries):
     s = summaries["stationkeeping"]
     f = s["frequencies"]

@@ -90,12 +90,21 @@ def test_set_params_validated_and_atomic():
         c.update(0.0, math.nan, 0, 0, 0)
 
 
-def test_param_ranges_are_documented():
+def test_param_ranges_accept_their_bounds_and_refuse_beyond():
+    """Every range accepts its closed bounds, refuses a value just outside (naming the
+    parameter and the valid range), and the defaults are valid."""
     assert set(C.PARAM_RANGES) | {"law"} == set(C.PARAM_NAMES)
-    assert C.PARAM_RANGES["k1"].lo == -1e4 and C.PARAM_RANGES["k2"].hi == 1e5
-    assert C.PARAM_RANGES["tau"].lo_open and C.PARAM_RANGES["tau"].hi == 100.0
-    for r in C.PARAM_RANGES.values():
-        assert r.unit and r.description
+    C.validate_params(None, **C.DEFAULTS)
+    for name, r in C.PARAM_RANGES.items():
+        assert r.check(name, r.hi) == r.hi
+        if r.lo_open:
+            with pytest.raises(ValueError, match=f"{name} = .* out of range"):
+                r.check(name, r.lo)
+        else:
+            assert r.check(name, r.lo) == r.lo
+        for v in (r.hi + abs(r.hi) * 1e-9 + 1e-12, r.lo - abs(r.lo) * 1e-9 - 1e-12):
+            with pytest.raises(ValueError, match=rf"{name} = .*valid [\[(]"):
+                r.check(name, v)
 
 
 def test_normalised_gains_roundtrip_and_paper_values():

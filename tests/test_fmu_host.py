@@ -50,13 +50,13 @@ def test_interface(fmu20):
 
 def test_time_is_integer_ns_and_stamps_never_drift(fmu20):
     """h = 0.1 s is no binary fraction: k*h (float) and the stamp k*h_ns drift apart. The FMU
-    is called at t_k = (k*h_ns)*1e-9 exactly -- the stamp's time -- with fmi2DoStep's
+    is called at t_k = (k*h_ns)/1e9 exactly -- the stamp's time -- with fmi2DoStep's
     noSetFMUStatePriorCommunicationPoint = False (the loop rewinds with set_state), and the
     FMU's own time (in its state snapshot) is the stamp's time after every step."""
     from fmu_tether.model import snapshot_header
 
     h, h_ns, N = 0.1, 100_000_000, 300
-    assert any(k * h != (k * h_ns) * 1e-9 for k in range(N))  # the premise: float k*h drifts
+    assert any(k * h != (k * h_ns) / 1e9 for k in range(N))  # the premise: float k*h drifts
     with PlantFMU(fmu20) as plant:
         real = plant._fDoStep
         calls = []
@@ -67,12 +67,12 @@ def test_time_is_integer_ns_and_stamps_never_drift(fmu20):
 
         plant._fDoStep = do_step
         for k in range(N):
-            assert plant.time_ns == k * h_ns and plant.time == (k * h_ns) * 1e-9
+            assert plant.time_ns == k * h_ns and plant.time == (k * h_ns) / 1e9
             assert plant.step(1.0, h)
-        assert [c[0] for c in calls] == [(k * h_ns) * 1e-9 for k in range(N)]
-        assert {c[1] for c in calls} == {h_ns * 1e-9} and {int(c[2]) for c in calls} == {0}
+        assert [c[0] for c in calls] == [(k * h_ns) / 1e9 for k in range(N)]
+        assert {c[1] for c in calls} == {h} and {int(c[2]) for c in calls} == {0}
         _, t_fmu, _ = snapshot_header(plant.serialize_state()[12:])
-        assert abs(t_fmu - N * h_ns * 1e-9) <= 4e-15 * N * h  # the FMU's time: the stamp's, to an ulp
+        assert abs(t_fmu - N * h_ns / 1e9) <= 4e-15 * N * h  # the FMU's time: the stamp's, to an ulp
         with pytest.raises(ValueError, match="whole number of nanoseconds"):
             plant.step(0.0, 1.0 / 3.0)
         with pytest.raises(ValueError, match="whole number of nanoseconds"):
