@@ -160,3 +160,69 @@ def test_two_controllers_on_the_domain_are_refused(tmp_path):
     assert res.returncode == 1, res.stderr
     # refused at start, or (if the second one was discovered late) by its extra commands
     assert "another controller is running" in res.stderr or "more than one controller" in res.stderr
+
+
+def test_parameter_change_during_a_live_lockstep_acts_at_the_next_sample(tmp_path):
+    """k2 set with an rclpy parameter client while bridge and controller run lock-step: the
+    recording's commands follow the start gains up to one sample and, from the next sample
+    on, exactly the same control code with the new k2 (filter states kept)."""
+    import copy
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    rec = tmp_path / "param.mcap"
+    ctl = subprocess.Popen([sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file",
+                            str(EXAMPLE)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    br = subprocess.Popen(bridge_cmd("backswing", "--t-end", "80", "--k1n", "-0.275", "--k2n", "101.08",
+                                     "--beads-every", "1000", "-o", str(rec), "--progress"),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("param_setter", context=ctx)
+    new_k2 = 50.0
+    try:
+        client = AsyncParameterClient(node, "tether_controller")
+        assert client.wait_for_services(timeout_sec=30.0)
+        k_before = 0
+        while k_before < 1000:  # well into the run
+            line = br.stdout.readline()
+            assert line, "the bridge ended before the parameter change"
+            if line.startswith("PROGRESS"):
+                k_before = int(line.split()[1])
+        fut = client.set_parameters([Parameter("k2", Parameter.Type.DOUBLE, new_k2)])
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        executor.spin_until_future_complete(fut, timeout_sec=10.0)
+        executor.shutdown(timeout_sec=0.0)
+        assert fut.done() and fut.result().results[0].successful
+        out, err = finish(br, timeout=240)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        for p in (br, ctl):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+            finish(p)
+    assert br.returncode == 0, err
+    msgs, md = read(rec)
+    params = yaml.safe_load(EXAMPLE.read_text())["tether_controller"]["ros__parameters"]
+    params.pop("use_sim_time")
+    ref = WinchController(**params)
+    switched = None
+    for k, (s, c) in enumerate(zip(msgs[T.JOINT_STATES], msgs[T.EFFORT_COMMAND])):
+        t, pos, vel, _ = cdr.decode_joint_states(s)
+        stamp, F = cdr.decode_effort_command(c)
+        args = (stamp_to_time(t), pos[0], vel[0], pos[1], vel[1], pos[2], vel[2])
+        before = copy.deepcopy(ref)
+        if ref.update(*args) != F:
+            assert switched is None, f"a second change at sample {k}"
+            ref = before
+            ref.set_params(k2=new_k2)
+            assert ref.update(*args) == F, f"sample {k}: neither the old nor the new k2"
+            switched = k
+    n = len(msgs[T.EFFORT_COMMAND])
+    assert switched is not None and k_before <= switched < n, (k_before, switched, n)
