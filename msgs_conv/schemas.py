@@ -23,6 +23,8 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+import yaml
+
 from .topics import TOPIC_QOS, TOPIC_TYPES, QoS
 
 SEPARATOR = "=" * 80
@@ -148,28 +150,21 @@ INFINITE_SEC = 9223372036
 INFINITE_NSEC = 854775807
 
 
-def offered_qos_profiles(qos: QoS | list[QoS]) -> str:
-    """The ``offered_qos_profiles`` YAML (yaml-cpp style, as rosbag2 Jazzy dumps it).
-
-    Deadline, lifespan and liveliness lease are infinite, liveliness automatic: what a default
-    rclpy publisher offers.
-    """
+def qos_profile_dicts(qos: QoS | list[QoS]) -> list[dict]:
+    """The offered QoS profiles as rosbag2 Jazzy writes them (every key): deadline, lifespan
+    and liveliness lease infinite, liveliness automatic -- what a default rclpy publisher
+    offers."""
     profiles = [qos] if isinstance(qos, QoS) else list(qos)
-    inf = f"\n    sec: {INFINITE_SEC}\n    nsec: {INFINITE_NSEC}"
-    items = []
-    for q in profiles:
-        items.append(
-            f"- history: {q.history}\n"
-            f"  depth: {int(q.depth)}\n"
-            f"  reliability: {q.reliability}\n"
-            f"  durability: {q.durability}\n"
-            f"  deadline:{inf}\n"
-            f"  lifespan:{inf}\n"
-            f"  liveliness: automatic\n"
-            f"  liveliness_lease_duration:{inf}\n"
-            f"  avoid_ros_namespace_conventions: false"
-        )
-    return "\n".join(items)
+    inf = {"sec": INFINITE_SEC, "nsec": INFINITE_NSEC}
+    return [{"history": q.history, "depth": int(q.depth), "reliability": q.reliability,
+             "durability": q.durability, "deadline": dict(inf), "lifespan": dict(inf),
+             "liveliness": "automatic", "liveliness_lease_duration": dict(inf),
+             "avoid_ros_namespace_conventions": False} for q in profiles]
+
+
+def offered_qos_profiles(qos: QoS | list[QoS]) -> str:
+    """The ``offered_qos_profiles`` YAML of a channel (:func:`qos_profile_dicts`)."""
+    return yaml.safe_dump(qos_profile_dicts(qos), sort_keys=False).rstrip("\n")
 
 
 def topic_qos(topic: str) -> QoS:

@@ -53,7 +53,9 @@ from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata
                           Schema, Statistics, SummaryOffset)
 from mcap.writer import MCAP0_MAGIC
 
-from .schemas import channel_metadata, message_definition
+import yaml
+
+from .schemas import channel_metadata, message_definition, qos_profile_dicts, topic_qos, topic_type_hash
 from .topics import TOPIC_TYPES
 
 PROFILE = "ros2"
@@ -126,15 +128,6 @@ def _as_str_dict(d) -> dict[str, str]:
     for k, v in dict(d or {}).items():
         out[str(k)] = v if isinstance(v, str) else json.dumps(v, sort_keys=True)
     return out
-
-
-def _yaml_str(s: str) -> str:
-    return json.dumps(s)  # a JSON string is a valid YAML double-quoted scalar
-
-
-def _indent(text: str, n: int) -> str:
-    pad = " " * n
-    return "\n".join(pad + line for line in text.splitlines())
 
 
 def _compressor(compression: str):
@@ -448,47 +441,30 @@ class RecordingWriter:
         start = t_min or 0
         duration = (t_max - start) if t_min is not None else 0
         total = sum(self.counts.values()) if final else 0
-        lines = [
-            f"version: {ROSBAG2_METADATA_VERSION}",
-            "storage_identifier: mcap",
-            "duration:",
-            f"  nanoseconds: {duration}",
-            "starting_time:",
-            f"  nanoseconds_since_epoch: {start}",
-            f"message_count: {total}",
-        ]
-        if final and self.topics:
-            lines.append("topics_with_message_count:")
+        topics = []
+        if final:
             for topic, type_name in self.topics.items():
-                meta = channel_metadata(topic, type_name)
-                lines += [
-                    "  - topic_metadata:",
-                    f"      name: {_yaml_str(topic)}",
-                    f"      type: {type_name}",
-                    f"      serialization_format: {MESSAGE_ENCODING}",
-                    "      offered_qos_profiles:",
-                    _indent(meta["offered_qos_profiles"], 8),
-                    f"      type_description_hash: {meta['topic_type_hash']}",
-                    f"    message_count: {self.counts[topic]}",
-                ]
-        else:
-            lines.append("topics_with_message_count: []")
-        lines += [
-            'compression_format: ""',  # rosbag2 file/message compression: none (chunks are zstd)
-            'compression_mode: ""',
-            "relative_file_paths:",
-            f"  - {_yaml_str(fname)}",
-            "files:",
-            f"  - path: {_yaml_str(fname)}",
-            "    starting_time:",
-            f"      nanoseconds_since_epoch: {start}",
-            "    duration:",
-            f"      nanoseconds: {duration}",
-            f"    message_count: {total}",
-            "custom_data: ~",
-            f"ros_distro: {ROS_DISTRO}",
-        ]
-        return "\n".join(lines) + "\n"
+                topics.append({"topic_metadata": {
+                    "name": topic, "type": type_name, "serialization_format": MESSAGE_ENCODING,
+                    "offered_qos_profiles": qos_profile_dicts(topic_qos(topic)),
+                    "type_description_hash": topic_type_hash(type_name)},
+                    "message_count": self.counts[topic]})
+        bag = {
+            "version": ROSBAG2_METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": topics,
+            "compression_format": "",  # rosbag2 file/message compression: none (chunks are zstd)
+            "compression_mode": "",
+            "relative_file_paths": [fname],
+            "files": [{"path": fname, "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": total}],
+            "custom_data": None,
+            "ros_distro": ROS_DISTRO,
+        }
+        return yaml.safe_dump(bag, sort_keys=False)
 
 
 __all__ = ["RecordingWriter", "RecordingWriteError", "LIBRARY", "METADATA_NAME",

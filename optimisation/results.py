@@ -10,33 +10,19 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from analysis.plots import plot_overlay
-from cosim.config import RunConfig, segment_constants
+from cosim.config import RunConfig, controller_parameters, segment_constants
 from cosim.loop import simulate
 from optimisation import optimise as O
 
 
 
-def _yaml_float(v: float) -> str:
-    """A float YAML (and the ROS 2 parameter parser) reads back exactly, always as a double."""
-    s = repr(float(v))
-    if "inf" in s or "nan" in s:
-        raise ValueError(f"cannot write a non-finite gain {v} to the parameter file")
-    if "e" in s and "." not in s.split("e")[0]:
-        m, e = s.split("e")
-        s = f"{m}.0e{e}"
-    elif "e" not in s and "." not in s:
-        s += ".0"
-    if "e" in s:  # YAML 1.1 floats need a signed exponent
-        m, e = s.split("e")
-        if not e.startswith(("+", "-")):
-            s = f"{m}e+{e}"
-    return s
-
-
 def gains_yaml(cfg: RunConfig, result: O.OptimResult | None = None, node: str = "tether_controller") -> str:
-    """ROS 2 parameter YAML for the controller node with ``cfg``'s law and gains."""
+    """ROS 2 parameter YAML for the controller node with ``cfg``'s law and gains
+    (:func:`cosim.config.controller_parameters`, dumped by ``yaml.safe_dump``: every float reads
+    back exactly, as a double), after comment lines with the normalised gains and the result."""
     c1, d1 = segment_constants(cfg.plant_values(), cfg.n)
     k1n, k2n = cfg.normalised_gains()
     lines = [f"# tether optimise {cfg.scenario}: gains for the ROS 2 winch controller",
@@ -47,13 +33,9 @@ def gains_yaml(cfg: RunConfig, result: O.OptimResult | None = None, node: str = 
         lines += [f"# criterion {result.criterion}{' (robust worst case)' if result.robust else ''}: "
                   f"start {result.J_start!r}, optimum {result.J_opt!r}, ratio {result.ratio!r}",
                   f"# step {cfg.step!r} s, t_end {cfg.horizon()!r} s; paper optimum (-0.275, 101.08)"]
-    g = cfg.gains
-    params = [("law", cfg.law), ("k1", _yaml_float(g["k1"])), ("k2", _yaml_float(g["k2"])),
-              ("k3", _yaml_float(g.get("k3", 0.0))), ("k4", _yaml_float(g.get("k4", 0.0))),
-              ("ks", _yaml_float(g.get("ks", 0.0))), ("l_ref", _yaml_float(cfg.reference_length())),
-              ("tau", _yaml_float(cfg.tau)), ("f_min", _yaml_float(cfg.f_min)), ("f_max", _yaml_float(cfg.f_max))]
-    lines += [f"{node}:", "  ros__parameters:"] + [f"    {k}: {v}" for k, v in params]
-    return "\n".join(lines) + "\n"
+    params = controller_parameters(cfg)  # ValueError for a gain the controller would refuse
+    body = yaml.safe_dump({node: {"ros__parameters": params}}, sort_keys=False)
+    return "\n".join(lines) + "\n" + body
 
 
 def write_outputs(outdir: Path, prob: O.Problem, result: O.OptimResult, record: bool = True,

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from optimisation import optimise as O
-from optimisation.results import _yaml_float, gains_yaml
+from optimisation.results import gains_yaml
 from optimisation.sweep import parse_axis
 from optimisation.executor import item_to_config, make_executor
 from cosim.config import RunConfig
@@ -183,11 +183,15 @@ def test_work_items_are_checked():
         item_to_config({"scenario": "backswing", "step": -1.0})
 
 
-@pytest.mark.parametrize("v", [1e-5, -16.5375, 3.0, 0.0, 1e20, -2.5e-300, 279.41666666666663])
-def test_yaml_floats_read_back_exactly(v):
-    s = _yaml_float(v)
-    got = yaml.safe_load(f"x: {s}")["x"]
+@pytest.mark.parametrize("v", [1e-5, -16.5375, 3.0, 0.0, 9999.999999999998, -2.5e-300, 279.41666666666663])
+def test_gains_yaml_floats_read_back_exactly(v):
+    cfg = BASE.with_normalised_gains(0.0, 10.0)
+    cfg.gains["k1"] = v
+    got = yaml.safe_load(gains_yaml(cfg))["tether_controller"]["ros__parameters"]["k1"]
     assert isinstance(got, float) and got == v
+    cfg.gains["k1"] = math.nan
+    with pytest.raises(ValueError, match="k1"):
+        gains_yaml(cfg)
 
 
 def test_gains_yaml_structure():

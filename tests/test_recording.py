@@ -240,10 +240,13 @@ def test_foreign_layout_falls_back_to_generic_decoders(tmp_path):
             cmd = JointState(header=hdr, name=["winch", "release"], position=[0.0, float(k % 2)],
                              velocity=[0.25 * k, 0.0], effort=[-1.0 * k, 0.0])
             w.write(T.JOINT_STATES, bytes(serialization.serialize_message(js)), t)
-            w.write(T.EFFORT_COMMAND, bytes(serialization.serialize_message(cmd)), t)
+            data = bytearray(serialization.serialize_message(cmd))
+            for i in cdr.COMMAND_LAYOUT.padding:  # another serializer's padding bytes
+                data[i] = 0xAB
+            w.write(T.EFFORT_COMMAND, bytes(data), t)
     rec = read_recording(p)
-    # rclpy's bytes (padding not zeroed) are not ours: the generic decoder reads them
-    assert any(data != cdr.encode_command(t, -1.0 * k, 0.25 * k, k % 2 == 1)
+    # not our bytes: the generic decoder reads them
+    assert all(data != cdr.encode_command(t, -1.0 * k, 0.25 * k, k % 2 == 1)
                for k, (t, data) in enumerate(rec.messages(T.EFFORT_COMMAND)))
     c = rec.series(T.EFFORT_COMMAND)
     np.testing.assert_array_equal(c["F_act"], -np.arange(50.0))
