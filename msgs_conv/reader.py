@@ -23,8 +23,9 @@ so ``r``/``u``/``w`` and ``beta_P``/``gamma_P`` are exactly the FMU's outputs.
 ``t`` [s] is the header stamp for stamped messages and the log time (= simulation time) for
 the others; every series also has ``t_ns`` (int64 [ns]) and ``log_time_ns``.
 
-Speed: a finished file is scanned in one pass by a small MCAP record parser (chunks
-decompressed with zstandard/lz4, CRCs checked), and the fixed-layout messages of a topic are
+Framing: a finished file is read with mcap's seeking reader (``mcap.reader.make_reader``: the
+summary's schemas and channels, the metadata index, the chunk indexes; chunks decompressed and
+CRC-checked by mcap); the payloads are ours to decode: the fixed-layout messages of a topic are
 decoded together with one ``np.frombuffer`` over their concatenated payloads (a structured
 dtype at the offsets of :data:`msgs_conv.cdr.LAYOUTS`, the constant bytes checked); messages of
 another layout (e.g. from another writer) fall back to the per-message CDR decoders.
@@ -44,14 +45,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, DataEnd, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import METADATA_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+OP_FOOTER = 0x02
 
 
 class RecordingError(ValueError):
@@ -162,21 +167,26 @@ def read_recording(path, topics=None) -> Recording:
     """Read an MCAP recording (only ``topics`` if given: an iterable of topic names)."""
     p = _resolve(path)
     try:
-        with open(p, "rb") as f:
-            buf = f.read()
+        with open(p, "rb") as f:  # the start magic and the footer decide how to read
+            head = f.read(8)
+            size = f.seek(0, 2)
+            f.seek(max(0, size - 37))
+            tail = f.read(37)
     except OSError as exc:
         raise RecordingError(f"cannot read {p}: {exc.strerror}") from None
-    if len(buf) < len(MAGIC) or buf[:8] != MAGIC:
-        what = "is empty" if not buf else f"starts with {buf[:8]!r}"
+    if head != MAGIC:
+        what = "is empty" if not head else f"starts with {head!r}"
         raise RecordingError(f"{p} is not an MCAP file (it {what}; an MCAP file starts with "
                              f"{MAGIC!r})")
     want = None if topics is None else set(topics)
     rec = Recording(path=str(p))
-    if len(buf) >= 8 + 9 + 20 + 8 and buf[-8:] == MAGIC and buf[-37] == OP_FOOTER:
+    if size >= 8 + 9 + 20 + 8 and tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
         try:
-            _scan(buf, rec, want)
-        except (RecordingError, struct.error, ValueError, IndexError) as exc:
+            _scan(p, rec, want)
+        except (McapError, RecordingError, struct.error, ValueError, IndexError, KeyError, EOFError) as exc:
             raise RecordingError(f"{p} is a damaged MCAP file: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - zstd errors of a damaged chunk and the like
+            raise RecordingError(f"{p} is a damaged MCAP file: {type(exc).__name__}: {exc}") from None
     else:
         _recover(p, rec, want)
     for info in rec.topics.values():
@@ -190,26 +200,6 @@ def read_recording(path, topics=None) -> Recording:
     return rec
 
 
-def _str(buf, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    pos += 4
-    if pos + n > len(buf):
-        raise RecordingError(f"string of {n} bytes runs past its record at offset {pos}")
-    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
-
-
-def _map(buf, pos: int) -> tuple[dict, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    pos += 4
-    end = pos + n
-    out = {}
-    while pos < end:
-        k, pos = _str(buf, pos)
-        v, pos = _str(buf, pos)
-        out[k] = v
-    return out, end
-
-
 class _State:
     """Schemas/channels seen so far and the per-channel message lists being filled."""
 
@@ -219,6 +209,7 @@ class _State:
         self.schemas: dict[int, tuple[str, str, str]] = {}
         self.channels: dict[int, str] = {}
         self.lists: dict[int, tuple[list, list]] = {}  # wanted channel id -> (times, datas)
+        self.n_msgs = 0  # messages read (all channels), stream reading only
 
     def schema(self, sid, name, encoding, data: bytes):
         self.schemas[sid] = (name, encoding, data)
@@ -241,129 +232,108 @@ class _State:
             self.rec.metadata.update(meta)
 
 
-_MSG_HEAD = struct.Struct("<BQHIQ")  # opcode, length, channel id, sequence, log time
-_REC_HEAD = struct.Struct("<BQ")
-_CHUNK_HEAD = struct.Struct("<QQQI")
+_MSG_HEAD = struct.Struct("<BQHIQ")  # opcode, record length, channel id, sequence, log time
+_OP_MESSAGE = 0x05
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "":
-        return data
-    try:
-        if compression == "zstd":
-            import zstandard
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-        if compression == "lz4":
-            import lz4.frame
-            return lz4.frame.decompress(data)
-    except ImportError as exc:
-        raise RecordingError(f"chunk compression {compression} needs the {exc.name} package") from None
-    except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError: a damaged chunk
-        raise RecordingError(f"a {compression} chunk cannot be decompressed ({exc})") from None
-    raise RecordingError(f"unsupported chunk compression {compression!r}")
-
-
-def _records(buf, pos: int, end: int, st: _State, top: bool) -> int:
-    """Parse records in buf[pos:end]; returns the offset after the last one (or DataEnd)."""
-    lists = st.lists
-    unpack_msg = _MSG_HEAD.unpack_from
-    unpack_rec = _REC_HEAD.unpack_from
+def _chunk_messages(buf: bytes, lists: dict) -> None:
+    """Append (log time, payload) of the wanted channels' Message records of one decompressed
+    chunk. The one piece of MCAP framing done here: a chunk's records are walked with one
+    struct unpack each (mcap's ``breakup_chunk`` builds a record object per message, ~10x
+    slower); other records in a chunk (schemas, channels) come from the summary."""
+    unpack = _MSG_HEAD.unpack_from
+    pos, end = 0, len(buf)
     while pos < end:
-        if pos + 23 <= end:
-            op, ln, cid, _seq, lt = unpack_msg(buf, pos)
-        else:
-            op, ln = unpack_rec(buf, pos)
-            cid = lt = 0
-        body = pos + 9
-        nxt = body + ln
-        if nxt > end:
-            raise RecordingError(f"record (opcode {op:#x}) at offset {pos} runs past the end")
-        if op == OP_MESSAGE:
+        if pos + 9 > end:
+            raise RecordingError(f"chunk record at offset {pos} is truncated")
+        if buf[pos] == _OP_MESSAGE and pos + 31 <= end:
+            _, ln, cid, _seq, lt = unpack(buf, pos)
+            nxt = pos + 9 + ln
             lst = lists.get(cid)
             if lst is not None:
                 lst[0].append(lt)
-                lst[1].append(buf[body + 22:nxt])
-        elif op == OP_CHUNK and top:
-            t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(buf, body)
-            comp, p = _str(buf, body + 28)
-            (clen,) = struct.unpack_from("<Q", buf, p)
-            p += 8
-            data = _decompress(comp, buf[p:p + clen], usize)
-            if len(data) != usize:
-                raise RecordingError(f"chunk at offset {pos} decompresses to {len(data)} bytes, "
-                                     f"expected {usize}")
-            if crc and zlib.crc32(data) != crc:
-                raise RecordingError(f"chunk at offset {pos} fails its CRC check")
-            _records(data, 0, len(data), st, False)
-        elif op == OP_SCHEMA:
-            (sid,) = struct.unpack_from("<H", buf, body)
-            name, p = _str(buf, body + 2)
-            enc, p = _str(buf, p)
-            (n,) = struct.unpack_from("<I", buf, p)
-            st.schema(sid, name, enc, bytes(buf[p + 4:p + 4 + n]))
-        elif op == OP_CHANNEL:
-            cid, sid = struct.unpack_from("<HH", buf, body)
-            topic, p = _str(buf, body + 4)
-            enc, p = _str(buf, p)
-            meta, p = _map(buf, p)
-            st.channel(cid, sid, topic, enc, meta)
-        elif op == OP_METADATA and top:
-            name, p = _str(buf, body)
-            meta, p = _map(buf, p)
-            st.metadata(name, meta)
-        elif op == OP_HEADER and top:
-            st.rec.profile, p = _str(buf, body)
-            st.rec.library, p = _str(buf, p)
-        elif op == OP_DATA_END and top:
-            return nxt
+                lst[1].append(buf[pos + 31:nxt])
+        else:
+            (ln,) = struct.unpack_from("<Q", buf, pos + 1)
+            nxt = pos + 9 + ln
+        if nxt > end:
+            raise RecordingError(f"chunk record at offset {pos} runs past the chunk")
         pos = nxt
-    return pos
 
 
-def _scan(buf: bytes, rec: Recording, want) -> None:
+def _scan(p: Path, rec: Recording, want) -> None:
+    """A finished file, with mcap's seeking reader: header, the summary's schemas and channels,
+    the metadata records (metadata index); then, in file order, every chunk that holds a
+    wanted channel (chunk indexes), read as mcap ``Chunk`` records and decompressed and
+    CRC-checked by mcap (``get_chunk_data_stream``)."""
     st = _State(rec, want)
-    end = _records(buf, 8, len(buf) - 8, st, True)
-    if end >= len(buf) - 8:
-        raise RecordingError("no DataEnd record before the footer")
+    with open(p, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        header = reader.get_header()
+        rec.profile, rec.library = header.profile, header.library
+        summary = reader.get_summary()
+        if summary is None or not summary.chunk_indexes:  # unchunked or unindexed: read linearly
+            f.seek(0)
+            _stream_records(f, st)
+            return
+        for s in summary.schemas.values():
+            st.schema(s.id, s.name, s.encoding, bytes(s.data))
+        for c in summary.channels.values():
+            st.channel(c.id, c.schema_id, c.topic, c.message_encoding, dict(c.metadata))
+        for m in reader.iter_metadata():
+            st.metadata(m.name, dict(m.metadata))
+        lists = st.lists
+        if not lists:
+            return
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if ci.message_index_offsets and not (ci.message_index_offsets.keys() & lists.keys()):
+                continue  # no wanted channel in this chunk
+            f.seek(ci.chunk_start_offset + 9)  # past the record's opcode and length
+            chunk = Chunk.read(ReadDataStream(f))
+            data, size = get_chunk_data_stream(chunk, validate_crc=True)
+            _chunk_messages(data.read(size), lists)
+
+
+def _stream_records(f, st: "_State") -> bool:
+    """Every record of a stream with mcap's non-seeking stream reader (chunks decompressed and
+    CRC-checked by mcap; ``st.n_msgs`` counts the messages); True if it ended at DataEnd."""
+    reader = StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True)
+    rec = st.rec
+    for r in reader.records:
+        if isinstance(r, Message):
+            lst = st.lists.get(r.channel_id)
+            if lst is not None:
+                lst[0].append(r.log_time)
+                lst[1].append(bytes(r.data))
+            st.n_msgs += 1
+        elif isinstance(r, Schema):
+            st.schema(r.id, r.name, r.encoding, bytes(r.data))
+        elif isinstance(r, Channel):
+            st.channel(r.id, r.schema_id, r.topic, r.message_encoding, dict(r.metadata))
+        elif isinstance(r, Metadata):
+            st.metadata(r.name, dict(r.metadata))
+        elif isinstance(r, Header):
+            rec.profile, rec.library = r.profile, r.library
+        elif isinstance(r, DataEnd):
+            return True
+    return False
 
 
 def _recover(p: Path, rec: Recording, want) -> None:
     """Recovery of a file without footer, with mcap's non-seeking stream reader."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, DataEnd, Header, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-
     rec.complete = False
     st = _State(rec, want)
-    n_msgs = 0
     reason = "the file ends without the MCAP footer (its writer did not finish)"
     with open(p, "rb") as f:
-        reader = StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True)
         try:
-            for r in reader.records:
-                if isinstance(r, Message):
-                    lst = st.lists.get(r.channel_id)
-                    if lst is not None:
-                        lst[0].append(r.log_time)
-                        lst[1].append(bytes(r.data))
-                    n_msgs += 1
-                elif isinstance(r, Schema):
-                    st.schema(r.id, r.name, r.encoding, bytes(r.data))
-                elif isinstance(r, Channel):
-                    st.channel(r.id, r.schema_id, r.topic, r.message_encoding, dict(r.metadata))
-                elif isinstance(r, Metadata):
-                    st.metadata(r.name, dict(r.metadata))
-                elif isinstance(r, Header):
-                    rec.profile, rec.library = r.profile, r.library
-                elif isinstance(r, DataEnd):
-                    reason = "the file ends after its data section (no summary/footer)"
-                    break
+            if _stream_records(f, st):
+                reason = "the file ends after its data section (no summary/footer)"
         except (McapError, EOFError, struct.error, ValueError, zlib.error) as exc:
             detail = str(exc) or type(exc).__name__
             reason += f"; reading stopped at a truncated or damaged record ({detail})"
-        except Exception as exc:  # zstd errors and the like: keep what was read
+        except Exception as exc:  # noqa: BLE001 - zstd errors and the like: keep what was read
             reason += f"; reading stopped at a damaged record ({type(exc).__name__}: {exc})"
-    rec.warnings.append(f"{p}: incomplete recording: {reason}; recovered {n_msgs} messages "
+    rec.warnings.append(f"{p}: incomplete recording: {reason}; recovered {st.n_msgs} messages "
                         "up to the last complete chunk")
 
 

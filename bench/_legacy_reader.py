@@ -1,0 +1,513 @@
+"""BASELINE ONLY (bench/bench_recording.py): the reader as it was before it used mcap's reader for
+the framing -- a hand-written MCAP record parser. Not used by the project.
+
+Fast reader of tether-sim MCAP recordings (rosbag2 form, see ``docs/recordings.md``).
+
+``read_recording(path)`` returns a :class:`Recording`: its ``metadata`` (the ``tether_sim``
+metadata records, merged in file order), ``topics`` (name -> :class:`TopicInfo`: type, count,
+QoS, type hash) and ``series(topic)``: a dict of numpy arrays per topic:
+
+==================================  =========================================================
+topic                               series keys
+==================================  =========================================================
+``/clock``                          ``t``
+``/tether/winch/joint_states``      ``t``, ``l_S``, ``dl_S``, ``theta_S``, ``dtheta_S``,
+                                    ``phi_S``, ``dphi_S``, ``T_S``
+``/tether/winch/effort_command``    ``t``, ``F_act``
+``/tether/payload/pose``            ``t``, ``r_P``, ``u_P``, ``w_P``, ``beta_P``, ``gamma_P``
+``/tether/beads``                   ``t``, ``r``, ``u``, ``w`` (each of shape (k, n))
+``/tether/plant/outputs``           ``t`` and every output name of the layout label
+==================================  =========================================================
+
+The pose and bead positions are stored in the LVLH frame ``station_orbital`` as (x, y, z) =
+(u, -w, r) and the attitude as a quaternion (see :mod:`msgs_conv.cdr`); the reader maps them back,
+so ``r``/``u``/``w`` and ``beta_P``/``gamma_P`` are exactly the FMU's outputs.
+
+``t`` [s] is the header stamp for stamped messages and the log time (= simulation time) for
+the others; every series also has ``t_ns`` (int64 [ns]) and ``log_time_ns``.
+
+Speed: a finished file is scanned in one pass by a small MCAP record parser (chunks
+decompressed with zstandard/lz4, CRCs checked), and the fixed-layout messages of a topic are
+decoded together with one ``np.frombuffer`` over their concatenated payloads (a structured
+dtype at the offsets of :data:`msgs_conv.cdr.LAYOUTS`, the constant bytes checked); messages of
+another layout (e.g. from another writer) fall back to the per-message CDR decoders.
+
+Errors are :class:`RecordingError` (a ``ValueError``) with a clear message: missing file, not an
+MCAP file, a damaged file, a requested topic the recording lacks. A file whose writer died before
+``finish()`` (no footer / end magic) is read in recovery mode with mcap's non-seeking
+:class:`mcap.stream_reader.StreamReader`: everything up to the last complete chunk is returned,
+``complete`` is False and ``warnings`` says what happened. Nothing is ever unpickled.
+"""
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from msgs_conv import cdr
+from msgs_conv import topics as T
+from msgs_conv.writer import METADATA_NAME
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be read as asked (the message says why)."""
+
+
+@dataclass
+class TopicInfo:
+    """One channel of a recording."""
+
+    name: str
+    type: str
+    count: int = 0
+    message_encoding: str = "cdr"
+    offered_qos_profiles: str = ""
+    topic_type_hash: str = ""
+    channel_id: int = 0
+
+    def __repr__(self) -> str:
+        return f"TopicInfo({self.name!r}, {self.type!r}, count={self.count})"
+
+
+@dataclass
+class Recording:
+    """A recording read into memory (raw messages per topic, decoded on demand)."""
+
+    path: str
+    profile: str = ""
+    library: str = ""
+    metadata: dict = field(default_factory=dict)
+    topics: dict = field(default_factory=dict)
+    complete: bool = True
+    warnings: list = field(default_factory=list)
+    schemas: dict = field(default_factory=dict)  # type name -> (encoding, definition text)
+    _raw: dict = field(default_factory=dict, repr=False)  # topic -> (list[int], list[bytes])
+    _series: dict = field(default_factory=dict, repr=False)
+
+    # ------------------------------------------------------------ access
+    def _check(self, topic: str):
+        if topic not in self.topics:
+            raise RecordingError(f"recording {self.path} has no topic {topic!r} "
+                                 f"(topics: {', '.join(sorted(self.topics)) or 'none'})")
+        if topic not in self._raw:
+            raise RecordingError(f"topic {topic!r} of {self.path} was not loaded "
+                                 f"(read_recording(..., topics=...) excluded it)")
+
+    def messages(self, topic: str) -> list[tuple[int, bytes]]:
+        """(log_time_ns, CDR bytes) of every message of ``topic``, in file order."""
+        self._check(topic)
+        times, datas = self._raw[topic]
+        return list(zip(times, datas))
+
+    def log_times(self, topic: str) -> np.ndarray:
+        """Log times [ns] of the messages of ``topic``."""
+        self._check(topic)
+        return np.asarray(self._raw[topic][0], dtype=np.int64)
+
+    def series(self, topic: str) -> dict[str, np.ndarray]:
+        """Decoded arrays of ``topic`` (see the module docstring); cached."""
+        self._check(topic)
+        if topic not in self._series:
+            times, datas = self._raw[topic]
+            info = self.topics[topic]
+            try:
+                self._series[topic] = _decode_series(topic, info.type, times, datas)
+            except cdr.CdrError as exc:
+                raise RecordingError(f"{self.path}: cannot decode topic {topic}: {exc}") from None
+        return self._series[topic]
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(v[0]) for v in self._raw.values())
+
+    @property
+    def t_end(self) -> float:
+        """Largest log time [s] of the loaded messages (0 for an empty recording)."""
+        ends = [max(v[0]) for v in self._raw.values() if v[0]]
+        return max(ends) / 1e9 if ends else 0.0
+
+    def metadata_value(self, key: str, default=None):
+        """A ``tether_sim`` metadata entry parsed as JSON when it is JSON, else the string."""
+        if key not in self.metadata:
+            return default
+        v = self.metadata[key]
+        try:
+            return json.loads(v)
+        except (TypeError, ValueError):
+            return v
+
+
+# ---------------------------------------------------------------- reading
+def _resolve(path) -> Path:
+    p = Path(path)
+    if p.is_dir():  # a rosbag2 bag directory holding one .mcap
+        files = sorted(p.glob("*.mcap"))
+        if len(files) != 1:
+            raise RecordingError(f"{p} is a directory with {len(files)} .mcap files; "
+                                 "give the file itself")
+        p = files[0]
+    if not p.exists():
+        raise RecordingError(f"no such recording: {p}")
+    if not p.is_file():
+        raise RecordingError(f"{p} is not a regular file")
+    return p
+
+
+def read_recording(path, topics=None) -> Recording:
+    """Read an MCAP recording (only ``topics`` if given: an iterable of topic names)."""
+    p = _resolve(path)
+    try:
+        with open(p, "rb") as f:
+            buf = f.read()
+    except OSError as exc:
+        raise RecordingError(f"cannot read {p}: {exc.strerror}") from None
+    if len(buf) < len(MAGIC) or buf[:8] != MAGIC:
+        what = "is empty" if not buf else f"starts with {buf[:8]!r}"
+        raise RecordingError(f"{p} is not an MCAP file (it {what}; an MCAP file starts with "
+                             f"{MAGIC!r})")
+    want = None if topics is None else set(topics)
+    rec = Recording(path=str(p))
+    if len(buf) >= 8 + 9 + 20 + 8 and buf[-8:] == MAGIC and buf[-37] == OP_FOOTER:
+        try:
+            _scan(buf, rec, want)
+        except (RecordingError, struct.error, ValueError, IndexError) as exc:
+            raise RecordingError(f"{p} is a damaged MCAP file: {exc}") from None
+    else:
+        _recover(p, rec, want)
+    for info in rec.topics.values():
+        if info.name in rec._raw:
+            info.count = len(rec._raw[info.name][0])
+    if want is not None:
+        missing = sorted(want - set(rec.topics))
+        if missing:
+            raise RecordingError(f"recording {p} has no topic {', '.join(map(repr, missing))} "
+                                 f"(topics: {', '.join(sorted(rec.topics)) or 'none'})")
+    return rec
+
+
+def _str(buf, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos += 4
+    if pos + n > len(buf):
+        raise RecordingError(f"string of {n} bytes runs past its record at offset {pos}")
+    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
+
+
+def _map(buf, pos: int) -> tuple[dict, int]:
+    (n,) = struct.unpack_from("<I", buf, pos)
+    pos += 4
+    end = pos + n
+    out = {}
+    while pos < end:
+        k, pos = _str(buf, pos)
+        v, pos = _str(buf, pos)
+        out[k] = v
+    return out, end
+
+
+class _State:
+    """Schemas/channels seen so far and the per-channel message lists being filled."""
+
+    def __init__(self, rec: Recording, want):
+        self.rec = rec
+        self.want = want
+        self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.channels: dict[int, str] = {}
+        self.lists: dict[int, tuple[list, list]] = {}  # wanted channel id -> (times, datas)
+
+    def schema(self, sid, name, encoding, data: bytes):
+        self.schemas[sid] = (name, encoding, data)
+        self.rec.schemas[name] = (encoding, data.decode("utf-8", "replace"))
+
+    def channel(self, cid, sid, topic, encoding, meta):
+        if cid in self.channels:
+            return
+        type_name = self.schemas.get(sid, ("",))[0]
+        self.channels[cid] = topic
+        self.rec.topics[topic] = TopicInfo(
+            topic, type_name, 0, encoding, meta.get("offered_qos_profiles", ""),
+            meta.get("topic_type_hash", ""), cid)
+        if self.want is None or topic in self.want:
+            lists = self.rec._raw.setdefault(topic, ([], []))
+            self.lists[cid] = lists
+
+    def metadata(self, name, meta):
+        if name == METADATA_NAME:
+            self.rec.metadata.update(meta)
+
+
+_MSG_HEAD = struct.Struct("<BQHIQ")  # opcode, length, channel id, sequence, log time
+_REC_HEAD = struct.Struct("<BQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    try:
+        if compression == "zstd":
+            import zstandard
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        if compression == "lz4":
+            import lz4.frame
+            return lz4.frame.decompress(data)
+    except ImportError as exc:
+        raise RecordingError(f"chunk compression {compression} needs the {exc.name} package") from None
+    except Exception as exc:  # zstandard.ZstdError, lz4 RuntimeError: a damaged chunk
+        raise RecordingError(f"a {compression} chunk cannot be decompressed ({exc})") from None
+    raise RecordingError(f"unsupported chunk compression {compression!r}")
+
+
+def _records(buf, pos: int, end: int, st: _State, top: bool) -> int:
+    """Parse records in buf[pos:end]; returns the offset after the last one (or DataEnd)."""
+    lists = st.lists
+    unpack_msg = _MSG_HEAD.unpack_from
+    unpack_rec = _REC_HEAD.unpack_from
+    while pos < end:
+        if pos + 23 <= end:
+            op, ln, cid, _seq, lt = unpack_msg(buf, pos)
+        else:
+            op, ln = unpack_rec(buf, pos)
+            cid = lt = 0
+        body = pos + 9
+        nxt = body + ln
+        if nxt > end:
+            raise RecordingError(f"record (opcode {op:#x}) at offset {pos} runs past the end")
+        if op == OP_MESSAGE:
+            lst = lists.get(cid)
+            if lst is not None:
+                lst[0].append(lt)
+                lst[1].append(buf[body + 22:nxt])
+        elif op == OP_CHUNK and top:
+            t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(buf, body)
+            comp, p = _str(buf, body + 28)
+            (clen,) = struct.unpack_from("<Q", buf, p)
+            p += 8
+            data = _decompress(comp, buf[p:p + clen], usize)
+            if len(data) != usize:
+                raise RecordingError(f"chunk at offset {pos} decompresses to {len(data)} bytes, "
+                                     f"expected {usize}")
+            if crc and zlib.crc32(data) != crc:
+                raise RecordingError(f"chunk at offset {pos} fails its CRC check")
+            _records(data, 0, len(data), st, False)
+        elif op == OP_SCHEMA:
+            (sid,) = struct.unpack_from("<H", buf, body)
+            name, p = _str(buf, body + 2)
+            enc, p = _str(buf, p)
+            (n,) = struct.unpack_from("<I", buf, p)
+            st.schema(sid, name, enc, bytes(buf[p + 4:p + 4 + n]))
+        elif op == OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", buf, body)
+            topic, p = _str(buf, body + 4)
+            enc, p = _str(buf, p)
+            meta, p = _map(buf, p)
+            st.channel(cid, sid, topic, enc, meta)
+        elif op == OP_METADATA and top:
+            name, p = _str(buf, body)
+            meta, p = _map(buf, p)
+            st.metadata(name, meta)
+        elif op == OP_HEADER and top:
+            st.rec.profile, p = _str(buf, body)
+            st.rec.library, p = _str(buf, p)
+        elif op == OP_DATA_END and top:
+            return nxt
+        pos = nxt
+    return pos
+
+
+def _scan(buf: bytes, rec: Recording, want) -> None:
+    st = _State(rec, want)
+    end = _records(buf, 8, len(buf) - 8, st, True)
+    if end >= len(buf) - 8:
+        raise RecordingError("no DataEnd record before the footer")
+
+
+def _recover(p: Path, rec: Recording, want) -> None:
+    """Recovery of a file without footer, with mcap's non-seeking stream reader."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, DataEnd, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    rec.complete = False
+    st = _State(rec, want)
+    n_msgs = 0
+    reason = "the file ends without the MCAP footer (its writer did not finish)"
+    with open(p, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True)
+        try:
+            for r in reader.records:
+                if isinstance(r, Message):
+                    lst = st.lists.get(r.channel_id)
+                    if lst is not None:
+                        lst[0].append(r.log_time)
+                        lst[1].append(bytes(r.data))
+                    n_msgs += 1
+                elif isinstance(r, Schema):
+                    st.schema(r.id, r.name, r.encoding, bytes(r.data))
+                elif isinstance(r, Channel):
+                    st.channel(r.id, r.schema_id, r.topic, r.message_encoding, dict(r.metadata))
+                elif isinstance(r, Metadata):
+                    st.metadata(r.name, dict(r.metadata))
+                elif isinstance(r, Header):
+                    rec.profile, rec.library = r.profile, r.library
+                elif isinstance(r, DataEnd):
+                    reason = "the file ends after its data section (no summary/footer)"
+                    break
+        except (McapError, EOFError, struct.error, ValueError, zlib.error) as exc:
+            detail = str(exc) or type(exc).__name__
+            reason += f"; reading stopped at a truncated or damaged record ({detail})"
+        except Exception as exc:  # zstd errors and the like: keep what was read
+            reason += f"; reading stopped at a damaged record ({type(exc).__name__}: {exc})"
+    rec.warnings.append(f"{p}: incomplete recording: {reason}; recovered {n_msgs} messages "
+                        "up to the last complete chunk")
+
+
+# -------------------------------------------------------------- decoding
+_SEC = 1e-9
+
+
+def _fixed(datas, layout: cdr.FixedLayout):
+    """Structured array of equal-length fixed-layout payloads, or None if any differs."""
+    size = layout.size
+    if not datas or any(len(d) != size for d in datas):
+        return None
+    raw = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), size)
+    if not _prefix_ok(raw, layout):
+        return None
+    return raw.reshape(-1).view(layout.dtype())
+
+
+def _stamp(a) -> np.ndarray:
+    return a["sec"].astype(np.int64) * 1_000_000_000 + a["nanosec"].astype(np.int64)
+
+
+def _times(out: dict, t_ns: np.ndarray, log_ns: np.ndarray) -> dict:
+    out["t_ns"] = t_ns
+    out["t"] = t_ns * _SEC
+    out["log_time_ns"] = log_ns
+    return out
+
+
+def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.ndarray]:
+    log_ns = np.asarray(times, dtype=np.int64)
+    n = len(datas)
+    if type_name == "rosgraph_msgs/msg/Clock":
+        a = _fixed(datas, cdr.CLOCK_LAYOUT)
+        t = _stamp(a) if a is not None else np.array([cdr.decode_clock(d) for d in datas], np.int64)
+        return _times({}, t, log_ns)
+    if type_name == "sensor_msgs/msg/JointState" and topic == T.EFFORT_COMMAND:
+        a = _fixed(datas, cdr.COMMAND_LAYOUT)
+        if a is not None:
+            return _times({"F_act": a["F_act"].copy(), "v_reel": a["v_reel"].copy(),
+                           "release": a["release"] > 0.5}, _stamp(a), log_ns)
+        t = np.empty(n, np.int64)
+        F = np.empty(n)
+        v = np.empty(n)
+        rel = np.empty(n, bool)
+        for i, d in enumerate(datas):
+            t[i], F[i], v[i], rel[i] = cdr.decode_command(d)
+        return _times({"F_act": F, "v_reel": v, "release": rel}, t, log_ns)
+    if type_name == "sensor_msgs/msg/JointState":
+        keys = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
+        a = _fixed(datas, cdr.STATE_LAYOUT)
+        if a is not None:
+            return _times({k: a[k].copy() for k in keys}, _stamp(a), log_ns)
+        t = np.empty(n, np.int64)
+        v = np.empty((n, 7))
+        for i, d in enumerate(datas):
+            t[i], pos, vel, eff = cdr.decode_joint_states(d)
+            v[i] = (pos[0], vel[0], pos[1], vel[1], pos[2], vel[2], eff[0])
+        return _times({k: v[:, j].copy() for j, k in enumerate(keys)}, t, log_ns)
+    if type_name == "geometry_msgs/msg/PoseStamped":
+        a = _fixed(datas, cdr.POSE_LAYOUT)
+        if a is not None:
+            t = _stamp(a)
+            x, y, z = (a[k].copy() for k in ("x", "y", "z"))
+            q = [a[k] for k in ("qx", "qy", "qz", "qw")]
+        else:
+            t = np.empty(n, np.int64)
+            v = np.empty((n, 7))
+            for i, d in enumerate(datas):
+                t[i], _, p, qq = cdr.decode_pose_stamped(d)
+                v[i, :3], v[i, 3:] = p, qq
+            x, y, z = v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy()
+            q = [v[:, 3], v[:, 4], v[:, 5], v[:, 6]]
+        r, u, w = cdr.position_to_ruw(x, y, z)  # LVLH (x, y, z) = (u, -w, r)
+        beta, gamma = cdr.quaternion_to_pitch_roll(*q)
+        return _times({"r_P": r, "u_P": u, "w_P": w, "beta_P": beta, "gamma_P": gamma},
+                      t, log_ns)
+    if type_name == "geometry_msgs/msg/PoseArray":
+        return _decode_pose_array(datas, log_ns)
+    if type_name == "std_msgs/msg/Float64MultiArray":
+        return _decode_multiarray(datas, log_ns)
+    raise RecordingError(f"no series decoder for topic {topic} of type {type_name or '?'}")
+
+
+def _prefix_ok(raw: np.ndarray, layout: cdr.FixedLayout) -> bool:
+    """Whether every row's prefix matches the constant (non-padding) bytes of ``layout``."""
+    m = layout.const_mask()
+    m[2:4] = False  # encapsulation options may differ
+    tmpl = np.frombuffer(layout.template(), np.uint8)
+    return bool((raw[:, :layout.size][:, m] == tmpl[m]).all())
+
+
+def _decode_pose_array(datas, log_ns):
+    n_msg = len(datas)
+    if n_msg == 0:
+        z = np.zeros((0, 0))
+        return _times({"r": z, "u": z, "w": z}, np.zeros(0, np.int64), log_ns)
+    _, _, first = cdr.decode_pose_array(datas[0])
+    k = len(first)
+    enc = cdr.BeadsEncoder(k)
+    size, pre = enc.size, enc.prefix_size
+    if all(len(d) == size for d in datas):
+        raw = np.frombuffer(b"".join(datas), np.uint8).reshape(n_msg, size)
+        if _prefix_ok(raw, enc.prefix_layout):
+            a = raw.reshape(-1).view(np.dtype({"names": ["sec", "nanosec"], "formats": ["<i4", "<u4"],
+                                               "offsets": [4, 8], "itemsize": size}))
+            poses = np.frombuffer(raw[:, pre:].tobytes(), "<f8").reshape(n_msg, k, 7)
+            r, u, w = cdr.position_to_ruw(poses[:, :, 0], poses[:, :, 1], poses[:, :, 2])
+            return _times({"r": r.copy(), "u": u.copy(), "w": w}, _stamp(a), log_ns)
+    t = np.empty(n_msg, np.int64)
+    r, u, w = (np.empty((n_msg, k)) for _ in range(3))
+    for i, d in enumerate(datas):
+        t[i], _, poses = cdr.decode_pose_array(d)
+        if len(poses) != k:
+            raise cdr.CdrError(f"PoseArray message {i} has {len(poses)} poses, the first has {k}")
+        r[i], u[i], w[i] = cdr.position_to_ruw(poses[:, 0], poses[:, 1], poses[:, 2])
+    return _times({"r": r, "u": u, "w": w}, t, log_ns)
+
+
+def _decode_multiarray(datas, log_ns):
+    if not datas:
+        return _times({}, np.zeros(0, np.int64), log_ns)
+    names, _ = cdr.decode_outputs(datas[0])
+    enc = cdr.OutputsEncoder(names)
+    n_msg, size, k = len(datas), enc.size, len(names)
+    out: dict[str, np.ndarray] = {}
+    vals = None
+    if all(len(d) == size for d in datas):
+        raw = np.frombuffer(b"".join(datas), np.uint8).reshape(n_msg, size)
+        if _prefix_ok(raw, enc.prefix_layout):
+            vals = np.frombuffer(raw[:, enc.prefix_size:].tobytes(), "<f8").reshape(n_msg, k)
+    if vals is None:
+        vals = np.empty((n_msg, k))
+        for i, d in enumerate(datas):
+            nm_i, v = cdr.decode_outputs(d)
+            if nm_i != names:
+                raise cdr.CdrError(f"outputs message {i} has other names than the first")
+            vals[i] = v
+    for j, nm in enumerate(names):
+        out[nm] = vals[:, j].copy()
+    return _times(out, log_ns.copy(), log_ns)
+
+
+__all__ = ["RecordingError", "Recording", "TopicInfo", "read_recording"]
