@@ -35,6 +35,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from cosim import loop as C
+    from cosim import plants
     from cosim.config import RunConfig
 
     cfg = RunConfig(scenario="backswing", n=20, t_end=args.t_end, step=args.step)
@@ -42,12 +43,12 @@ def main(argv=None) -> int:
     N = cfg.n_steps()
     h = cfg.step
     t0 = time.perf_counter()
-    plant = C.load_plant(cfg)
+    plant = plants.load_plant(cfg)
     t_load = time.perf_counter() - t0
     t0 = time.perf_counter()
     C.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
     t_warm = time.perf_counter() - t0
-    s0 = C._T0[plant][1]
+    s0 = plants._T0[plant][1]
 
     def bare() -> float:
         plant.set_state(s0)

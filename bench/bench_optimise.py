@@ -25,7 +25,8 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from optimisation import optimise as O  # noqa: E402
-from cosim.loop import load_plant, simulate  # noqa: E402
+from cosim.loop import simulate  # noqa: E402
+from cosim.plants import load_plant  # noqa: E402
 from optimisation.executor import make_executor  # noqa: E402
 from cosim.config import RunConfig  # noqa: E402
 

@@ -31,6 +31,7 @@ try:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
     from sensor_msgs.msg import JointState
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly, as on a later signal
     raise SystemExit(0) from None
@@ -146,8 +147,6 @@ def spin_until_signal(node: Node, stop: SignalFlag, poll: float = 0.1) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
-
     argv = sys.argv if argv is None else argv
     extra = remove_ros_args(args=argv)[1:]
     if any(a in ("-h", "--help") for a in extra):

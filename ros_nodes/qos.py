@@ -47,7 +47,7 @@ class LeanSpinner:
         self._build(self._hot, list(services))
 
     def _build(self, subs, services) -> None:
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  # rclpy's C layer, once rclpy is up
 
         self.subs = list(subs)
         self.services = list(services)

@@ -56,7 +56,7 @@ def console_main() -> None:
     """Entry point of the ``tether`` script: :func:`main`, then
     :func:`fmu_tether.host.exit_process` (a process that ran the FMU must skip the C-level exit
     handlers, see there)."""
-    from fmu_tether.host import exit_process
+    from fmu_tether.host import exit_process  # here: `tether --help` must not load numpy/fmpy
 
     exit_process(main())
 
