@@ -107,8 +107,8 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     h = float(cfg.step)
     h_ns = step_ns(h)
     N = cfg.n_steps()
-    answer = transport.answer
-    encode_cmd = transport.encode
+    answer = transport.bind(plant)
+    command_message = transport.message
     step = plant.step
     enc = StepEncoder(plant.n) if (recorder is not None or transport.needs_messages) else None
     beads_every = int(cfg.beads_every)
@@ -131,11 +131,13 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     F_min = F_max = 0.0
     status, message, k_done = "ok", "", 0
     every = max(1, int(progress_every)) if progress is not None else N + 1
+    recording = recorder is not None
+    isfinite = math.isfinite
     t0, c0 = _time.perf_counter(), _time.process_time()
     try:
         for k in range(N):
             stamp = k * h_ns
-            rec_on = recorder is not None and k % record_every == 0
+            rec_on = recording and k % record_every == 0
             msgs = state_msgs(k, stamp) if (rec_on or publish_all) else None
             if rec_on:
                 recorder.state(stamp, msgs)
@@ -144,21 +146,21 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
                 keep_t.append(stamp / 1e9)
                 keep.append([out[i] for i in idx])
             try:
-                cmd, data = answer(stamp, plant, msgs)
+                cmd = answer(stamp, msgs)
             except ValueError as e:  # the controller refused the sample (non-finite sensors)
                 status, message = "diverged", f"controller refused the sample at t = {stamp * 1e-9:g} s: {e}"
                 break
             if rec_on:
-                recorder.command(stamp, data if data is not None else encode_cmd(stamp, cmd))
-            F = cmd.F_act
-            if not math.isfinite(F):
+                recorder.command(stamp, command_message(stamp, cmd))
+            F, v_reel, release = cmd
+            if not isfinite(F):
                 status, message = "diverged", f"the controller answered a non-finite force at t = {stamp * 1e-9:.6g} s"
                 break
             if F < F_min:
                 F_min = F
             elif F > F_max:
                 F_max = F
-            if not step(F, h, cmd.v_reel, cmd.release):
+            if not step(F, h, v_reel, release):
                 status = "diverged"
                 message = (f"the plant diverged in the step from t = {stamp * 1e-9:.6g} s "
                            f"(fmi2Discard; F_act = {F:.6g} N)")

@@ -2,8 +2,9 @@
 
 A transport answers one sample: :meth:`Transport.answer` gets the sample's stamp [ns], the
 plant (at t_k) and the sample's encoded state messages (or None when the loop encodes none),
-and returns the controller's :class:`ros_nodes.control.Command` and the encoded command
-message (bytes, what the recording holds). Two implementations:
+and returns the controller's :class:`ros_nodes.control.Command`; :meth:`Transport.message`
+gives the command message the recording holds (the bytes received over DDS, or the encoded
+command). Two implementations:
 
 * :class:`InProcess` (here): :class:`ros_nodes.control.WinchController` in this process, fed
   with the plant's sensors and ``t = stamp * 1e-9`` -- exactly what the ROS controller node
@@ -31,11 +32,18 @@ class Transport:
     #: True if the transport needs the sample's encoded state messages (it publishes them)
     needs_messages: bool = False
 
-    def answer(self, stamp: int, plant, msgs) -> tuple[Command, bytes | None]:
+    def answer(self, stamp: int, plant, msgs) -> Command:
         raise NotImplementedError
 
-    def encode(self, stamp: int, cmd: Command) -> bytes:
-        """The command message for a recording (transports that receive bytes return those)."""
+    def bind(self, plant):
+        """``answer`` for one plant as a function ``f(stamp, msgs) -> Command`` (what the loop
+        calls; a transport may return a faster closure)."""
+        answer = self.answer
+        return lambda stamp, msgs: answer(stamp, plant, msgs)
+
+    def message(self, stamp: int, cmd: Command) -> bytes:
+        """The command message of the last answer, for the recording (transports that received
+        bytes return those)."""
         return encode_command(stamp, cmd.F_act, cmd.v_reel, cmd.release)
 
 
@@ -46,9 +54,23 @@ class InProcess(Transport):
 
     def __init__(self, params: dict):
         self.controller = WinchController(**params)
-        self._command = self.controller.command
+        self._update = self.controller.update
 
-    def answer(self, stamp: int, plant, msgs):
+    def answer(self, stamp: int, plant, msgs) -> Command:
         s = plant.sensors()
-        # the sample time exactly as the ROS controller node derives it from the stamp
-        return self._command(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), None
+        # the sample time exactly as the ROS controller node derives it from the stamp; the
+        # answer is WinchController.command's (force only), built without its two extra calls
+        # on this hot path
+        return _new_tuple(Command, (self._update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
+
+    def bind(self, plant):
+        sensors, update, new, cls = plant.sensors, self._update, _new_tuple, Command
+
+        def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
+            s = sensors()
+            return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
+
+        return answer
+
+
+_new_tuple = tuple.__new__

@@ -228,7 +228,11 @@ class DdsTransport(Transport):
             raise BridgeError(f"{bridge.duplicates} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         self.k += 1
-        return bridge.reply
+        return bridge.reply[0]
+
+    def message(self, stamp: int, cmd) -> bytes:
+        """The received bytes of the last answer: what the recording holds."""
+        return self.bridge.reply[1]
 
 
 # ---------------------------------------------------------------- config and CLI
