@@ -59,3 +59,8 @@ def test_the_probe_sees_an_upward_import():
     imports analysis.report (an import the probe must report)."""
     assert "analysis.report" in _imported("analysis.plots", UPPER)
     assert "cosim.loop" in _imported("tether_cli.cmd_simulate", ("cosim",))
+
+
+def test_the_launcher_does_not_load_rclpy():
+    """cosim.live (``tether run``) starts the ROS processes; it needs no rclpy itself."""
+    assert _imported("cosim.live", ("rclpy",)) == []
