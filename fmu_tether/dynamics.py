@@ -194,7 +194,7 @@ def deriv(y, p, F_act, n, dy, work):
         # power bookkeeping: total = elastic (conservative) + actuator + rest
         p_tot = -f * ldot
         p_act = 0.0
-        if j == 0 and f > 0.0:
+        if j == 0 and (slack <= 0.5 or f > 0.0):  # a slack segment carries no F_act
             p_act = -F_act * ldot
         P_act += p_act
         P_rest += p_tot + f_el * ldot - p_act
