@@ -11,14 +11,17 @@ problem: ``<UnitDefinitions>`` directly after ``<CoSimulation>``, a unit on ever
 (calculated) outputs, and a GUID derived from the sources and n (same sources -> same GUID).
 
 :func:`ensure_fmu` returns a cached build for n (``<cache>/fmu/n<n>-<hash>/TetherPlant.fmu``,
-``<cache>`` from :func:`fmu_tether.numba_cache.cache_root`) and builds it if missing; the
-build goes to a temporary name and is renamed into place, so concurrent callers are safe.
+``<cache>`` from :func:`fmu_tether.numba_cache.cache_root`) and builds it if missing, damaged
+or foreign (checked against its HMAC file ``TetherPlant.fmu.hmac``); the build goes to a
+temporary name and is renamed into place, so concurrent callers are safe.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import io
 import os
+import shutil
 import tempfile
 import uuid
 import zipfile
@@ -27,7 +30,7 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
 from . import params as P
-from .numba_cache import cache_root
+from .numba_cache import cache_key, cache_root, mac, private_dir, verified
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "TetherPlant"
@@ -190,10 +193,51 @@ def cached_fmu_path(n: int = 20) -> Path:
     return cache_root() / "fmu" / f"n{int(n)}-{source_hash()}" / f"{MODEL_IDENTIFIER}.fmu"
 
 
+_PRIVATE_BUILDS: dict[int, Path] = {}
+
+
+def _fmu_tag_ok(path: Path, key: bytes) -> bool:
+    """True if ``path`` and its HMAC file ``<path>.hmac`` agree (the FMU is intact and was
+    built by this user's tether-sim): the FMU is executable code, so a damaged or foreign one
+    must not be loaded."""
+    try:
+        data = path.read_bytes()
+        tag = Path(str(path) + ".hmac").read_bytes()
+    except OSError:
+        return False
+    return verified(key, path.name, data, tag)
+
+
+def _write_tag(path: Path, key: bytes) -> None:
+    tag_path = Path(str(path) + ".hmac")
+    fd, tmp = tempfile.mkstemp(prefix=".hmac-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(mac(key, path.name, path.read_bytes()))
+        os.replace(tmp, tag_path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
 def ensure_fmu(n: int = 20) -> Path:
-    """A cached ``TetherPlant.fmu`` for n beads, built if missing (concurrent-safe)."""
+    """A cached ``TetherPlant.fmu`` for n beads, built if missing, damaged or foreign
+    (its HMAC file does not match: see :mod:`fmu_tether.numba_cache`); concurrent-safe.
+    If the cache folder is not private (owned by the user, not writable by others), one
+    warning line and the FMU is built into a private temporary folder (once per process)."""
     n = check_n(n)
     path = cached_fmu_path(n)
-    if not path.is_file():
-        build_fmu(n, path.parent)
+    key = cache_key()
+    folder = private_dir(path.parent, "FMU") if key is not None else None
+    if folder is None:
+        tmp = _PRIVATE_BUILDS.get(n)
+        if tmp is None or not tmp.is_file():
+            d = tempfile.mkdtemp(prefix="tether-fmu-")
+            atexit.register(shutil.rmtree, d, True)
+            tmp = _PRIVATE_BUILDS[n] = build_fmu(n, d)
+        return tmp
+    if not _fmu_tag_ok(path, key):
+        build_fmu(n, folder)
+        _write_tag(path, key)
     return path
