@@ -35,7 +35,8 @@ from .numba_cache import cache_key, cache_root, mac, private_dir, verified
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "TetherPlant"
 #: model sources bundled into the FMU (the package's __init__ is generated)
-SOURCES = ("layout.py", "params.py", "dynamics.py", "model.py", "slave.py", "numba_cache.py")
+SOURCES = ("layout.py", "params.py", "dynamics.py", "model.py", "slave.py", "numba_cache.py",
+           "pythonfmu_exit.py")
 FMU_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
 _GUID_NAMESPACE = uuid.UUID("5a0d8f2e-7c1b-4e2a-9d3f-1b6c0e4a7f21")
@@ -125,9 +126,6 @@ def model_description(n: int, digest: str | None = None) -> bytes:
 def _bundle_init(pkg: str, digest: str) -> str:
     return (
         f'"""tether-sim model code bundled into {MODEL_IDENTIFIER}.fmu (sources hash {digest})."""\n'
-        "# scipy.linalg first: without it, a host process that ran this FMU intermittently\n"
-        "# aborted at exit ('corrupted double-linked list' in libgfortran's finaliser)\n"
-        "import scipy.linalg  # noqa: F401\n"
         "from . import numba_cache as _numba_cache\n\n"
         "_numba_cache.install(__path__[0], __name__)  # before any @njit(cache=True) module\n"
     )

@@ -37,6 +37,7 @@ from . import dynamics as dyn
 from . import layout as L
 from . import params as P
 from .model import TetherModel
+from .pythonfmu_exit import pin_runtime_state
 
 #: parameters that may change during the simulation (all others are fixed after init)
 TUNABLE = ("D_T", "max_step")
@@ -63,6 +64,7 @@ class TetherPlantBase(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        pin_runtime_state(kwargs.get("resources"))  # the exit-time use-after-free, see there
         self.modelName = "TetherPlant"
         n = int(self.N_BEADS)
         self.n = n

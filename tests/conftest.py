@@ -30,22 +30,18 @@ def free_domain():
             os.environ["ROS_DOMAIN_ID"] = old
 
 
-def pytest_sessionfinish(session, exitstatus):
-    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+@pytest.fixture()
+def exit_counts(request):
+    """{name: (non-zero exits, runs)} of tests/test_exit.py, printed in the terminal summary."""
+    return request.config.stash.setdefault(_EXIT_COUNTS, {})
 
 
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    """The test process ran the FMU in-process: end it like the console scripts do
-    (:func:`fmu_tether.host.exit_process`), after pytest has reported everything, so that the
-    intermittent abort in the shared libraries' C-level exit handlers cannot turn a green run
-    into exit status -6."""
-    import sys
-
-    if "fmu_tether.host" in sys.modules and _EXIT_STATUS in config.stash:
-        from fmu_tether.host import exit_process
-
-        exit_process(config.stash[_EXIT_STATUS])
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    counts = config.stash.get(_EXIT_COUNTS, {})
+    if counts:
+        terminalreporter.write_sep("-", "plain interpreter exits of processes that ran the FMU")
+        for name, (bad, runs) in counts.items():
+            terminalreporter.write_line(f"{name}: {bad} of {runs} exits non-zero (SIGABRT after finishing)")
 
 
-_EXIT_STATUS = pytest.StashKey[int]()
+_EXIT_COUNTS = pytest.StashKey[dict]()
