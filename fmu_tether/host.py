@@ -384,10 +384,11 @@ def exit_process(code: int):
     flushed, then ``os._exit(code)`` — skipping only the C-level exit handlers of the loaded
     shared libraries.
 
-    Why: a process that ran the pythonfmu FMU intermittently aborts in those handlers
-    ("corrupted double-linked list", in libgfortran's finaliser; see docs/fmu.md) after all its
-    work is done, which turned a finished run into exit status -6. Used by the console scripts
-    (``tether``, ``tether-bridge``) and the test session; library code never calls it.
+    History: a process that ran the pythonfmu FMU intermittently aborted in those handlers
+    ("corrupted double-linked list") after all its work was done. The cause, a use-after-free
+    in pythonfmu's runtime library at exit, is compensated by :mod:`fmu_tether.pythonfmu_exit`
+    (docs/fmu.md), so a plain exit is safe again and this function is no longer needed; the
+    console scripts (``tether``, ``tether-bridge``) still call it. Library code never does.
     """
     import sys
     import threading

@@ -191,6 +191,19 @@ def test_planted_entries_are_never_unpickled(mini, tmp_path):
     assert (hits, misses) == (2, 0) and err == ""
 
 
+def test_stamp_ignores_the_mtime_and_follows_the_content(mini, tmp_path):
+    """fmpy extracts the FMU anew for every load (new files, new mtimes): the index stamp must
+    not depend on the mtime (numba < 0.68 stamps mtime and size; checked with numba 0.59.1 in a
+    scratch venv: the old locator never hit, this one does), but must change with the source."""
+    run, folder = mini
+    kern = next((tmp_path / "src").glob("*/kern.py"))
+    assert run()[0][1:3] == [0, 2]
+    os.utime(kern, (1.0e9, 1.0e9))  # as if extracted at another time
+    assert run()[0][1:3] == [2, 0]
+    kern.write_text(kern.read_text() + "\n# changed\n")  # same functions, other file content
+    assert run()[0][1:3] == [0, 2]
+
+
 @pytest.mark.parametrize("mode", [0o777, 0o770])
 def test_cache_folder_writable_by_others_is_not_used(mini, tmp_path, mode):
     run, folder = mini
