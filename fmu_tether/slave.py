@@ -50,6 +50,94 @@ def _survive_exception(slave) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
+class _HostLog:
+    """The importer's ``fmi2CallbackLogger``, reached through pythonfmu 0.7.0's C++ logger.
+
+    pythonfmu 0.7.0 passes a message's ``category`` as given by :meth:`Fmi2Slave.log` (never
+    None there: ``logStatus<Status>`` or ``logAll``), but on the exception path its C++ layer
+    logs ``"Fatal py exception encountered: ..."`` with an empty category, which its
+    ``Fmi2Logger::debugLog`` turns into a NULL pointer (OMSimulator aborts on it: ``basic_string:
+    construction from null``). Before the slave raises, :meth:`TetherPlantBase._fatal` sends its
+    own message (category ``logStatusFatal``) straight to the importer's callback and switches
+    the C++ logger's ``debugLogging_`` flag off for the rest of that call, so the NULL-category
+    message is never emitted; the flag is restored on the instance's next message.
+
+    The C++ object (``Fmi2Logger : PyLogger``, address passed to the slave as ``logger``) is read
+    with its x86-64 libstdc++ layout: vptr, ``bool debugLogging_`` (+8), ``std::string
+    instanceName_`` (+16), ``std::vector<std::string> categories_`` (+48), ``const
+    fmi2CallbackFunctions* f_`` (+72). :meth:`attach` checks that layout (the instance name
+    must be found at +16) and returns None otherwise (another platform or pythonfmu version):
+    the slave then logs through pythonfmu only.
+    """
+
+    _CB = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                           ctypes.c_char_p)
+
+    def __init__(self, addr: int, fn: int, env, name: bytes):
+        self._flag = ctypes.c_bool.from_address(addr + 8)
+        self._cats = addr + 48
+        self._fn = self._CB(fn)
+        self._env = env
+        self._name = name
+        self._muted = False
+
+    @classmethod
+    def attach(cls, addr, instance_name: str):
+        try:
+            from pythonfmu import __version__ as pf_version
+        except ImportError:  # pragma: no cover
+            return None
+        if (not addr or pf_version != "0.7.0" or not sys.platform.startswith("linux")
+                or ctypes.sizeof(ctypes.c_void_p) != 8):
+            return None
+        try:
+            addr = int(addr)
+            name = str(instance_name).encode("utf-8")
+            data = ctypes.c_void_p.from_address(addr + 16).value
+            size = ctypes.c_size_t.from_address(addr + 24).value
+            if size != len(name) or not data or ctypes.string_at(data, size) != name:
+                return None
+            cbs = ctypes.c_void_p.from_address(addr + 72).value  # fmi2CallbackFunctions*
+            if not cbs:
+                return None
+            fn = ctypes.c_void_p.from_address(cbs).value  # .logger
+            env = ctypes.c_void_p.from_address(cbs + 32).value  # .componentEnvironment
+            if not fn:
+                return None
+            return cls(addr, fn, env, name)
+        except Exception:  # pragma: no cover - layout not as expected
+            return None
+
+    def _categories(self) -> list[bytes]:
+        begin = ctypes.c_void_p.from_address(self._cats).value or 0
+        end = ctypes.c_void_p.from_address(self._cats + 8).value or 0
+        out = []
+        for a in range(begin, end, 32):  # sizeof(std::string)
+            out.append(ctypes.string_at(ctypes.c_void_p.from_address(a).value,
+                                        ctypes.c_size_t.from_address(a + 8).value))
+        return out
+
+    def restore(self) -> None:
+        if self._muted:
+            self._flag.value = True
+            self._muted = False
+
+    def emit_and_mute(self, messages) -> None:
+        """Send (status, category, text) messages as pythonfmu would (debug logging on, the
+        host's category filter), then silence the C++ logger until :meth:`restore`."""
+        self.restore()
+        if self._flag.value:
+            cats = self._categories()
+            for status, category, text in messages:
+                cat = category.encode("utf-8")
+                if not cats or cat in cats:
+                    # the message is a printf format for the importer
+                    self._fn(self._env, self._name, int(status), cat,
+                             text.replace("%", "%%").encode("utf-8", "replace"))
+            self._flag.value = False
+            self._muted = True
+
+
 class TetherPlantBase(Fmi2Slave):
     """Tethered satellite system (Dignath & Schiehlen 2000): station, bead-model tether,
     payload; winch force input. ``N_BEADS`` is fixed per build (see :mod:`fmu_tether.build`)."""
@@ -77,8 +165,10 @@ class TetherPlantBase(Fmi2Slave):
         self._scenario = P.DEFAULT_SCENARIO
         self._slack = P.BOOL_PARAMETERS["slack"][0]
         self._explicit: dict = {}  # parameters set to a value different from the declared start
-        self._model: TetherModel | None = None
+        self._model: TetherModel | None = None  # built lazily; dropped by a parameter set before init ends
         self._initialising = False
+        self._fixed = False  # True from exitInitializationMode on: fixed parameters are final
+        self._host_log = _HostLog.attach(kwargs.get("logger"), self.instance_name)
         # lazy outputs: what is out of date since the last step (computed in get_real)
         self._stale_S = False  # winch sensors (outputs 0 .. N_SENSOR_OUT-1)
         self._stale = False  # all other outputs but E_mech
@@ -127,16 +217,26 @@ class TetherPlantBase(Fmi2Slave):
 
     # ------------------------------------------------------------------ reporting
     def _report(self, msg: str, status: Fmi2Status) -> None:
+        """Write msg to stderr and to the FMU log (category ``logStatus<Status>``, never NULL)."""
         text = f"TetherPlant[{self.instance_name}]: {msg}"
         try:
             print(text, file=sys.stderr, flush=True)
         except Exception:
             pass
-        self.log(msg, status)
+        if self._host_log is not None:
+            self._host_log.restore()
+        self.log(msg.replace("%", "%%"), status)  # the importer treats it as a printf format
 
     def _fatal(self, where: str, exc: BaseException) -> None:
-        """Report an exception that is about to reach pythonfmu (-> fmi2Fatal)."""
-        self._report(f"{where}: {exc}", Fmi2Status.error)
+        """Report an exception that is about to reach pythonfmu (-> fmi2Fatal): the message
+        with category ``logStatusFatal``, and (see :class:`_HostLog`) without pythonfmu's own
+        NULL-category message."""
+        self._report(f"{where}: {exc}", Fmi2Status.fatal)
+        hl = self._host_log
+        if hl is not None:
+            queued = [(m.status, m.category or "logAll", m.msg.replace("%%", "%")) for m in self.log_queue]
+            del self.log_queue[:]
+            hl.emit_and_mute(queued)
         _survive_exception(self)
 
     # ------------------------------------------------------------------ life cycle
@@ -150,6 +250,14 @@ class TetherPlantBase(Fmi2Slave):
             self._fatal("exitInitializationMode", exc)
             raise
         self._initialising = False
+        self._fixed = True
+
+    def _parameters_changed(self) -> None:
+        """A parameter was set before the end of initialisation: the model (built early because
+        an output was read in Initialization Mode) is out of date; it is rebuilt on the next
+        output read or in exitInitializationMode."""
+        self._model = None
+        self._stale_S = self._stale = self._stale_E = False
 
     def _effective_values(self) -> dict:
         values = P.scenario_values(self._scenario)  # ParameterError for an unknown scenario
@@ -209,6 +317,13 @@ class TetherPlantBase(Fmi2Slave):
 
     # ------------------------------------------------------------------ getters
     def get_real(self, vrs):
+        if self._model is None and not self._fixed and vrs and (len(vrs) > 1 or vrs[0] != self._vr_F):
+            try:  # outputs or parameters asked before the end of initialisation: the values
+                # that follow from the parameters set so far
+                self._build_model()
+            except Exception as exc:
+                self._fatal("getReal", exc)
+                raise
         if self._stale:  # outputs beyond the sensors out of date: needed?
             if vrs == self._last_vrs:
                 top = self._last_top
@@ -225,8 +340,6 @@ class TetherPlantBase(Fmi2Slave):
             self._stale_E = False
         r = self._reals
         try:
-            if self._initialising and self._model is None and min(vrs) < self._vr_F:
-                self._build_model()  # outputs asked in initialisation mode
             if len(vrs) <= 16:
                 return [r[vr] for vr in vrs]
             if vrs != self._big_vrs:  # a long list (e.g. every output): cached index array
@@ -267,6 +380,9 @@ class TetherPlantBase(Fmi2Slave):
         for vr, v in zip(vrs, values):
             if vr == vr_F:
                 self._reals[vr_F] = self._F = v
+                if not self._fixed and self._model is not None:
+                    self._model.F_act = self._F  # outputs read in Initialization Mode see it
+                    self._mark_stale()
                 continue
             try:
                 self._set_param(self._real_names[vr], vr, float(v))
@@ -277,13 +393,14 @@ class TetherPlantBase(Fmi2Slave):
     def _set_param(self, name: str, vr: int, v: float) -> None:
         if name not in P.PARAMETERS:
             raise TypeError(f"{name} (value reference {vr}) is an output and cannot be set")
-        if self._model is None:
+        if not self._fixed:  # before exitInitializationMode: every parameter may be set
             default, unit, _, _ = P.PARAMETERS[name]
             self._reals[vr] = v
             if v != default:
                 self._explicit[name] = v
             else:
                 self._explicit.pop(name, None)
+            self._parameters_changed()
             return
         if name not in TUNABLE:
             raise P.ParameterError(name, v, "fixed after initialisation (variability fixed); "
@@ -304,9 +421,10 @@ class TetherPlantBase(Fmi2Slave):
             try:
                 if vr != self._vr_scenario:
                     raise TypeError(f"value reference {vr} is not a String variable")
-                if self._model is not None:
+                if self._fixed:
                     raise P.ParameterError("scenario", v, "fixed after initialisation")
                 self._scenario = str(v)
+                self._parameters_changed()
             except Exception as exc:
                 self._fatal("setString", exc)
                 raise
@@ -316,13 +434,14 @@ class TetherPlantBase(Fmi2Slave):
             try:
                 if vr != self._vr_slack:
                     raise TypeError(f"value reference {vr} is not a Boolean variable")
-                if self._model is not None:
+                if self._fixed:
                     raise P.ParameterError("slack", v, "fixed after initialisation")
                 self._slack = bool(v)
                 if self._slack != P.BOOL_PARAMETERS["slack"][0]:
                     self._explicit["slack"] = self._slack
                 else:
                     self._explicit.pop("slack", None)
+                self._parameters_changed()
             except Exception as exc:
                 self._fatal("setBoolean", exc)
                 raise
