@@ -21,7 +21,7 @@ from fmu_tether import params as P
 from fmu_tether.host import ensure_fmu
 
 SCRIPT = textwrap.dedent(r"""
-    import json, sys
+    import json, os, sys
     from ctypes import byref
     from fmpy import read_model_description, extract, calloc, free
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
@@ -144,6 +144,7 @@ SCRIPT = textwrap.dedent(r"""
         f.fmi2FreeInstance(f.component)
         res["log"] = log
     print(json.dumps(res), flush=True)
+    os._exit(0)  # skip the C-level exit handlers (the known exit-time abort, docs/fmu.md)
 """)
 
 
