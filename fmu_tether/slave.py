@@ -13,9 +13,16 @@ declared start (the ``backswing`` value) therefore counts as "not set", so impor
 write every start value before initialisation (as some do) still get the scenario they
 asked for. After initialisation ``getReal`` on a parameter returns the value in effect.
 
+Initialization Mode. Every parameter may be set until ``exit_initialization_mode``, also
+after outputs were read (libcosim does that): a read before the end of initialisation builds
+the model from the parameters set so far, a later set drops it (``_parameters_changed``), and
+it is rebuilt on the next read or at exit. Afterwards only ``TUNABLE`` parameters may change.
+
 Errors. A bad parameter raises in ``exit_initialization_mode`` (pythonfmu ignores a False
 return there) after writing the reason (the parameter and its valid range) to stderr and
-to the FMU log: the importer sees ``fmi2Fatal`` and, with logging on, the message.
+to the FMU log: the importer sees ``fmi2Fatal`` and, with logging on, the message, with the
+category ``logStatusFatal`` (every message has a non-NULL category; see :class:`_HostLog` for
+pythonfmu's own NULL-category message on the exception path, which is suppressed).
 pythonfmu 0.7.0 drops its references to the Python instance on any exception and drops
 them again when the instance is freed; :func:`_survive_exception` adds the missing
 references so that the host can free the instance and carry on.
