@@ -42,7 +42,7 @@ _UNITS = {
     "m": dict(m=1), "m/s": dict(m=1, s=-1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
     "N": dict(kg=1, m=1, s=-2), "N.s": dict(kg=1, m=1, s=-1), "J": dict(kg=1, m=2, s=-2),
     "J.s": dict(kg=1, m=2, s=-1), "kg": dict(kg=1), "kg/m": dict(kg=1, m=-1), "s": dict(s=1),
-    "1": dict(),
+    "kg.m2": dict(kg=1, m=2), "1": dict(),
 }
 
 
@@ -91,7 +91,7 @@ def model_description(n: int, digest: str | None = None) -> bytes:
     cosim.set("modelIdentifier", MODEL_IDENTIFIER)
 
     # units, directly after <CoSimulation>
-    used = sorted({u for u in inst.units.values() if u and u != "1"})
+    used = sorted({u for u in inst.units.values() if u})  # "1": dimensionless (declared too)
     unit_defs = Element("UnitDefinitions")
     for u in used:
         ue = SubElement(unit_defs, "Unit", name=u)
@@ -103,7 +103,7 @@ def model_description(n: int, digest: str | None = None) -> bytes:
         name = sv.get("name")
         unit = inst.units.get(name)
         real = sv.find("Real")
-        if real is not None and unit and unit != "1":
+        if real is not None and unit:
             real.set("unit", unit)
         if sv.get("causality") == "output":
             outputs.append(idx)

@@ -131,15 +131,43 @@ def segment_force(l, ldot, l0, EA, D, F_add, slack):
 
 
 @nb.njit(**_JIT)
-def deriv(y, p, F_act, n, dy, work):
-    """Time derivative dy of state y under winch force F_act [N] (n >= 1 beads).
-    ``work``: scratch, len >= 64."""
+def deployed(y, p, n):
+    """(L [m], dL/dt [m/s], l0 = L/(n+1) [m], bead mass rho_T*L/n [kg], station mass [kg]) of
+    state y. The station's mass includes the tether still on its spool:
+    ``M_S(L) = M_S + rho_T*(L_T - L)`` (M_S is the mass at t = 0, L_T the length at t = 0)."""
+    i = L.off_dep(n)
+    Ld = y[i]
+    return (Ld, y[i + 1], Ld / (n + 1), p[L.P_RHO] * Ld / n,
+            p[L.P_MS] + p[L.P_RHO] * (p[L.P_LT] - Ld))
+
+
+@nb.njit(**_JIT)
+def deriv(t, y, p, u, n, dy, work):
+    """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads. A pure function of (t, y, p, u): an
+    integrator with event location can call it as it likes. ``work``: scratch, len >= 64.
+
+    Variable length (Kim & Vadali 1995 style): the deployed length L is a state; n beads,
+    segment unstretched length l0 = L/(n+1), bead mass rho_T*L/n. Paid-out tether leaves the
+    spool with the station's velocity and passes from cell to cell (station -> bead 1 -> ...
+    -> bead n; reversed when reeling in): mass flux Q_j = rho_T*dL/dt*(1 - j/n) from body j to
+    j+1, carried at the upwind body's velocity, so bead j feels ``Q_{j-1}(v_{j-1} - v_j)``
+    (pay-out) or ``|Q_j|(v_{j+1} - v_j)`` (reel-in), the station ``|Q_0|(v_1 - v_S)`` when
+    reeling in (nothing when paying out: the tether leaves with its velocity). Total linear
+    momentum changes only by gravity. Segment force ``EA*eps + D*deps`` with
+    ``eps = l/l0 - 1``, ``deps = (dl/dt - l*dl0/dt/l0)/l0``.
+    """
     nb_ = n + 2
     iv = L.off_v(n)
     iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
+    idep, idsc = L.off_dep(n), L.off_dsc(n)
     mu = p[L.P_MU]
-    m_b = p[L.P_MB]
-    EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
+    F_act = u[L.U_F_ACT]
+    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[idsc + L.DSC_RELEASED] > 0.5
+    l0dot = Ldot / (n + 1)
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S = work[18:21], work[21:24]
@@ -158,16 +186,23 @@ def deriv(y, p, F_act, n, dy, work):
 
     # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
     # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
-    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity.
+    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity
+    # + the momentum flux of the tether passing through it.
     c_seg = EA / l0
     d_seg = D / l0
     inv_mb = 1.0 / m_b
+    rho = p[L.P_RHO]
+    Q0 = rho * Ldot  # mass flux out of the station [kg/s] (< 0 when reeling in)
     P_act = 0.0
     P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
+    P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
+    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
     stretch = 0.0
+    T_exit = 0.0
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
+    n_seg = n if released else n + 1
     for j in range(n + 1):
         if j == n:
             bx, by, bz = att_P[0], att_P[1], att_P[2]
@@ -176,29 +211,35 @@ def deriv(y, p, F_act, n, dy, work):
             b = 3 * (j + 1)
             bx, by, bz = y[b], y[b + 1], y[b + 2]
             bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-        dx, dyy, dz = bx - ax, by - ay, bz - az
-        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-        inv_l = 1.0 / l
-        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
-        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
-        f_el = c_seg * (l - l0)
-        f = f_el + d_seg * ldot
-        if j == 0:
-            f += F_act
-        if slack > 0.5:
-            if f < 0.0:
-                f = 0.0
-            if f_el < 0.0:
-                f_el = 0.0
-        stretch += l - l0
-        # power bookkeeping: total = elastic (conservative) + actuator + rest
-        p_tot = -f * ldot
-        p_act = 0.0
-        if j == 0 and f > 0.0:
-            p_act = -F_act * ldot
-        P_act += p_act
-        P_rest += p_tot + f_el * ldot - p_act
-        fx, fy, fz = f * ex, f * ey, f * ez
+        if j < n_seg:
+            dx, dyy, dz = bx - ax, by - ay, bz - az
+            l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+            inv_l = 1.0 / l
+            ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
+            ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+            f_el = c_seg * (l - l0)
+            f = f_el + d_seg * (ldot - l * l0dot / l0)
+            if j == 0 and not brake:
+                f += F_act
+            if slack > 0.5:
+                if f < 0.0:
+                    f = 0.0
+                if f_el < 0.0:
+                    f_el = 0.0
+            stretch += l - l0
+            if j == 0:
+                T_exit = f
+            # power bookkeeping: total = elastic (conservative) + actuator + rest
+            p_tot = -f * ldot
+            p_act = 0.0
+            if j == 0 and f > 0.0 and not brake:
+                p_act = -F_act * ldot
+            P_act += p_act
+            P_rest += p_tot + f_el * ldot - p_act
+            P_l0 += f_el * (1.0 + 0.5 * (l - l0) / l0) * l0dot
+            fx, fy, fz = f * ex, f * ey, f * ez
+        else:
+            fx, fy, fz = 0.0, 0.0, 0.0
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
@@ -207,10 +248,27 @@ def deriv(y, p, F_act, n, dy, work):
             b = 3 * j  # bead j: this segment pulls it forward, the previous one back
             x0, x1, x2 = y[b], y[b + 1], y[b + 2]
             r2 = x0 * x0 + x1 * x1 + x2 * x2
-            k = -mu / (r2 * math.sqrt(r2))
-            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
-            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
-            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
+            r = math.sqrt(r2)
+            k = -mu / (r2 * r)
+            v0, v1, v2 = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+            # momentum flux through bead j (upwind velocity), and its mass rate
+            if Q0 >= 0.0:
+                q = Q0 * (1.0 - (j - 1) / n)  # from body j-1 (station CM for j = 1)
+                ib = iv + b - 3
+                g0, g1, g2 = q * (y[ib] - v0), q * (y[ib + 1] - v1), q * (y[ib + 2] - v2)
+            else:
+                q = -Q0 * (1.0 - j / n)  # from bead j+1 (none for j = n)
+                if j < n:
+                    ib = iv + b + 3
+                    g0, g1, g2 = q * (y[ib] - v0), q * (y[ib + 1] - v1), q * (y[ib + 2] - v2)
+                else:
+                    g0, g1, g2 = 0.0, 0.0, 0.0
+            dy[iv + b] = (fx - pfx + g0) * inv_mb + k * x0
+            dy[iv + b + 1] = (fy - pfy + g1) * inv_mb + k * x1
+            dy[iv + b + 2] = (fz - pfz + g2) * inv_mb + k * x2
+            if Q0 != 0.0:
+                P_mass += (rho * Ldot / n) * (0.5 * (v0 * v0 + v1 * v1 + v2 * v2) - mu / r) \
+                    + v0 * g0 + v1 * g1 + v2 * g2
         pfx, pfy, pfz = fx, fy, fz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
@@ -219,17 +277,43 @@ def deriv(y, p, F_act, n, dy, work):
     F_P[2] -= pfz
 
     # rigid bodies
-    M_S, M_P = p[L.P_MS], p[L.P_MP]
+    M_P = p[L.P_MP]
+    gS0, gS1, gS2 = 0.0, 0.0, 0.0  # momentum flux into the station (reel-in)
+    if Q0 < 0.0:
+        q = -Q0
+        gS0, gS1, gS2 = q * (y[iv + 3] - y[iv]), q * (y[iv + 4] - y[iv + 1]), q * (y[iv + 5] - y[iv + 2])
+    if Q0 != 0.0:
+        vS0, vS1, vS2 = y[iv], y[iv + 1], y[iv + 2]
+        rS = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+        P_mass += -Q0 * (0.5 * (vS0 * vS0 + vS1 * vS1 + vS2 * vS2) - mu / rS) + vS0 * gS0 + vS1 * gS1 + vS2 * gS2
     _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
     _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
     _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
     _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
     bS, bP = iv, iv + 3 * (n + 1)
+    dy[bS] = (F_S[0] + G_S[0] + gS0) / M_S
+    dy[bS + 1] = (F_S[1] + G_S[1] + gS1) / M_S
+    dy[bS + 2] = (F_S[2] + G_S[2] + gS2) / M_S
     for k in range(3):
-        dy[bS + k] = (F_S[k] + G_S[k]) / M_S
         dy[bP + k] = (F_P[k] + G_P[k]) / M_P
     _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
     _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)
+
+    # deployment: winch (dL/dt held at the commanded rate, see rk4_advance) or brake spool
+    dy[idep] = Ldot
+    dy[idep + 1] = 0.0
+    if brake:
+        # spool of effective mass m_spool: m_spool d2L/dt2 = T_exit - F_brake while slipping;
+        # it sticks (rate 0) while T_exit <= F_brake and never turns backwards
+        F_b = F_act if F_act > 0.0 else 0.0
+        a = (T_exit - F_b) / p[L.P_MSPOOL]
+        if Ldot <= 0.0 and a < 0.0:
+            a = 0.0
+        if Ld >= p[L.P_LMAX] and a > 0.0:
+            a = 0.0
+        dy[idep + 1] = a
+    for k in range(L.N_DSC):
+        dy[idsc + k] = 0.0
 
     # integrals: criteria and energy bookkeeping
     Om = p[L.P_OMEGA]
@@ -240,7 +324,7 @@ def deriv(y, p, F_act, n, dy, work):
     rv0 = VP0 + Om * XP1
     rv1 = VP1 - Om * XP0
     E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
-    W_T = 0.5 * (EA / p[L.P_LT]) * stretch * stretch
+    W_T = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
     dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
     dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
     d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
@@ -249,6 +333,8 @@ def deriv(y, p, F_act, n, dy, work):
     dy[ii + L.INT_J_L] = 0.5 * M_P * ddot * ddot + W_T
     dy[ii + L.INT_W_ACT] = P_act
     dy[ii + L.INT_W_DISS] = -P_rest
+    dy[ii + L.INT_W_REEL] = P_l0
+    dy[ii + L.INT_E_PAID] = P_mass
 
 
 @nb.njit(**_JIT)
@@ -260,54 +346,106 @@ def _normalise_quaternions(y, n):
 
 
 @nb.njit(**_JIT)
-def rk4_advance(y, p, F_act, n, h, nsub, buf):
-    """Advance y in place by nsub RK4 steps of h/nsub with F_act held constant.
+def rk4_step(t, y, p, u, n, dt, buf):
+    """One classical RK4 step of length dt [s] from time t, in place. Returns False if the
+    state became non-finite."""
+    N = y.shape[0]
+    k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
+    work = buf[5]
+    deriv(t, y, p, u, n, k1, work)
+    for i in range(N):
+        yt[i] = y[i] + 0.5 * dt * k1[i]
+    deriv(t + 0.5 * dt, yt, p, u, n, k2, work)
+    for i in range(N):
+        yt[i] = y[i] + 0.5 * dt * k2[i]
+    deriv(t + 0.5 * dt, yt, p, u, n, k3, work)
+    for i in range(N):
+        yt[i] = y[i] + dt * k3[i]
+    deriv(t + dt, yt, p, u, n, k4, work)
+    ok = True
+    for i in range(N):
+        y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if not math.isfinite(y[i]):
+            ok = False
+    return ok
+
+
+@nb.njit(**_JIT)
+def winch_rate(y, p, u, n):
+    """The winch's pay-out rate [m/s] for the commanded v_reel: v_reel, or 0 when the spool is
+    empty (L >= L_max, paying out) or the tether is at its shortest (L <= L_min, reeling in)."""
+    Ld = y[L.off_dep(n)]
+    v = u[L.U_V_REEL]
+    if (v > 0.0 and Ld >= p[L.P_LMAX]) or (v < 0.0 and Ld <= p[L.P_LMIN]):
+        return 0.0
+    return v
+
+
+@nb.njit(**_JIT)
+def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
+    """Advance y in place by nsub RK4 steps of h/nsub from time t0 [s] with the inputs u held.
+
+    Winch (deployer 0): dL/dt is set to the commanded rate at the start (:func:`winch_rate`);
+    when L reaches L_max (or L_min) inside a sub-step the sub-step is split at that instant
+    (exact: dL/dt is constant) and the spool stops there: the tether's material stops leaving
+    and the beads' motion loads it (the snap load comes from the tension law, not a clip).
+    Brake (deployer 1): the spool rate is a state; it sticks at 0 (never reels in) and stops
+    at L_max (located to first order in the sub-step).
 
     ``buf``: scratch of shape (6, len(y)) plus work, see :func:`make_buffers`. Returns 0 on
     success, 1 if the state became non-finite (y is then undefined: keep a copy to roll back).
     """
-    N = y.shape[0]
-    k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
-    work = buf[5]
+    idep = L.off_dep(n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    L_max, L_min = p[L.P_LMAX], p[L.P_LMIN]
+    if not brake:
+        y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
+    t = t0
     for _ in range(nsub):
-        deriv(y, p, F_act, n, k1, work)
-        for i in range(N):
-            yt[i] = y[i] + 0.5 * dt * k1[i]
-        deriv(yt, p, F_act, n, k2, work)
-        for i in range(N):
-            yt[i] = y[i] + 0.5 * dt * k2[i]
-        deriv(yt, p, F_act, n, k3, work)
-        for i in range(N):
-            yt[i] = y[i] + dt * k3[i]
-        deriv(yt, p, F_act, n, k4, work)
-        ok = True
-        for i in range(N):
-            y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            if not math.isfinite(y[i]):
-                ok = False
-        if not ok:
+        Ldot = y[idep + 1]
+        rem = dt
+        if not brake and Ldot != 0.0:
+            lim = L_max if Ldot > 0.0 else L_min
+            t_hit = (lim - y[idep]) / Ldot
+            if t_hit < dt:
+                if t_hit > 0.0:
+                    if not rk4_step(t, y, p, u, n, t_hit, buf):
+                        return 1
+                    _normalise_quaternions(y, n)
+                    t += t_hit
+                    rem = dt - t_hit
+                y[idep] = lim
+                y[idep + 1] = 0.0
+        if not rk4_step(t, y, p, u, n, rem, buf):
             return 1
+        t += rem
+        if brake:
+            if y[idep + 1] < 0.0:  # stick: the brake holds, the spool never turns backwards
+                y[idep + 1] = 0.0
+            if y[idep] >= L_max:  # the spool is empty: it stops
+                y[idep] = L_max
+                y[idep + 1] = 0.0
         _normalise_quaternions(y, n)
     return 0
 
 
 @nb.njit(**_JIT)
-def rk4_try(y, y_new, p, F_act, n, h, nsub, buf):
+def rk4_try(y, y_new, p, u, n, h, nsub, buf, t0=0.0):
     """:func:`rk4_advance` on a copy: y_new = y advanced by h; y is left untouched.
     Returns 0 on success, 1 if y_new became non-finite (then discard y_new)."""
     for i in range(y.shape[0]):
         y_new[i] = y[i]
-    return rk4_advance(y_new, p, F_act, n, h, nsub, buf)
+    return rk4_advance(y_new, p, u, n, h, nsub, buf, t0)
 
 
 @nb.njit(**_JIT)
-def rk4_try_sensors(y, y_new, p, F_act, n, h, nsub, buf, out, l_S_eq):
+def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0):
     """:func:`rk4_try`, then on success the winch sensors of y_new into ``out`` (level
     OUT_SENSORS of :func:`compute_outputs_level`): one call per communication step."""
-    st = rk4_try(y, y_new, p, F_act, n, h, nsub, buf)
+    st = rk4_try(y, y_new, p, u, n, h, nsub, buf, t0)
     if st == 0:
-        compute_outputs_work(y_new, p, F_act, n, l_S_eq, out, OUT_SENSORS, buf[5])
+        compute_outputs_work(y_new, p, u[L.U_F_ACT], n, l_S_eq, out, OUT_SENSORS, buf[5])
     return st
 
 
@@ -330,7 +468,9 @@ def mechanical_energy_work(y, p, n, work):
     nb_ = n + 2
     iv = L.off_v(n)
     mu = p[L.P_MU]
-    EA, l0, slack = p[L.P_EA], p[L.P_L0], p[L.P_SLACK]
+    EA, slack = p[L.P_EA], p[L.P_SLACK]
+    _Ld, _Ldot, l0, m_b, M_S = deployed(y, p, n)
+    n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
@@ -338,9 +478,9 @@ def mechanical_energy_work(y, p, n, work):
     _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
     E = 0.0
     for i in range(nb_):
-        m = p[L.P_MB]
+        m = m_b
         if i == 0:
-            m = p[L.P_MS]
+            m = M_S
         elif i == n + 1:
             m = p[L.P_MP]
         b = 3 * i
@@ -358,7 +498,7 @@ def mechanical_energy_work(y, p, n, work):
         trI = p[iI] + p[iI + 1] + p[iI + 2]
         eIe = p[iI] * b0 * b0 + p[iI + 1] * b1 * b1 + p[iI + 2] * b2 * b2
         E += -mu / (2.0 * r ** 3) * (trI - 3.0 * eIe)
-    for j in range(n + 1):
+    for j in range(n_seg):
         if j == 0:
             a = att_S
         else:
@@ -401,7 +541,11 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     allocation (the FMU calls this on every step)."""
     iv = L.off_v(n)
     ii = L.off_int(n)
-    EA, D, l0, slack = p[L.P_EA], p[L.P_D], p[L.P_L0], p[L.P_SLACK]
+    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5
+    n_seg = n if released else n + 1
     for k in range(64):
         work[k] = 0.0
     R_S = work[0:9].reshape(3, 3)
@@ -454,7 +598,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     drho = (sd * vd + st * vt) / rho
     phi = math.atan2(sn, rho)
     dphi = (rho * vn - sn * drho) / (rho * rho + sn * sn)
-    T_S = segment_force(l, ldot, l0, EA, D, F_act, slack)
+    T_S = segment_force(l, ldot - l * Ldot / ((n + 1) * l0), l0, EA, D, 0.0 if brake else F_act, slack)
 
     out[O_l_S] = l
     out[O_dl_S] = ldot
@@ -502,7 +646,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     rv2 = y[iv + ixP + 2]
     out[O_E_kin_rel] = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + rv2 * rv2)
     stretch = 0.0
-    for j in range(n + 1):
+    for j in range(n_seg):
         if j == 0:
             a = att_S
         else:
@@ -512,7 +656,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
         else:
             b = y[3 * (j + 1):3 * (j + 1) + 3]
         stretch += math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2) - l0
-    out[O_W_T] = 0.5 * (EA / p[L.P_LT]) * stretch * stretch
+    out[O_W_T] = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
     out[O_dl_P] = stretch
     out[O_J_E] = y[ii + L.INT_J_E]
     out[O_J_L] = y[ii + L.INT_J_L]
@@ -524,13 +668,65 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     out[O_d_SP] = math.sqrt(dd0 ** 2 + dd1 ** 2 + dd2 ** 2)
     out[O_Omega_orb] = Om
 
+    # mission: deployment, release, the capsule's osculating orbit, absolute states
+    idsc = L.off_dsc(n)
+    out[O_L_dep] = Ld
+    out[O_dL_dep] = Ldot
+    out[O_W_reel] = y[ii + L.INT_W_REEL]
+    out[O_E_paid] = y[ii + L.INT_E_PAID]
+    out[O_released] = 1.0 if released else 0.0
+    out[O_t_release] = y[idsc + L.DSC_T_RELEASE]
+    rp, ra, e = osculating_orbit(y[ixP:ixP + 3], y[iv + ixP:iv + ixP + 3], p[L.P_MU])
+    out[O_perigee_alt_P] = rp - R_EARTH
+    out[O_apogee_alt_P] = ra - R_EARTH if ra > 0.0 else -1.0
+    out[O_ecc_P] = e
+    out[O_x_P] = y[ixP]
+    out[O_y_P] = y[ixP + 1]
+    out[O_z_P] = y[ixP + 2]
+    out[O_vx_P] = y[iv + ixP]
+    out[O_vy_P] = y[iv + ixP + 1]
+    out[O_vz_P] = y[iv + ixP + 2]
+    out[O_x_S] = XS[0]
+    out[O_y_S] = XS[1]
+    out[O_z_S] = XS[2]
+    out[O_vx_S] = VS[0]
+    out[O_vy_S] = VS[1]
+    out[O_vz_S] = VS[2]
+    out[O_theta_P] = math.atan2(out[O_u_P], out[O_r_P])
 
-def highest_rate(p: np.ndarray, n: int) -> float:
-    """Largest eigenvalue magnitude of the bead chain [1/s] (stiffness and damping of the
-    shortest wave: a bead between two segments moving against its neighbours)."""
-    m = p[L.P_MB]
-    c = p[L.P_EA] / p[L.P_L0]
-    d = p[L.P_D] / p[L.P_L0]
+
+#: radius of the reference sphere for altitudes [m]
+R_EARTH = 6371.0e3
+
+
+@nb.njit(**_JIT)
+def osculating_orbit(X, V, mu):
+    """Two-body osculating orbit of position X [m], velocity V [m/s]: (perigee radius [m],
+    apogee radius [m] or -1 if e >= 1, eccentricity). r_p = h^2/(mu (1 + e)) holds for every
+    conic; r_a = h^2/(mu (1 - e)) for closed ones."""
+    r = math.sqrt(X[0] ** 2 + X[1] ** 2 + X[2] ** 2)
+    v2 = V[0] ** 2 + V[1] ** 2 + V[2] ** 2
+    h0 = X[1] * V[2] - X[2] * V[1]
+    h1 = X[2] * V[0] - X[0] * V[2]
+    h2 = X[0] * V[1] - X[1] * V[0]
+    hh = h0 * h0 + h1 * h1 + h2 * h2
+    eps = 0.5 * v2 - mu / r
+    e2 = 1.0 + 2.0 * eps * hh / (mu * mu)
+    e = math.sqrt(e2) if e2 > 0.0 else 0.0
+    rp = hh / (mu * (1.0 + e))
+    ra = hh / (mu * (1.0 - e)) if e < 1.0 else -1.0
+    return rp, ra, e
+
+
+def highest_rate(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
+    """Largest eigenvalue magnitude of the bead chain [1/s] at deployed length L_dep [m]
+    (default: the initial L_T): stiffness and damping of the shortest wave, a bead between
+    two segments moving against its neighbours."""
+    L_dep = p[L.P_LT] if L_dep is None else L_dep
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    c = p[L.P_EA] / l0
+    d = p[L.P_D] / l0
     k, b = 4.0 * c / m, 4.0 * d / m  # lambda^2 + b lambda + k = 0
     disc = b * b - 4.0 * k
     if disc < 0.0:
@@ -540,8 +736,18 @@ def highest_rate(p: np.ndarray, n: int) -> float:
 
 #: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.
 RK4_STEP_FACTOR = 1.0
+#: for a real (overdamped) eigenvalue: RK4 is stable up to |lambda h| = 2.785 on the real axis
+RK4_STEP_FACTOR_REAL = 2.0
 
 
-def auto_max_step(p: np.ndarray, n: int) -> float:
-    """Internal step [s] chosen from the highest model rate (used when ``max_step`` is 0)."""
-    return RK4_STEP_FACTOR / highest_rate(p, n)
+def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
+    """Internal step [s] chosen from the highest model rate at deployed length L_dep [m]
+    (default: the initial L_T); used when ``max_step`` is 0. An overdamped shortest wave (short
+    tethers: the damping rate 4 D/(l0 m) grows as 1/L^2) has a real eigenvalue, for which RK4
+    allows a larger step than for an oscillatory one."""
+    L_dep = p[L.P_LT] if L_dep is None else L_dep
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
+    factor = RK4_STEP_FACTOR_REAL if b * b - 4.0 * k >= 0.0 else RK4_STEP_FACTOR
+    return factor / highest_rate(p, n, L_dep)

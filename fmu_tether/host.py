@@ -190,11 +190,13 @@ class PlantFMU:
         """Scenario, then every parameter that differs from the preset. The FMU ignores a
         value equal to its declared start; if such a value is needed, start from the
         default scenario (whose preset is the declared start) instead."""
-        declared = {k: variables[k].start for k in [*P.PARAMETERS, *P.BOOL_PARAMETERS]}
-        declared = {k: (float(v) if k in P.PARAMETERS else str(v).lower() in ("true", "1")) for k, v in declared.items()}
+        declared = {k: variables[k].start for k in [*P.PARAMETERS, *P.BOOL_PARAMETERS, *P.STRING_PARAMETERS]
+                    if k in variables}
+        declared = {k: (float(v) if k in P.PARAMETERS else str(v) if k in P.STRING_PARAMETERS
+                        else str(v).lower() in ("true", "1")) for k, v in declared.items()}
         preset = P.scenario_values(scenario)
         explicit = {k: v for k, v in self.params.items() if v != preset[k]}
-        if any(v == declared[k] for k, v in explicit.items()):
+        if any(v == declared.get(k) for k, v in explicit.items()):
             scenario = P.DEFAULT_SCENARIO
             explicit = {k: v for k, v in self.params.items() if v != declared[k]}
         fmu = self._fmu
@@ -204,6 +206,9 @@ class PlantFMU:
             fmu.setReal([self._vr[k] for k in reals], [float(explicit[k]) for k in reals])
         if "slack" in explicit:
             fmu.setBoolean([self._vr["slack"]], [bool(explicit["slack"])])
+        strings = [k for k in explicit if k in P.STRING_PARAMETERS]
+        if strings:
+            fmu.setString([self._vr[k] for k in strings], [str(explicit[k]) for k in strings])
 
     def _check_parameters(self) -> None:
         names = list(P.PARAMETERS)
@@ -228,10 +233,16 @@ class PlantFMU:
         return self._t0 + self._k * self._h if self._h is not None else self._t0
 
     # ------------------------------------------------------------------ stepping
-    def step(self, F_act: float, h: float) -> bool:
-        """Hold F_act [N] over [t, t+h] and advance. False: fmi2Discard (diverged, state unchanged)."""
+    def step(self, F_act: float, h: float, v_reel: float | None = None, release: bool | None = None) -> bool:
+        """Hold F_act [N] (and, if given, the pay-out rate v_reel [m/s]) over [t, t+h] and
+        advance; ``release=True`` releases the capsule (latched in the FMU). False:
+        fmi2Discard (diverged, state unchanged)."""
         if not self._alive:
             raise PlantError("the FMU instance is closed or failed")
+        if v_reel is not None:
+            self._fmu.setReal([self._vr["v_reel"]], [float(v_reel)])
+        if release is not None:
+            self._fmu.setBoolean([self._vr["release"]], [bool(release)])
         if h != self._h:
             self._t0 = self.time
             self._k = 0

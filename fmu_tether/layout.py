@@ -12,7 +12,12 @@ slice                 content
 ``w_S`` (3)           station body angular velocity [rad/s]
 ``q_P`` (4)           payload attitude quaternion, body -> N
 ``w_P`` (3)           payload body angular velocity [rad/s]
-``INT`` (4)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J]
+``DEP`` (2)           deployed unstretched tether length L [m] and its rate dL/dt [m/s]
+``INT`` (6)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J],
+                      W_reel [J] (work of the tether on the spool at the exit),
+                      E_paid [J] (mechanical energy carried out of the station by the paid-out tether)
+``DSC`` (2)           discrete states (zero derivative, changed only at events): released (0/1),
+                      t_release [s] (-1 before the release)
 ====================  =========================================================
 
 All offsets are plain integer functions of n so numba kernels and Python share them.
@@ -22,8 +27,12 @@ from __future__ import annotations
 import numba as nb
 
 # ---------------------------------------------------------------- state layout
-N_INT = 4
-INT_J_E, INT_J_L, INT_W_ACT, INT_W_DISS = 0, 1, 2, 3
+N_INT = 6
+INT_J_E, INT_J_L, INT_W_ACT, INT_W_DISS, INT_W_REEL, INT_E_PAID = 0, 1, 2, 3, 4, 5
+N_DEP = 2
+DEP_L, DEP_LDOT = 0, 1
+N_DSC = 2
+DSC_RELEASED, DSC_T_RELEASE = 0, 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -63,39 +72,60 @@ def off_w_p(n):
 
 
 @nb.njit(cache=True, inline="always")
-def off_int(n):
+def off_dep(n):
+    """Offset of the deployment block: y[off_dep] = L [m], y[off_dep + 1] = dL/dt [m/s]."""
     return 6 * (n + 2) + 14
 
 
 @nb.njit(cache=True, inline="always")
+def off_int(n):
+    return 6 * (n + 2) + 14 + N_DEP
+
+
+@nb.njit(cache=True, inline="always")
+def off_dsc(n):
+    """Offset of the discrete block (released flag, release time)."""
+    return 6 * (n + 2) + 14 + N_DEP + N_INT
+
+
+@nb.njit(cache=True, inline="always")
 def state_size(n):
-    return 6 * (n + 2) + 14 + N_INT
+    return 6 * (n + 2) + 14 + N_DEP + N_INT + N_DSC
 
 
 # ---------------------------------------------------------- parameter vector p
 # The kernel's parameter vector: derived, SI quantities (not the FMU's user parameters).
 PARAM_NAMES = (
     "mu",        # gravitational parameter [m^3/s^2]
-    "M_S",       # station mass [kg]
+    "M_S",       # station mass at t = 0 (the spool's tether included) [kg]
     "M_P",       # payload mass [kg]
-    "m_bead",    # bead mass rho_T*L_T/n [kg]
+    "rho_T",     # tether line density [kg/m] (bead mass rho_T*L/n follows the deployed length L)
     "EA_T",      # axial stiffness [N]
     "D_T",       # strain-rate damping [N s]
-    "l0",        # unstretched segment length L_T/(n+1) [m]
-    "L_T",       # unstretched tether length [m]
+    "L_max",     # tether on the spool: pay-out stops at L = L_max [m]
+    "L_T",       # unstretched tether length at t = 0 [m]
     "slack",     # 1.0: segments cannot push, 0.0: bilateral springs
     "I_S1", "I_S2", "I_S3",  # station principal inertia [kg m^2]
     "I_P1", "I_P2", "I_P3",  # payload principal inertia [kg m^2]
     "a_S1", "a_S2", "a_S3",  # station attachment point, body axes [m]
     "a_P1", "a_P2", "a_P3",  # payload attachment point, body axes [m]
     "Omega",     # reference orbital rate of the equilibrium [rad/s] (about +Z)
+    "L_min",     # shortest length the winch reels in to [m]
+    "deployer",  # 0.0: winch (dL/dt = v_reel), 1.0: friction-brake spool
+    "m_spool",   # brake spool: effective mass of the spool's rotation at the exit radius, J/r^2 [kg]
 )
 P = {name: i for i, name in enumerate(PARAM_NAMES)}
 N_PARAM = len(PARAM_NAMES)
-P_MU, P_MS, P_MP, P_MB, P_EA, P_D, P_L0, P_LT, P_SLACK = range(9)
+P_MU, P_MS, P_MP, P_RHO, P_EA, P_D, P_LMAX, P_LT, P_SLACK = range(9)
 P_IS, P_IP, P_AS, P_AP = 9, 12, 15, 18
-P_OMEGA = 21
-assert P["Omega"] == P_OMEGA and P["I_S1"] == P_IS and P["a_P1"] == P_AP
+P_OMEGA, P_LMIN, P_DEPLOYER, P_MSPOOL = 21, 22, 23, 24
+assert P["Omega"] == P_OMEGA and P["I_S1"] == P_IS and P["a_P1"] == P_AP and P["m_spool"] == P_MSPOOL
+
+#: the kernel's input vector u (held over a communication step)
+INPUT_NAMES = ("F_act", "v_reel")
+U_F_ACT, U_V_REEL = 0, 1
+N_INPUT = len(INPUT_NAMES)
+DEPLOYER_CODES = {"winch": 0.0, "brake": 1.0}
 
 # ------------------------------------------------------------ outputs (scalars)
 # (name, unit, description). The order is the order of the kernel's output array
@@ -124,6 +154,28 @@ SCALAR_OUTPUTS = (
     ("dl_P", "m", "total tether stretch: sum of segment lengths minus L_T"),
     ("d_SP", "m", "station-payload distance |x_P - x_S|"),
     ("Omega_orb", "rad/s", "orbital rate of the equilibrium used for normalisation"),
+    ("L_dep", "m", "deployed unstretched tether length L"),
+    ("dL_dep", "m/s", "pay-out rate dL/dt (> 0 pays out)"),
+    ("W_reel", "J", "work done on the spool by the tether at the exit since t = 0 (tension times pay-out)"),
+    ("E_paid", "J", "mechanical energy (kinetic + gravitational) carried out of the station by the paid-out tether since t = 0"),
+    ("released", "1", "1 after the capsule was released from the tether, else 0"),
+    ("t_release", "s", "time of the release; -1 before the release"),
+    ("perigee_alt_P", "m", "capsule's osculating two-body perigee altitude above the 6371 km sphere"),
+    ("apogee_alt_P", "m", "capsule's osculating two-body apogee altitude above the 6371 km sphere; -1 if the orbit is not closed (e >= 1)"),
+    ("ecc_P", "1", "capsule's osculating two-body eccentricity"),
+    ("x_P", "m", "capsule CM position in the ECI frame N, X"),
+    ("y_P", "m", "capsule CM position in the ECI frame N, Y"),
+    ("z_P", "m", "capsule CM position in the ECI frame N, Z (orbit normal)"),
+    ("vx_P", "m/s", "capsule CM velocity in N, X"),
+    ("vy_P", "m/s", "capsule CM velocity in N, Y"),
+    ("vz_P", "m/s", "capsule CM velocity in N, Z"),
+    ("x_S", "m", "station CM position in the ECI frame N, X"),
+    ("y_S", "m", "station CM position in the ECI frame N, Y"),
+    ("z_S", "m", "station CM position in the ECI frame N, Z (orbit normal)"),
+    ("vx_S", "m/s", "station CM velocity in N, X"),
+    ("vy_S", "m/s", "station CM velocity in N, Y"),
+    ("vz_S", "m/s", "station CM velocity in N, Z"),
+    ("theta_P", "rad", "in-plane angle of the station-capsule chord from the local vertical, atan2(u_P, r_P) (positive ahead)"),
 )
 SCALAR_NAMES = tuple(s[0] for s in SCALAR_OUTPUTS)
 O = {name: i for i, name in enumerate(SCALAR_NAMES)}

@@ -58,10 +58,14 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
     x_b /= np.linalg.norm(x_b)
     y_b = np.cross(z_b, x_b)
     R_P = np.column_stack([x_b, y_b, z_b])
-    a_P = np.array(P.PAYLOAD_ATTACH)
+    a_P = np.array([0.0, 0.0, values["a_P"]])
     X[-1] = X[-1] - R_P @ a_P  # CM below the attachment point
     Om = np.array([0.0, 0.0, eq.Omega])
     V = np.cross(Om[None, :], X)
+    # ejection: the capsule moves down the tether at v_eject, the beads in proportion
+    frac = np.concatenate((s / s[-1], [1.0]))[:n + 2]
+    frac[-1] = 1.0
+    V = V + values["v_eject"] * frac[:, None] * down[None, :]
     y[L.off_x(n):L.off_v(n)] = X.ravel()
     y[L.off_v(n):L.off_q_s(n)] = V.ravel()
     # station: body (x, y, z) = (e_r, e_t, e_n): min inertia radial, max normal (stable)
@@ -69,7 +73,24 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
     y[L.off_w_s(n):L.off_w_s(n) + 3] = Om  # body = N at t = 0
     y[L.off_q_p(n):L.off_q_p(n) + 4] = mat_to_quat(R_P)
     y[L.off_w_p(n):L.off_w_p(n) + 3] = R_P.T @ Om
+    y[L.off_dep(n) + L.DEP_L] = values["L_T"]
+    # winch: the rate is set from v_reel on every step; brake: the spool turns with the ejection
+    y[L.off_dep(n) + L.DEP_LDOT] = max(values["v_eject"], 0.0) if values["deployer"] == "brake" else 0.0
+    y[L.off_dsc(n) + L.DSC_RELEASED] = 0.0
+    y[L.off_dsc(n) + L.DSC_T_RELEASE] = -1.0
     return y
+
+
+def chord_angle(y: np.ndarray, n: int) -> float:
+    """In-plane angle [rad] of the station-capsule chord from the local vertical (positive
+    ahead, +e_t), in the station's orbital frame: atan2(u_P, r_P)."""
+    iv = L.off_v(n)
+    XS, VS = y[0:3], y[iv:iv + 3]
+    d = y[3 * (n + 1):3 * (n + 1) + 3] - XS
+    e_r = XS / np.linalg.norm(XS)
+    h = np.cross(XS, VS)
+    e_t = np.cross(h / np.linalg.norm(h), e_r)
+    return math.atan2(float(d @ e_t), float(-(d @ e_r)))
 
 
 _STATE_MAGIC = b"TPS1"
@@ -101,12 +122,16 @@ class TetherModel:
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
+        self._auto_key = None  # (L_lo) of the last automatic step choice
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
         self.buf = dyn.make_buffers(n)
         self.out = np.zeros(L.n_outputs(n))
+        self.u = np.zeros(L.N_INPUT)  # kernel inputs: F_act [N], v_reel [m/s]
         self.F_act = 0.0
+        self.release_cmd = False  # the latched release input
         self.time = 0.0
+        self.rule = self.values["release_rule"]
         self.refresh_outputs()
 
     @property
@@ -116,6 +141,55 @@ class TetherModel:
     def refresh_outputs(self) -> np.ndarray:
         dyn.compute_outputs(self.y, self.p, self.F_act, self.n, self.l_S_eq, self.out)
         return self.out
+
+    # ---- deployment and release
+    @property
+    def L_dep(self) -> float:
+        """Deployed unstretched length [m]."""
+        return float(self.y[L.off_dep(self.n) + L.DEP_L])
+
+    @property
+    def dL_dep(self) -> float:
+        """Pay-out rate [m/s]."""
+        return float(self.y[L.off_dep(self.n) + L.DEP_LDOT])
+
+    @property
+    def released(self) -> bool:
+        return bool(self.y[L.off_dsc(self.n) + L.DSC_RELEASED] > 0.5)
+
+    @property
+    def t_release(self) -> float:
+        """Release time [s], -1 before the release."""
+        return float(self.y[L.off_dsc(self.n) + L.DSC_T_RELEASE])
+
+    def release_now(self, t: float | None = None) -> None:
+        """Cut the capsule free at time t [s] (default: now): from then on the last segment
+        (bead n to the capsule) carries no force; the tether's free end stays with the station."""
+        if self.released:
+            return
+        i = L.off_dsc(self.n)
+        self.y[i + L.DSC_RELEASED] = 1.0
+        self.y[i + L.DSC_T_RELEASE] = self.time if t is None else float(t)
+
+    def vertical_armed(self) -> bool:
+        """Rule ``vertical`` is armed once pay-out has stopped (dL_dep == 0) after a pay-out
+        (L differs from its initial value) or with the tether fully deployed (L == L_max)."""
+        Ld = self.L_dep
+        return self.dL_dep == 0.0 and (Ld != self.values["L_T"] or Ld >= self.p[L.P_LMAX])
+
+    def _update_step(self, h: float) -> None:
+        """Automatic internal step from the shortest deployed length over the coming step."""
+        if self.values["max_step"] > 0.0:
+            return
+        Ld = self.L_dep
+        if self.p[L.P_DEPLOYER] < 0.5:
+            v = float(dyn.winch_rate(self.y, self.p, self.u, self.n))
+            L_lo = max(min(Ld, Ld + v * h), float(self.p[L.P_LMIN]))
+        else:
+            L_lo = Ld  # a brake spool only pays out
+        if L_lo != self._auto_key:
+            self._auto_key = L_lo
+            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo)
 
     @property
     def max_step(self) -> float:
@@ -131,29 +205,69 @@ class TetherModel:
         """Number of RK4 steps (of equal length <= max_step) over a communication step h [s]."""
         return max(1, int(math.ceil(h / self._max_step - 1e-9)))
 
-    def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None) -> bool:
-        """Integrate over a communication step h [s] holding F_act [N]; on failure (the
-        state becomes non-finite) the state is left as it was and False is returned.
+    def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
+                v_reel: float | None = None, release: bool | None = None) -> bool:
+        """Integrate over a communication step h [s] holding F_act [N] and v_reel [m/s]; on
+        failure (the state becomes non-finite) the state is left as it was and False is returned.
         With ``sensors_out`` the winch sensors (outputs 0 .. ``dynamics.N_SENSOR_OUT``-1)
-        of the new state are written into it in the same kernel call."""
+        of the new state are written into it in the same kernel call.
+
+        Release: the ``release`` input (latched) releases at the start of the step; rule
+        ``time`` splits the step at ``release_time``; rule ``vertical`` is checked at the end
+        of the step (a communication point): the chord angle went from > 0 to <= 0 while
+        :meth:`vertical_armed`."""
         if F_act is not None:
             self.F_act = float(F_act)
+        if v_reel is not None:
+            self.u[L.U_V_REEL] = float(v_reel)
+        if release:
+            self.release_cmd = True
         F = self.F_act
-        if not math.isfinite(F):
+        self.u[L.U_F_ACT] = F
+        if not (math.isfinite(F) and math.isfinite(self.u[L.U_V_REEL])):
             return False
+        if self.release_cmd and not self.released:
+            self.release_now()
+        t0 = self.time
+        rule = self.rule
+        if rule == "time" and not self.released and self.values["release_time"] < t0 + h:
+            t_r = self.values["release_time"]
+            if t_r > t0:  # split the step at the release time
+                ok = self._advance_raw(t_r - t0, None, t0)
+                if not ok:
+                    return False
+                self.time = t_r
+                self.release_now(t_r)
+                ok = self._advance_raw(t0 + h - t_r, sensors_out, t_r)
+                if not ok:
+                    return False  # (the first part stays committed: the release is an event)
+                self.time = t0 + h
+                return True
+            self.release_now(t0)
+        th_prev = chord_angle(self.y, self.n) if rule == "vertical" and not self.released else 0.0
+        if not self._advance_raw(h, sensors_out, t0):
+            return False
+        self.time = t0 + h
+        if rule == "vertical" and not self.released and th_prev > 0.0 and self.vertical_armed():
+            if chord_angle(self.y, self.n) <= 0.0:
+                self.release_now(self.time)
+        return True
+
+    def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
+        self._update_step(h)
         h_last, nsub = self._h_nsub
         if h != h_last:
             nsub = self.substeps(h)
             self._h_nsub = (h, nsub)
         yt = self._y_try
         if sensors_out is None:
-            st = dyn.rk4_try(self.y, yt, self.p, F, self.n, h, nsub, self.buf)
+            st = dyn.rk4_try(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, t0)
         else:
-            st = dyn.rk4_try_sensors(self.y, yt, self.p, F, self.n, h, nsub, self.buf, sensors_out, self.l_S_eq)
+            st = dyn.rk4_try_sensors(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, sensors_out,
+                                     self.l_S_eq, t0)
         if st != 0:
             return False
         self.y, self._y_try = yt, self.y
-        self.time += h
         return True
 
     # ---- state snapshots (get/set/serialize FMU state): raw float64, never pickle

@@ -32,17 +32,35 @@ PARAMETERS: dict[str, tuple] = {
     "theta_0": (0.6, "rad", "initial in-plane tether angle from the local vertical (positive ahead)", (-1.4, 1.4, False, False)),
     "phi_0": (0.0, "rad", "initial out-of-plane tether angle from the local vertical", (-1.4, 1.4, False, False)),
     "strain_0": (2.0e-4, "1", "initial extra uniform strain on top of the equilibrium stretch", (-0.5, 0.5, False, False)),
-    "max_step": (0.0, "s", "largest internal integration step; 0 = chosen from the highest model frequency", (0.0, 1.0e4, False, False)),
+    "max_step": (0.0, "s", "largest internal integration step; 0 = chosen from the highest model frequency at the current deployed length (recomputed every doStep)", (0.0, 1.0e4, False, False)),
+    "L_max": (0.0, "m", "tether on the spool: pay-out stops at this deployed length; 0 = L_T (no pay-out beyond the initial length)", (0.0, 1.0e7, False, False)),
+    "release_time": (0.0, "s", "release time of release_rule = time", (0.0, 1.0e9, False, False)),
+    "v_eject": (0.0, "m/s", "initial ejection speed of the capsule straight down the tether, relative to the rigid rotation (beads in proportion to their arc length)", (-100.0, 100.0, False, False)),
+    "m_spool": (1.0, "kg", "brake deployer: effective mass of the spool's rotation at the exit radius, J_spool/r^2", (0.0, 1.0e6, True, False)),
+    "J_P_xx": (20.0, "kg.m2", "payload principal inertia about body x", (0.0, 1.0e9, True, False)),
+    "J_P_yy": (20.0, "kg.m2", "payload principal inertia about body y", (0.0, 1.0e9, True, False)),
+    "J_P_zz": (25.0, "kg.m2", "payload principal inertia about body z (its symmetry axis, towards the tether)", (0.0, 1.0e9, True, False)),
+    "a_P": (0.5, "m", "tether attachment point on the payload's body z axis, distance from its CM", (0.0, 100.0, False, False)),
+    "incl_orbit": (math.radians(51.6), "rad", "orbit placement for the analysis (not used by the plant): inclination of frame N's XY plane", (0.0, math.pi, False, False)),
+    "raan_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "u0_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
 }
 BOOL_PARAMETERS: dict[str, tuple] = {
     "slack": (True, "segments carry tension only (a tether cannot push)"),
 }
+#: String parameters: name -> (default, description, allowed values or None for free text)
+STRING_PARAMETERS: dict[str, tuple] = {
+    "deployer": ("winch", "winch: pay-out at the commanded rate v_reel; brake: friction-brake spool, F_act is the brake tension", ("winch", "brake")),
+    "release_rule": ("never", "never / time (at release_time) / vertical (the chord crosses the local vertical swinging back, after pay-out has stopped); the release input releases in every case", ("never", "time", "vertical")),
+    "epoch": ("2026-01-01T00:00:00Z", "orbit placement for the analysis (not used by the plant): UTC epoch of t = 0, ISO 8601", None),
+}
+#: shortest deployed length the winch reels in to [m] (per segment: L_MIN_SEGMENT * (n + 1))
+L_MIN_SEGMENT = 1.0
 
 #: Rigid-body constants (not FMU parameters): station and capsule inertia, attachments.
 STATION_INERTIA = (8.76e7, 1.049e8, 1.645e8)  # kg m^2, body x = radial, y = along-track, z = normal
-PAYLOAD_INERTIA = (20.0, 20.0, 25.0)  # kg m^2, body z = symmetry axis (towards the station)
 STATION_ATTACH = (0.0, 0.0, 0.0)  # m, body axes (at the CM)
-PAYLOAD_ATTACH = (0.0, 0.0, 0.5)  # m, body axes (0.5 m from the CM on the axis)
+#: the payload's inertia and attachment are parameters (J_P_xx, J_P_yy, J_P_zz, a_P)
 
 #: Scenario presets (the paper's cases); anything not listed keeps its default.
 SCENARIOS: dict[str, dict] = {
@@ -68,6 +86,30 @@ SCENARIOS: dict[str, dict] = {
         _doc="back-swing of the dynamic release: 0.6 rad ahead plus extra strain 2e-4, cut-off at 800 s",
     ),
 }
+SCENARIOS.update({
+    "static_release": dict(
+        L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
+        theta_0=0.0, phi_0=0.0, strain_0=0.0, release_rule="time", release_time=10.0,
+        _n=20, _t_end=100.0, _t_end_unit="s",
+        _doc="static release: the back-swing system hanging at equilibrium, released at t = 10 s",
+    ),
+    "dynamic_release": dict(
+        L_T=20.0e3, rho_T=0.3e-3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
+        theta_0=0.6, phi_0=0.0, strain_0=2.0e-4, release_rule="vertical",
+        _n=20, _t_end=1000.0, _t_end_unit="s",
+        _doc="dynamic release: the back-swing, released where the chord crosses the local vertical",
+    ),
+    # ISS case, the paper's tether: from 500 m, capsule ejected downwards at 2 m/s; with the
+    # winch paying out at v_reel = 5 m/s (the plant alone) the capsule swings ahead and the pay-out
+    # stops at L_max = 20 km after ~3900 s; it then swings back through the vertical.
+    "deployment": dict(
+        L_T=500.0, L_max=20.0e3, rho_T=0.3e-3, M_S=415.0e3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
+        h_orbit=400.0e3, theta_0=0.0, phi_0=0.0, strain_0=0.0, v_eject=2.0,
+        deployer="winch", release_rule="vertical",
+        _n=20, _t_end=6000.0, _t_end_unit="s", _v_reel=5.0,
+        _doc="deployment: ISS, 170 kg capsule from 500 m to 20 km (v_reel 5 m/s), back-swing, release at the vertical",
+    ),
+})
 DEFAULT_SCENARIO = "backswing"
 
 
@@ -85,6 +127,7 @@ def scenario_values(scenario: str) -> dict:
         raise ParameterError("scenario", scenario, "must be one of " + ", ".join(SCENARIOS))
     values = {k: v[0] for k, v in PARAMETERS.items()}
     values.update({k: v[0] for k, v in BOOL_PARAMETERS.items()})
+    values.update({k: v[0] for k, v in STRING_PARAMETERS.items()})
     values.update({k: v for k, v in SCENARIOS[scenario].items() if not k.startswith("_")})
     return values
 
@@ -103,9 +146,9 @@ def validate(values: dict, n: int) -> dict:
         raise ParameterError("n", n, "number of beads must be an integer in [1, 2000]")
     out = dict(values)
     for name in values:
-        if name not in PARAMETERS and name not in BOOL_PARAMETERS:
+        if name not in PARAMETERS and name not in BOOL_PARAMETERS and name not in STRING_PARAMETERS:
             raise ParameterError(name, values[name], "unknown parameter; known: "
-                                 + ", ".join([*PARAMETERS, *BOOL_PARAMETERS]))
+                                 + ", ".join([*PARAMETERS, *BOOL_PARAMETERS, *STRING_PARAMETERS]))
     for name, (default, unit, _, (lo, hi, lo_open, hi_open)) in PARAMETERS.items():
         v = values.get(name, default)
         try:
@@ -118,6 +161,28 @@ def validate(values: dict, n: int) -> dict:
         out[name] = v
     for name, (default, _) in BOOL_PARAMETERS.items():
         out[name] = bool(values.get(name, default))
+    for name, (default, _, choices) in STRING_PARAMETERS.items():
+        v = values.get(name, default)
+        if not isinstance(v, str):
+            raise ParameterError(name, v, "must be a string")
+        if choices is not None and v not in choices:
+            raise ParameterError(name, v, "must be one of " + ", ".join(choices))
+        out[name] = v
+    if out["L_max"] == 0.0:
+        out["L_max"] = out["L_T"]
+    L_min = L_MIN_SEGMENT * (n + 1)
+    if out["L_T"] < L_min:
+        raise ParameterError("L_T", out["L_T"], f"shorter than the minimum deployed length {L_min:g} m "
+                             f"({L_MIN_SEGMENT:g} m per segment, n = {n})")
+    if out["L_max"] < out["L_T"]:
+        raise ParameterError("L_max", out["L_max"], f"must be >= L_T = {out['L_T']:g} m (or 0 for L_T)")
+    if out["L_max"] >= out["h_orbit"]:
+        raise ParameterError("L_max", out["L_max"], f"the payload would reach the Earth's surface: need L_max < h_orbit = {out['h_orbit']:g} m")
+    J = [out["J_P_xx"], out["J_P_yy"], out["J_P_zz"]]
+    for i, name in enumerate(("J_P_xx", "J_P_yy", "J_P_zz")):
+        if J[i] > J[(i + 1) % 3] + J[(i + 2) % 3]:
+            raise ParameterError(name, J[i], "principal inertia must not exceed the sum of the other two "
+                                 f"(a rigid body's triangle inequality; J_P = {J})")
     if out["L_T"] * (1.0 + max(out["strain_0"], 0.0)) >= out["h_orbit"]:
         raise ParameterError("L_T", out["L_T"], "the payload would start below the Earth's surface: "
                              f"need L_T < h_orbit = {out['h_orbit']:g} m")
@@ -148,16 +213,19 @@ def kernel_params(values: dict, n: int, Omega: float = 0.0) -> np.ndarray:
     p[L.P_MU] = MU_EARTH
     p[L.P_MS] = values["M_S"]
     p[L.P_MP] = values["M_P"]
-    p[L.P_MB] = values["rho_T"] * values["L_T"] / n
+    p[L.P_RHO] = values["rho_T"]
     p[L.P_EA] = values["EA_T"]
     p[L.P_D] = values["D_T"]
-    p[L.P_L0] = values["L_T"] / (n + 1)
+    p[L.P_LMAX] = values.get("L_max", 0.0) or values["L_T"]
     p[L.P_LT] = values["L_T"]
+    p[L.P_LMIN] = min(L_MIN_SEGMENT * (n + 1), values["L_T"])
+    p[L.P_DEPLOYER] = L.DEPLOYER_CODES[values.get("deployer", "winch")]
+    p[L.P_MSPOOL] = values.get("m_spool", 1.0)
     p[L.P_SLACK] = 1.0 if values["slack"] else 0.0
     p[L.P_IS:L.P_IS + 3] = STATION_INERTIA
-    p[L.P_IP:L.P_IP + 3] = PAYLOAD_INERTIA
+    p[L.P_IP:L.P_IP + 3] = (values["J_P_xx"], values["J_P_yy"], values["J_P_zz"])
     p[L.P_AS:L.P_AS + 3] = STATION_ATTACH
-    p[L.P_AP:L.P_AP + 3] = PAYLOAD_ATTACH
+    p[L.P_AP:L.P_AP + 3] = (0.0, 0.0, values["a_P"])
     p[L.P_OMEGA] = Omega
     return p
 
@@ -175,7 +243,7 @@ def equilibrium(values: dict, n: int, iterations: int = 200) -> Equilibrium:
     m[0], m[-1] = values["M_S"], values["M_P"]
     l0 = values["L_T"] / (n + 1)
     c = values["EA_T"] / l0
-    a_p = PAYLOAD_ATTACH[2]
+    a_p = values["a_P"]
     rho_s = R_EARTH + values["h_orbit"]
     seg = np.full(n + 1, l0)
     Omega = math.sqrt(mu / rho_s ** 3)

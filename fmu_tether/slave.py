@@ -68,8 +68,9 @@ class TetherPlantBase(Fmi2Slave):
         self.n = n
         self._n_out = L.n_outputs(n)
         self._vr_F = self._n_out
-        self._real_names = list(L.output_names(n)) + ["F_act"] + list(P.PARAMETERS)
+        self._real_names = list(L.output_names(n)) + ["F_act"] + list(P.PARAMETERS) + ["v_reel"]
         self._vr_param = {name: self._vr_F + 1 + i for i, name in enumerate(P.PARAMETERS)}
+        self._vr_v = self._vr_F + 1 + len(P.PARAMETERS)  # input v_reel [m/s]
         self._vr_E = L.O["E_mech"]
         self._reals = np.zeros(len(self._real_names))
         for name, (default, *_rest) in P.PARAMETERS.items():
@@ -86,9 +87,14 @@ class TetherPlantBase(Fmi2Slave):
         self._last_vrs, self._last_top = None, 0  # max() of the last value-reference list
         self._big_vrs, self._big_idx = None, None  # index array of the last long list
         self._F = 0.0  # input F_act [N]
+        self._v = 0.0  # input v_reel [m/s]
+        self._release = False  # input release (latched in the model)
+        self._strings = {name: d for name, (d, _, _) in P.STRING_PARAMETERS.items()}
         self._register(n)
         self._vr_scenario = self._vr_string
+        self._vr_strings = {self._vr_string + 1 + i: name for i, name in enumerate(P.STRING_PARAMETERS)}
         self._vr_slack = self._vr_bool
+        self._vr_release = self._vr_bool + 1
         self._vr_n = self._vr_int
 
     # ------------------------------------------------------------------ variables
@@ -114,13 +120,21 @@ class TetherPlantBase(Fmi2Slave):
             var = Fmi2Variability.tunable if name in TUNABLE else Fmi2Variability.fixed
             reg(Real(name, causality=Fmi2Causality.parameter, variability=var, description=desc))
             self.units[name] = unit
+        reg(Real("v_reel", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                 description="commanded pay-out rate of the winch (> 0 pays out, < 0 reels in; deployer = winch)"))
+        self.units["v_reel"] = "m/s"
         self._vr_string = len(self.vars)
         reg(String("scenario", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                    description="scenario preset applied before the explicitly set parameters: "
                    + ", ".join(P.SCENARIOS)))
+        for name, (_d, desc, choices) in P.STRING_PARAMETERS.items():
+            reg(String(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                       description=desc + (" (" + " | ".join(choices) + ")" if choices else "")))
         self._vr_bool = len(self.vars)
         reg(Boolean("slack", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                     description=P.BOOL_PARAMETERS["slack"][1]))
+        reg(Boolean("release", causality=Fmi2Causality.input, variability=Fmi2Variability.discrete,
+                    description="latched: true at a communication point releases the capsule there"))
         self._vr_int = len(self.vars)
         reg(Integer("n", causality=Fmi2Causality.local, variability=Fmi2Variability.constant,
                     description="number of tether beads (fixed per build: tether build-fmu --n N)"))
@@ -190,7 +204,7 @@ class TetherPlantBase(Fmi2Slave):
                 return False
             # the winch sensors are computed in the stepping kernel call (one numba call per
             # step instead of two); everything else lazily in get_real
-            if m.advance(step_size, self._F, self._reals):
+            if m.advance(step_size, self._F, self._reals, self._v, self._release):
                 m.time = current_time + step_size
                 self._stale = self._stale_E = True
                 return True
@@ -248,18 +262,21 @@ class TetherPlantBase(Fmi2Slave):
         return [self.n] * len(vrs)
 
     def get_boolean(self, vrs):
-        if any(vr != self._vr_slack for vr in vrs):
+        if any(vr not in (self._vr_slack, self._vr_release) for vr in vrs):
             exc = TypeError(f"value references {vrs} include a non-Boolean variable")
             self._fatal("getBoolean", exc)
             raise exc
-        return [bool(self._slack)] * len(vrs)
+        return [bool(self._slack) if vr == self._vr_slack else bool(self._release) for vr in vrs]
 
     def get_string(self, vrs):
-        if any(vr != self._vr_scenario for vr in vrs):
+        if any(vr != self._vr_scenario and vr not in self._vr_strings for vr in vrs):
             exc = TypeError(f"value references {vrs} include a non-String variable")
             self._fatal("getString", exc)
             raise exc
-        return [self._scenario] * len(vrs)
+        m = self._model
+        return [self._scenario if vr == self._vr_scenario else
+                (m.values[self._vr_strings[vr]] if m is not None else self._strings[self._vr_strings[vr]])
+                for vr in vrs]
 
     # ------------------------------------------------------------------ setters
     def set_real(self, vrs, values):
@@ -267,6 +284,9 @@ class TetherPlantBase(Fmi2Slave):
         for vr, v in zip(vrs, values):
             if vr == vr_F:
                 self._reals[vr_F] = self._F = v
+                continue
+            if vr == self._vr_v:
+                self._reals[vr] = self._v = v
                 continue
             try:
                 self._set_param(self._real_names[vr], vr, float(v))
@@ -302,6 +322,16 @@ class TetherPlantBase(Fmi2Slave):
     def set_string(self, vrs, values):
         for vr, v in zip(vrs, values):
             try:
+                if vr in self._vr_strings:
+                    name = self._vr_strings[vr]
+                    if self._model is not None:
+                        raise P.ParameterError(name, v, "fixed after initialisation")
+                    self._strings[name] = str(v)
+                    if str(v) != P.STRING_PARAMETERS[name][0]:
+                        self._explicit[name] = str(v)
+                    else:
+                        self._explicit.pop(name, None)
+                    continue
                 if vr != self._vr_scenario:
                     raise TypeError(f"value reference {vr} is not a String variable")
                 if self._model is not None:
@@ -314,6 +344,9 @@ class TetherPlantBase(Fmi2Slave):
     def set_boolean(self, vrs, values):
         for vr, v in zip(vrs, values):
             try:
+                if vr == self._vr_release:
+                    self._release = bool(v)
+                    continue
                 if vr != self._vr_slack:
                     raise TypeError(f"value reference {vr} is not a Boolean variable")
                 if self._model is not None:
