@@ -230,20 +230,26 @@ class TetherModel:
             self.release_now()
         t0 = self.time
         rule = self.rule
-        if rule == "time" and not self.released and self.values["release_time"] < t0 + h:
+        if rule == "time" and not self.released and self.values["release_time"] <= t0 + h:
             t_r = self.values["release_time"]
-            if t_r > t0:  # split the step at the release time
-                ok = self._advance_raw(t_r - t0, None, t0)
-                if not ok:
+            if t0 < t_r < t0 + h:  # split the step at the release time
+                y_save = self.y.copy()
+                if not self._advance_raw(t_r - t0, None, t0):
                     return False
-                self.time = t_r
                 self.release_now(t_r)
-                ok = self._advance_raw(t0 + h - t_r, sensors_out, t_r)
-                if not ok:
-                    return False  # (the first part stays committed: the release is an event)
+                if not self._advance_raw(t0 + h - t_r, sensors_out, t_r):
+                    self.y[:] = y_save  # nothing is committed on failure
+                    return False
                 self.time = t0 + h
                 return True
-            self.release_now(t0)
+            if t_r <= t0:
+                self.release_now(t0)
+            else:  # at the end of this step
+                if not self._advance_raw(h, sensors_out, t0):
+                    return False
+                self.time = t0 + h
+                self.release_now(self.time)
+                return True
         th_prev = chord_angle(self.y, self.n) if rule == "vertical" and not self.released else 0.0
         if not self._advance_raw(h, sensors_out, t0):
             return False
