@@ -14,8 +14,8 @@ slice                 content
 ``w_P`` (3)           payload body angular velocity [rad/s]
 ``DEP`` (2)           deployed unstretched tether length L [m] and its rate dL/dt [m/s]
 ``INT`` (6)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J],
-                      W_reel [J] (work of the tether on the spool at the exit),
-                      E_paid [J] (mechanical energy carried out of the station by the paid-out tether)
+                      W_reel [J] (work of the tether on the spool: elastic energy given up by pay-out),
+                      E_paid [J] (mechanical energy change by the paid-out tether's mass transport)
 ``DSC`` (2)           discrete states (zero derivative, changed only at events): released (0/1),
                       t_release [s] (-1 before the release)
 ====================  =========================================================
@@ -156,8 +156,8 @@ SCALAR_OUTPUTS = (
     ("Omega_orb", "rad/s", "orbital rate of the equilibrium used for normalisation"),
     ("L_dep", "m", "deployed unstretched tether length L"),
     ("dL_dep", "m/s", "pay-out rate dL/dt (> 0 pays out)"),
-    ("W_reel", "J", "work done on the spool by the tether at the exit since t = 0 (tension times pay-out)"),
-    ("E_paid", "J", "mechanical energy (kinetic + gravitational) carried out of the station by the paid-out tether since t = 0"),
+    ("W_reel", "J", "work done by the tether on the spool since t = 0: the elastic energy given up by the pay-out, sum_j T_el,j (1 + eps_j/2) dl0/dt (= T dL/dt for a uniform tension)"),
+    ("E_paid", "J", "mechanical energy change by the paid-out tether's mass transport since t = 0 (station -> beads, at the upwind velocity: includes the inelastic mixing loss)"),
     ("released", "1", "1 after the capsule was released from the tether, else 0"),
     ("t_release", "s", "time of the release; -1 before the release"),
     ("perigee_alt_P", "m", "capsule's osculating two-body perigee altitude above the 6371 km sphere"),

@@ -140,3 +140,67 @@ def test_bad_mission_parameters_name_the_parameter():
         with pytest.raises(P.ParameterError, match=f"invalid parameter {name} ") as e:
             P.resolve("backswing", over, N)
         assert "\n" not in str(e.value)
+
+
+def test_brake_deployer_follows_the_rigid_rod_with_a_friction_brake_and_sticks():
+    """deployer = brake, F_act = brake tension 3 N, capsule ejected at 5 m/s from 2 km: the spool
+    pays out while the tension at the exit exceeds the brake, decelerates, sticks and never
+    reels in. Reference: the rigid rod with the length as a degree of freedom,
+    (M_P + m_spool) L'' = M_P L (theta'^2 - 2 Om theta' + 3 Om^2 cos^2 theta) - F_brake while
+    slipping, L' = 0 once stuck (scipy, with the stick as a terminal event)."""
+    F_b, M, m_sp = 3.0, 170.0, 1.0
+    over = {"deployer": "brake", "L_T": 2000.0, "v_eject": 5.0, "release_rule": "never", "m_spool": m_sp}
+    with PlantFMU(ensure_fmu(N), "deployment", over) as plant:
+        Om = plant.orbital_rate
+        rows = [plant.scalars()]
+        for k in range(700):
+            assert plant.step(F_b, 1.0)
+            rows.append(plant.scalars())
+    rec = np.array(rows)
+    t = np.arange(len(rec)) * 1.0
+    L_dep, dL = rec[:, O["L_dep"]], rec[:, O["dL_dep"]]
+    assert np.all(dL >= 0.0) and np.all(np.diff(L_dep) >= 0.0)  # never reels in
+
+    def f(_t, s):
+        th, dth, Lt, dLt = s
+        acc = (M * Lt * (dth ** 2 - 2.0 * Om * dth + 3.0 * Om ** 2 * math.cos(th) ** 2) - F_b) / (M + m_sp)
+        return [dth, -2.0 * dLt / Lt * (dth - Om) - 3.0 * Om ** 2 * math.sin(th) * math.cos(th), dLt, acc]
+    stick = lambda _t, s: s[3]  # noqa: E731
+    stick.terminal, stick.direction = True, -1
+    sol = solve_ivp(f, [0.0, t[-1]], [0.0, 0.0, 2000.0, 5.0], rtol=1e-10, atol=1e-10, max_step=1.0,
+                    events=stick, dense_output=True)
+    t_stick = float(sol.t_events[0][0])
+    L_stick = float(sol.y_events[0][0][2])
+    tt = t[t < t_stick]
+    L_ref = sol.sol(tt)[2]
+    i_stop = int(np.argmax(dL == 0.0))
+    print(f"brake: stops at {t[i_stop]:.0f} s, L {L_dep[-1]:.1f} m; rigid rod {t_stick:.1f} s, {L_stick:.1f} m; "
+          f"max |L - L_rod| while slipping {np.abs(L_dep[:len(tt)] - L_ref).max():.2f} m")
+    assert dL[0] > 0.0 and dL[i_stop - 1] > 0.0
+    assert np.all(dL[i_stop:] == 0.0) and np.all(L_dep[i_stop:] == L_dep[i_stop])  # stuck
+    assert L_dep[-1] == pytest.approx(L_stick, abs=10.0)
+    assert t[i_stop] == pytest.approx(t_stick, abs=10.0)
+    assert np.abs(L_dep[:len(tt)] - L_ref).max() < 10.0
+    # the exit tension equals the brake tension while slipping (a spool of 1 kg barely accelerates)
+    slip = slice(50, i_stop - 5)
+    assert np.abs(rec[slip, O["T_S"]] - F_b).max() < 0.05 * F_b
+    assert rec[i_stop:, O["T_S"]].max() < F_b  # stuck: the tension stays below the brake's
+
+
+def test_energy_balance_closes_through_a_damped_deployment_and_snap():
+    """Winch pay-out at 5 m/s from 2 km to L_max = 3 km (D_T = 2500 N s), the snap at L_max and
+    100 s after it: E_mech - E_mech(0) = W_act - W_diss - W_reel + E_paid within 1e-3 of the peak
+    elastic energy W_T of the stretched tether (dl_P > 0)."""
+    over = {"L_T": 2000.0, "L_max": 3000.0, "v_eject": 5.0, "release_rule": "never"}
+    Om, t, rec = run("deployment", over, 300.0, 1.0, 5.0)
+    E = rec[:, O["E_mech"]]
+    B = rec[:, O["W_act"]] - rec[:, O["W_diss"]] - rec[:, O["W_reel"]] + rec[:, O["E_paid"]]
+    err = np.abs((E - E[0]) - (B - B[0]))
+    stretched = rec[:, O["dl_P"]] > 0.0
+    peak = rec[stretched, O["W_T"]].max()
+    print(f"energy: max |balance error| {err.max():.3f} J, peak W_T {peak:.1f} J, ratio {err.max() / peak:.2e}; "
+          f"W_reel {rec[-1, O['W_reel']]:.1f} J, E_paid {rec[-1, O['E_paid']]:.1f} J, W_diss {rec[-1, O['W_diss']]:.1f} J")
+    assert rec[-1, O["L_dep"]] == 3000.0
+    assert peak > 100.0  # the snap loads the tether
+    assert abs(rec[-1, O["W_reel"]]) > 10 * err.max() and abs(rec[-1, O["E_paid"]]) > 10 * err.max()
+    assert err.max() < 1e-3 * peak
