@@ -69,7 +69,7 @@ def case1(repeat: int) -> None:
         y = y0.copy()
         buf = dyn.make_buffers(n)
         for _ in range(steps):
-            dyn.rk4_advance(y, m.p, 0.0, n, 1.0, nsub, buf)
+            dyn.rk4_advance(y, m.p, np.zeros(L.N_INPUT), n, 1.0, nsub, buf)
     kernel()
     t_kernel = best_of(kernel, repeat)
 
@@ -78,7 +78,7 @@ def case1(repeat: int) -> None:
         buf = dyn.make_buffers(n)
         out = np.zeros(L.n_outputs(n) + 64)
         for _ in range(steps):
-            dyn.rk4_advance(y, m.p, 0.0, n, 1.0, nsub, buf)
+            dyn.rk4_advance(y, m.p, np.zeros(L.N_INPUT), n, 1.0, nsub, buf)
             dyn.compute_outputs_level(y, m.p, 0.0, n, m.l_S_eq, out, dyn.OUT_ALL)
     kernel_outputs()
     t_kout = best_of(kernel_outputs, repeat)
@@ -131,7 +131,7 @@ def case2(repeat: int) -> None:
         m = TetherModel(values, n)
         y, nsub = m.y.copy(), m.substeps(h)
         for _ in range(steps):
-            dyn.rk4_advance(y, m.p, 0.0, n, h, nsub, m.buf)
+            dyn.rk4_advance(y, m.p, np.zeros(L.N_INPUT), n, h, nsub, m.buf)
 
     from fmu_tether.slave import TetherPlantBase
 

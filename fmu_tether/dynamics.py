@@ -142,6 +142,41 @@ def deployed(y, p, n):
 
 
 @nb.njit(**_JIT)
+def _momentum_flux(y, n, Q0, m_b, mu, dy, gS):
+    """Momentum flux of the tether passing from the station through the beads (mass flux
+    Q_j = Q0*(1 - j/n) from body j to j+1 [kg/s], Q0 = rho_T*dL/dt, carried at the upwind
+    body's velocity): adds it to the bead accelerations in dy, writes the station's share
+    (reel-in only) into gS [N], and returns the rate of mechanical energy change by the mass
+    transport [W], sum over the bodies of dm/dt (v^2/2 - mu/r) + v.F_flux."""
+    iv = L.off_v(n)
+    inv_mb = 1.0 / m_b
+    dm_b = Q0 / n  # every bead's mass rate
+    P_mass = 0.0
+    for j in range(1, n + 1):
+        b = 3 * j
+        v0, v1, v2 = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        if Q0 >= 0.0:
+            q = Q0 * (1.0 - (j - 1) / n)  # from body j-1 (the station's CM for j = 1)
+            ib = iv + b - 3
+        else:
+            q = -Q0 * (1.0 - j / n)  # from bead j+1 (none for j = n: q = 0)
+            ib = iv + b + 3 if j < n else iv + b
+        g0, g1, g2 = q * (y[ib] - v0), q * (y[ib + 1] - v1), q * (y[ib + 2] - v2)
+        dy[iv + b] += g0 * inv_mb
+        dy[iv + b + 1] += g1 * inv_mb
+        dy[iv + b + 2] += g2 * inv_mb
+        r = math.sqrt(y[b] * y[b] + y[b + 1] * y[b + 1] + y[b + 2] * y[b + 2])
+        P_mass += dm_b * (0.5 * (v0 * v0 + v1 * v1 + v2 * v2) - mu / r) + v0 * g0 + v1 * g1 + v2 * g2
+    vS0, vS1, vS2 = y[iv], y[iv + 1], y[iv + 2]
+    if Q0 < 0.0:  # the station receives the tether at bead 1's velocity
+        q = -Q0
+        gS[0], gS[1], gS[2] = q * (y[iv + 3] - vS0), q * (y[iv + 4] - vS1), q * (y[iv + 5] - vS2)
+    rS = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+    P_mass += -Q0 * (0.5 * (vS0 * vS0 + vS1 * vS1 + vS2 * vS2) - mu / rS) + vS0 * gS[0] + vS1 * gS[1] + vS2 * gS[2]
+    return P_mass
+
+
+@nb.njit(**_JIT)
 def deriv(t, y, p, u, n, dy, work):
     """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
     ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads. A pure function of (t, y, p, u): an
@@ -168,6 +203,9 @@ def deriv(t, y, p, u, n, dy, work):
     brake = p[L.P_DEPLOYER] > 0.5
     released = y[idsc + L.DSC_RELEASED] > 0.5
     l0dot = Ldot / (n + 1)
+    moving = Ldot != 0.0  # pay-out / reel-in terms (skipped at fixed length: the paper's case)
+    inv_l0 = 1.0 / l0
+    l0rate = l0dot * inv_l0
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S = work[18:21], work[21:24]
@@ -192,17 +230,16 @@ def deriv(t, y, p, u, n, dy, work):
     d_seg = D / l0
     inv_mb = 1.0 / m_b
     rho = p[L.P_RHO]
-    Q0 = rho * Ldot  # mass flux out of the station [kg/s] (< 0 when reeling in)
     P_act = 0.0
     P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
     P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
-    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
     stretch = 0.0
     T_exit = 0.0
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
     n_seg = n if released else n + 1
+    F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
     for j in range(n + 1):
         if j == n:
             bx, by, bz = att_P[0], att_P[1], att_P[2]
@@ -211,35 +248,37 @@ def deriv(t, y, p, u, n, dy, work):
             b = 3 * (j + 1)
             bx, by, bz = y[b], y[b + 1], y[b + 2]
             bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-        if j < n_seg:
-            dx, dyy, dz = bx - ax, by - ay, bz - az
-            l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-            inv_l = 1.0 / l
-            ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
-            ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
-            f_el = c_seg * (l - l0)
-            f = f_el + d_seg * (ldot - l * l0dot / l0)
-            if j == 0 and not brake:
-                f += F_act
-            if slack > 0.5:
-                if f < 0.0:
-                    f = 0.0
-                if f_el < 0.0:
-                    f_el = 0.0
-            stretch += l - l0
-            if j == 0:
-                T_exit = f
-            # power bookkeeping: total = elastic (conservative) + actuator + rest
-            p_tot = -f * ldot
-            p_act = 0.0
-            if j == 0 and f > 0.0 and not brake:
-                p_act = -F_act * ldot
-            P_act += p_act
-            P_rest += p_tot + f_el * ldot - p_act
-            P_l0 += f_el * (1.0 + 0.5 * (l - l0) / l0) * l0dot
-            fx, fy, fz = f * ex, f * ey, f * ez
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        inv_l = 1.0 / l
+        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
+        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * (ldot - l * l0rate)
+        if j == 0:
+            f += F_par
+        if slack > 0.5:
+            if f < 0.0:
+                f = 0.0
+            if f_el < 0.0:
+                f_el = 0.0
+        if released and j == n:  # the capsule's segment is cut
+            f = 0.0
+            f_el = 0.0
         else:
-            fx, fy, fz = 0.0, 0.0, 0.0
+            stretch += l - l0
+        if j == 0:
+            T_exit = f
+        # power bookkeeping: total = elastic (conservative) + actuator + rest
+        p_tot = -f * ldot
+        p_act = 0.0
+        if j == 0 and f > 0.0:
+            p_act = -F_par * ldot
+        P_act += p_act
+        P_rest += p_tot + f_el * ldot - p_act
+        if moving:
+            P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
+        fx, fy, fz = f * ex, f * ey, f * ez
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
@@ -248,53 +287,31 @@ def deriv(t, y, p, u, n, dy, work):
             b = 3 * j  # bead j: this segment pulls it forward, the previous one back
             x0, x1, x2 = y[b], y[b + 1], y[b + 2]
             r2 = x0 * x0 + x1 * x1 + x2 * x2
-            r = math.sqrt(r2)
-            k = -mu / (r2 * r)
-            v0, v1, v2 = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-            # momentum flux through bead j (upwind velocity), and its mass rate
-            if Q0 >= 0.0:
-                q = Q0 * (1.0 - (j - 1) / n)  # from body j-1 (station CM for j = 1)
-                ib = iv + b - 3
-                g0, g1, g2 = q * (y[ib] - v0), q * (y[ib + 1] - v1), q * (y[ib + 2] - v2)
-            else:
-                q = -Q0 * (1.0 - j / n)  # from bead j+1 (none for j = n)
-                if j < n:
-                    ib = iv + b + 3
-                    g0, g1, g2 = q * (y[ib] - v0), q * (y[ib + 1] - v1), q * (y[ib + 2] - v2)
-                else:
-                    g0, g1, g2 = 0.0, 0.0, 0.0
-            dy[iv + b] = (fx - pfx + g0) * inv_mb + k * x0
-            dy[iv + b + 1] = (fy - pfy + g1) * inv_mb + k * x1
-            dy[iv + b + 2] = (fz - pfz + g2) * inv_mb + k * x2
-            if Q0 != 0.0:
-                P_mass += (rho * Ldot / n) * (0.5 * (v0 * v0 + v1 * v1 + v2 * v2) - mu / r) \
-                    + v0 * g0 + v1 * g1 + v2 * g2
+            k = -mu / (r2 * math.sqrt(r2))
+            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
+            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
+            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
         pfx, pfy, pfz = fx, fy, fz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
+    gS = work[48:51]  # momentum flux into the station (reel-in)
+    gS[0] = gS[1] = gS[2] = 0.0
+    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
+    if moving:
+        P_mass = _momentum_flux(y, n, rho * Ldot, m_b, mu, dy, gS)
 
     # rigid bodies
     M_P = p[L.P_MP]
-    gS0, gS1, gS2 = 0.0, 0.0, 0.0  # momentum flux into the station (reel-in)
-    if Q0 < 0.0:
-        q = -Q0
-        gS0, gS1, gS2 = q * (y[iv + 3] - y[iv]), q * (y[iv + 4] - y[iv + 1]), q * (y[iv + 5] - y[iv + 2])
-    if Q0 != 0.0:
-        vS0, vS1, vS2 = y[iv], y[iv + 1], y[iv + 2]
-        rS = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-        P_mass += -Q0 * (0.5 * (vS0 * vS0 + vS1 * vS1 + vS2 * vS2) - mu / rS) + vS0 * gS0 + vS1 * gS1 + vS2 * gS2
     _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
     _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
     _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
     _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
     bS, bP = iv, iv + 3 * (n + 1)
-    dy[bS] = (F_S[0] + G_S[0] + gS0) / M_S
-    dy[bS + 1] = (F_S[1] + G_S[1] + gS1) / M_S
-    dy[bS + 2] = (F_S[2] + G_S[2] + gS2) / M_S
     for k in range(3):
+        dy[bS + k] = (F_S[k] + G_S[k] + gS[k]) / M_S
         dy[bP + k] = (F_P[k] + G_P[k]) / M_P
     _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
     _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)

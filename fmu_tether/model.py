@@ -122,7 +122,11 @@ class TetherModel:
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
-        self._auto_key = None  # (L_lo) of the last automatic step choice
+        self._auto_key = None  # shortest length L_lo of the last automatic step choice
+        self._i_L = L.off_dep(n) + L.DEP_L
+        self._brake = self.values["deployer"] == "brake"
+        self._L_max, self._L_min = float(self.p[L.P_LMAX]), float(self.p[L.P_LMIN])
+        self._v = 0.0  # v_reel [m/s]
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
         self.buf = dyn.make_buffers(n)
@@ -177,20 +181,6 @@ class TetherModel:
         Ld = self.L_dep
         return self.dL_dep == 0.0 and (Ld != self.values["L_T"] or Ld >= self.p[L.P_LMAX])
 
-    def _update_step(self, h: float) -> None:
-        """Automatic internal step from the shortest deployed length over the coming step."""
-        if self.values["max_step"] > 0.0:
-            return
-        Ld = self.L_dep
-        if self.p[L.P_DEPLOYER] < 0.5:
-            v = float(dyn.winch_rate(self.y, self.p, self.u, self.n))
-            L_lo = max(min(Ld, Ld + v * h), float(self.p[L.P_LMIN]))
-        else:
-            L_lo = Ld  # a brake spool only pays out
-        if L_lo != self._auto_key:
-            self._auto_key = L_lo
-            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo)
-
     @property
     def max_step(self) -> float:
         """Largest internal RK4 step [s]."""
@@ -200,10 +190,25 @@ class TetherModel:
     def max_step(self, value: float) -> None:
         self._max_step = float(value)
         self._h_nsub = (None, 1)
+        self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
 
     def substeps(self, h: float) -> int:
         """Number of RK4 steps (of equal length <= max_step) over a communication step h [s]."""
         return max(1, int(math.ceil(h / self._max_step - 1e-9)))
+
+    def _update_step(self, h: float) -> None:
+        """Automatic internal step from the shortest deployed length over the coming step."""
+        Ld = float(self.y[self._i_L])
+        if self._brake:
+            L_lo = Ld  # a brake spool only pays out
+        else:
+            v = self._v
+            if (v > 0.0 and Ld >= self._L_max) or (v < 0.0 and Ld <= self._L_min):
+                v = 0.0
+            L_lo = max(min(Ld, Ld + v * h), self._L_min)
+        if L_lo != self._auto_key:
+            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo)
+            self._auto_key = L_lo
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
                 v_reel: float | None = None, release: bool | None = None) -> bool:
@@ -219,18 +224,26 @@ class TetherModel:
         if F_act is not None:
             self.F_act = float(F_act)
         if v_reel is not None:
-            self.u[L.U_V_REEL] = float(v_reel)
+            self._v = float(v_reel)
         if release:
             self.release_cmd = True
-        F = self.F_act
-        self.u[L.U_F_ACT] = F
-        if not (math.isfinite(F) and math.isfinite(self.u[L.U_V_REEL])):
+        F, v = self.F_act, self._v
+        if not (math.isfinite(F) and math.isfinite(v)):
             return False
-        if self.release_cmd and not self.released:
-            self.release_now()
+        u = self.u
+        u[0] = F
+        u[1] = v
         t0 = self.time
+        if (self.rule == "never" and not self.release_cmd) or self.released:  # no event to watch
+            if not self._advance_raw(h, sensors_out, t0):
+                return False
+            self.time = t0 + h
+            return True
+        if self.release_cmd:
+            self.release_now()
+            return self.advance(h, None, sensors_out)
         rule = self.rule
-        if rule == "time" and not self.released and self.values["release_time"] <= t0 + h:
+        if rule == "time" and self.values["release_time"] <= t0 + h:
             t_r = self.values["release_time"]
             if t0 < t_r < t0 + h:  # split the step at the release time
                 y_save = self.y.copy()
@@ -244,23 +257,24 @@ class TetherModel:
                 return True
             if t_r <= t0:
                 self.release_now(t0)
-            else:  # at the end of this step
-                if not self._advance_raw(h, sensors_out, t0):
-                    return False
-                self.time = t0 + h
-                self.release_now(self.time)
-                return True
-        th_prev = chord_angle(self.y, self.n) if rule == "vertical" and not self.released else 0.0
+                return self.advance(h, None, sensors_out)
+            if not self._advance_raw(h, sensors_out, t0):  # t_r at the end of this step
+                return False
+            self.time = t0 + h
+            self.release_now(self.time)
+            return True
+        th_prev = chord_angle(self.y, self.n) if rule == "vertical" else 0.0
         if not self._advance_raw(h, sensors_out, t0):
             return False
         self.time = t0 + h
-        if rule == "vertical" and not self.released and th_prev > 0.0 and self.vertical_armed():
+        if rule == "vertical" and th_prev > 0.0 and self.vertical_armed():
             if chord_angle(self.y, self.n) <= 0.0:
                 self.release_now(self.time)
         return True
 
     def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
-        self._update_step(h)
+        if (self._v != 0.0 or self._brake or self._auto_key is None) and self.values["max_step"] <= 0.0:
+            self._update_step(h)
         h_last, nsub = self._h_nsub
         if h != h_last:
             nsub = self.substeps(h)
