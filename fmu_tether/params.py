@@ -8,6 +8,7 @@ Units are SI throughout (``rho_T`` in kg/m: the paper's 5.76 kg/km is 5.76e-3 kg
 """
 from __future__ import annotations
 
+import datetime
 import math
 from dataclasses import dataclass
 
@@ -168,6 +169,10 @@ def validate(values: dict, n: int) -> dict:
         if choices is not None and v not in choices:
             raise ParameterError(name, v, "must be one of " + ", ".join(choices))
         out[name] = v
+    try:
+        datetime.datetime.fromisoformat(out["epoch"].replace("Z", "+00:00"))
+    except ValueError:
+        raise ParameterError("epoch", out["epoch"], "must be an ISO 8601 date-time, e.g. 2026-01-01T00:00:00Z") from None
     if out["L_max"] == 0.0:
         out["L_max"] = out["L_T"]
     L_min = L_MIN_SEGMENT * (n + 1)

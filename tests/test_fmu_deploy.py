@@ -5,7 +5,10 @@ scipy, an independent momentum sum, and a one-degree-of-freedom spring-damper fo
 """
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -136,7 +139,7 @@ def test_momentum_conserved_in_payout_and_reel_in_without_gravity():
 def test_bad_mission_parameters_name_the_parameter():
     for over, name in [({"deployer": "motor"}, "deployer"), ({"release_rule": "soon"}, "release_rule"),
                        ({"L_max": 100.0}, "L_max"), ({"J_P_zz": 100.0}, "J_P_zz"), ({"a_P": -1.0}, "a_P"),
-                       ({"L_T": 10.0}, "L_T")]:
+                       ({"L_T": 10.0}, "L_T"), ({"epoch": "yesterday"}, "epoch")]:
         with pytest.raises(P.ParameterError, match=f"invalid parameter {name} ") as e:
             P.resolve("backswing", over, N)
         assert "\n" not in str(e.value)
@@ -204,3 +207,23 @@ def test_energy_balance_closes_through_a_damped_deployment_and_snap():
     assert peak > 100.0  # the snap loads the tether
     assert abs(rec[-1, O["W_reel"]]) > 10 * err.max() and abs(rec[-1, O["E_paid"]]) > 10 * err.max()
     assert err.max() < 1e-3 * peak
+
+
+def test_raw_fmi_bad_string_parameters_name_them(tmp_path):
+    """Through the raw FMI API (the host's checks bypassed): a bad deployer or release rule is an
+    FMI error (fmi2Fatal from exitInitializationMode) whose message names the parameter."""
+    from test_fmu_host import RAW
+
+    cases = {"deployer": ["string", "deployer", "motor"], "release_rule": ["string", "release_rule", "soon"],
+             "good": ["string", "release_rule", "vertical"]}
+    script = tmp_path / "raw.py"
+    script.write_text(RAW)
+    r = subprocess.run([sys.executable, str(script), str(ensure_fmu(N)), json.dumps(cases)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for name, text in [("deployer", "invalid parameter deployer = 'motor': must be one of winch, brake"),
+                       ("release_rule", "invalid parameter release_rule = 'soon': must be one of never, time, vertical")]:
+        assert res[name]["status"] == 4, res[name]
+        assert any(text in m for m in res[name]["messages"]), res[name]["messages"]
+    assert res["good"]["status"] == 0
