@@ -100,15 +100,16 @@ SCENARIOS.update({
         _n=20, _t_end=1000.0, _t_end_unit="s",
         _doc="dynamic release: the back-swing, released where the chord crosses the local vertical",
     ),
-    # ISS case, the paper's tether: from 500 m, capsule ejected downwards at 2 m/s; with the
-    # winch paying out at v_reel = 5 m/s (the plant alone) the capsule swings ahead and the pay-out
-    # stops at L_max = 20 km after ~3900 s; it then swings back through the vertical.
+    # ISS case, the paper's tether: from 500 m, capsule ejected downwards at 8 m/s; with the
+    # winch paying out at the same constant v_reel = 8 m/s (the plant alone: `_v_reel`, for the
+    # tools) the capsule swings ahead (up to 1.02 rad), the pay-out stops at L_max = 20 km after
+    # 2438 s (a snap load), and the capsule swings back through the vertical at ~3270 s.
     "deployment": dict(
         L_T=500.0, L_max=20.0e3, rho_T=0.3e-3, M_S=415.0e3, M_P=170.0, EA_T=3.15e4, D_T=2500.0,
-        h_orbit=400.0e3, theta_0=0.0, phi_0=0.0, strain_0=0.0, v_eject=2.0,
+        h_orbit=400.0e3, theta_0=0.0, phi_0=0.0, strain_0=0.0, v_eject=8.0,
         deployer="winch", release_rule="vertical",
-        _n=20, _t_end=6000.0, _t_end_unit="s", _v_reel=5.0,
-        _doc="deployment: ISS, 170 kg capsule from 500 m to 20 km (v_reel 5 m/s), back-swing, release at the vertical",
+        _n=20, _t_end=3600.0, _t_end_unit="s", _v_reel=8.0,
+        _doc="deployment: ISS, 170 kg capsule from 500 m to 20 km (v_reel 8 m/s), back-swing, release at the vertical",
     ),
 })
 DEFAULT_SCENARIO = "backswing"
