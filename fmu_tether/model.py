@@ -83,14 +83,18 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
 
 def chord_angle(y: np.ndarray, n: int) -> float:
     """In-plane angle [rad] of the station-capsule chord from the local vertical (positive
-    ahead, +e_t), in the station's orbital frame: atan2(u_P, r_P)."""
+    ahead, +e_t), in the station's orbital frame: atan2(u_P, r_P). Plain float arithmetic (it
+    runs at every communication point of rule ``vertical``)."""
     iv = L.off_v(n)
-    XS, VS = y[0:3], y[iv:iv + 3]
-    d = y[3 * (n + 1):3 * (n + 1) + 3] - XS
-    e_r = XS / np.linalg.norm(XS)
-    h = np.cross(XS, VS)
-    e_t = np.cross(h / np.linalg.norm(h), e_r)
-    return math.atan2(float(d @ e_t), float(-(d @ e_r)))
+    ip = 3 * (n + 1)
+    X0, X1, X2, V0, V1, V2 = y[0:3].tolist() + y[iv:iv + 3].tolist()
+    d0, d1, d2 = (y[ip:ip + 3] - y[0:3]).tolist()
+    h0, h1, h2 = X1 * V2 - X2 * V1, X2 * V0 - X0 * V2, X0 * V1 - X1 * V0
+    # e_t is along h x X (positive scale factors do not change atan2)
+    t0, t1, t2 = h1 * X2 - h2 * X1, h2 * X0 - h0 * X2, h0 * X1 - h1 * X0
+    rX = math.sqrt(X0 * X0 + X1 * X1 + X2 * X2)
+    rt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    return math.atan2((d0 * t0 + d1 * t1 + d2 * t2) / rt, -(d0 * X0 + d1 * X1 + d2 * X2) / rX)
 
 
 _STATE_MAGIC = b"TPS1"
@@ -136,6 +140,7 @@ class TetherModel:
         self.release_cmd = False  # the latched release input
         self.time = 0.0
         self.rule = self.values["release_rule"]
+        self._chord = (None, 0.0)  # (time, chord angle) at the last communication point
         self.refresh_outputs()
 
     @property
@@ -263,12 +268,18 @@ class TetherModel:
             self.time = t0 + h
             self.release_now(self.time)
             return True
-        th_prev = chord_angle(self.y, self.n) if rule == "vertical" else 0.0
+        th_prev = 0.0
+        if rule == "vertical":  # the angle at this communication point (cached from the last step)
+            t_c, th_prev = self._chord
+            if t_c != t0:
+                th_prev = chord_angle(self.y, self.n)
         if not self._advance_raw(h, sensors_out, t0):
             return False
         self.time = t0 + h
-        if rule == "vertical" and th_prev > 0.0 and self.vertical_armed():
-            if chord_angle(self.y, self.n) <= 0.0:
+        if rule == "vertical":
+            th = chord_angle(self.y, self.n)
+            self._chord = (self.time, th)
+            if th_prev > 0.0 and th <= 0.0 and self.vertical_armed():
                 self.release_now(self.time)
         return True
 
@@ -309,4 +320,5 @@ class TetherModel:
             raise ValueError("FMU state blob contains non-finite values")
         self.y[:] = y
         self.time, self.F_act = t, F
+        self._chord = (None, 0.0)
         self.refresh_outputs()

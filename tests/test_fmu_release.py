@@ -106,3 +106,25 @@ def test_dynamic_release_at_the_vertical_is_lower_than_static(static_release):
           f"static {rp_static:.0f} m")
     assert rp_dyn < rp_static - 50.0e3
     assert rp_dyn == pytest.approx(rp_rod, abs=1.5e3)
+
+
+def test_fmu_state_carries_the_deployment_and_the_release():
+    """get/set and serialize/deserialize FMU state across a pay-out and a release (rule time at
+    10 s): re-running from a state taken before gives bit-identical outputs, released included."""
+    over = {"release_rule": "time", "release_time": 10.0, "L_max": 20.1e3}
+
+    def run_from(plant, k0, k1):
+        return np.array([plant.scalars() for _ in range(k0, k1) if plant.step(0.0, 1.0, v_reel=2.0)])
+
+    with PlantFMU(ensure_fmu(N), "backswing", over) as plant:
+        run_from(plant, 0, 5)
+        s = plant.get_state()
+        blob = plant.serialize_state()
+        a = run_from(plant, 5, 20)
+        plant.set_state(s)
+        b = run_from(plant, 5, 20)
+        plant.deserialize_state(blob)
+        c = run_from(plant, 5, 20)
+    assert a[3, O["released"]] == 0.0 and a[4, O["released"]] == 1.0 and a[-1, O["t_release"]] == 10.0  # t = 9, 10
+    assert a[-1, O["L_dep"]] == pytest.approx(20.0e3 + 2.0 * 20, abs=1e-6)
+    assert np.array_equal(a, b) and np.array_equal(a, c)
