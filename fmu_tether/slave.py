@@ -290,10 +290,13 @@ class TetherPlantBase(Fmi2Slave):
     def _build_model(self) -> None:
         if self._model is not None:
             return
-        model = TetherModel(self._effective_values(), self.n)  # validates (ParameterError)
+        raw = self._effective_values()
+        model = TetherModel(raw, self.n)  # validates (ParameterError)
         self._model = model
         for name in P.PARAMETERS:
-            self._reals[self._vr_param[name]] = model.values[name]
+            # the value as given (L_max = 0 stays 0, "= L_T"): the declared start value must not
+            # become a resolved one that would override another scenario's preset
+            self._reals[self._vr_param[name]] = raw.get(name, model.values[name])
         self._slack = model.values["slack"]
         model.F_act = float(self._reals[self._vr_F])
         self._refresh(dyn.OUT_ALL)
