@@ -477,12 +477,15 @@ def specific_energy(r, v, j2: bool = False, mu: float = MU_EARTH) -> np.ndarray:
 def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAULT_BETA, j2: bool = True,
               t_max: float = DEFAULT_MAX_DAYS * 86400.0, h_entry: float = H_ENTRY, h_ground: float = 0.0,
               rtol: float = 1e-10, atol_r: float = 1e-4, atol_v: float = 1e-7, method: str = "DOP853",
+              rtol_entry: float = 1e-8, atol_r_entry: float = 1e-3, atol_v_entry: float = 1e-5,
               mu: float = MU_EARTH) -> Trajectory:
     """Fly a point mass from ``r0``, ``v0`` (Q frame, [m], [m/s]) at ``tau0`` s after the epoch for at
     most ``t_max`` [s]: gravity (+ J2), drag through ``atmosphere`` (an object with
     ``density(h, lat_deg, lon_deg, tau)``; None: vacuum) with ballistic coefficient ``beta``
     [kg/m^2], co-rotating with the Earth. Events: first downward crossing of ``h_entry`` and the
-    ground ``h_ground`` (terminal); altitudes geodetic WGS84."""
+    ground ``h_ground`` (terminal); altitudes geodetic WGS84. Two phases: down to the entry interface
+    with ``rtol`` / ``atol_r`` [m] / ``atol_v`` [m/s], below it (drag-dominated) with the looser
+    ``rtol_entry`` / ``atol_r_entry`` / ``atol_v_entry``. A start below ``h_entry`` has no entry event."""
     if not (beta > 0 and math.isfinite(beta)):
         raise EntryError(f"ballistic coefficient beta = {beta!r} kg/m^2 must be a finite number > 0")
     if not (t_max > 0 and math.isfinite(t_max)):
@@ -528,30 +531,53 @@ def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAU
         return geodetic_scalar(y[0], y[1], y[2])[1] - h_entry
 
     ev_entry.direction = -1.0
+    ev_entry.terminal = True
 
     def ev_ground(t, y):
         return geodetic_scalar(y[0], y[1], y[2])[1] - h_ground
 
     ev_ground.terminal = True
     ev_ground.direction = -1.0
-    atol = np.array([atol_r] * 3 + [atol_v] * 3)
     w0 = _time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, float(t_max)), y0, method=method, rtol=rtol, atol=atol,
-                    events=(ev_entry, ev_ground))
+    ts, ys = [], []
+    t_entry = y_entry = t_ground = y_ground = None
+    t_start, y_start, message = 0.0, y0, ""
+    if geodetic_scalar(*y0[:3])[1] > h_entry:
+        # phase 1: orbit down to the entry interface, tight tolerances
+        sol = solve_ivp(rhs, (0.0, float(t_max)), y0, method=method, rtol=rtol,
+                        atol=np.array([atol_r] * 3 + [atol_v] * 3), events=(ev_entry, ev_ground))
+        if sol.status < 0:
+            raise EntryError(f"the integration failed: {sol.message}")
+        ts.append(sol.t)
+        ys.append(sol.y.T)
+        message = sol.message
+        if len(sol.t_events[0]):
+            t_entry, y_entry = float(sol.t_events[0][0]), sol.y_events[0][0]
+            t_start, y_start = t_entry, y_entry
+        else:
+            t_start = None
+    if t_start is not None and t_start < t_max:
+        # phase 2: below the entry interface the flight is drag-dominated; the atmosphere's own
+        # uncertainty (10-20 %) dwarfs the integration error, so the tolerances are relaxed (this
+        # also keeps the step size from collapsing on pymsis's float32 density).
+        sol = solve_ivp(rhs, (t_start, float(t_max)), y_start, method=method, rtol=rtol_entry,
+                        atol=np.array([atol_r_entry] * 3 + [atol_v_entry] * 3), events=(ev_ground,))
+        if sol.status < 0:
+            raise EntryError(f"the integration failed: {sol.message}")
+        ts.append(sol.t[1:] if ts else sol.t)
+        ys.append(sol.y.T[1:] if ys else sol.y.T)
+        message = sol.message
+        if len(sol.t_events[0]):
+            t_ground, y_ground = float(sol.t_events[0][0]), sol.y_events[0][0]
     wall = _time.perf_counter() - w0
-    if sol.status < 0:
-        raise EntryError(f"the integration failed: {sol.message}")
-    Y = sol.y.T
+    T_ = np.concatenate(ts)
+    Y = np.concatenate(ys)
     lat, h = geodetic(Y[:, 0], Y[:, 1], Y[:, 2])
     # Earth-fixed longitude (frozen precession/nutation)
-    lon = np.degrees(np.arctan2(Y[:, 1], Y[:, 0]) - W * (tau0 + sol.t))
+    lon = np.degrees(np.arctan2(Y[:, 1], Y[:, 0]) - W * (tau0 + T_))
     lon = (lon + 180.0) % 360.0 - 180.0
-    te = sol.t_events[0]
-    tg = sol.t_events[1]
-    return Trajectory(sol.t, Y[:, :3], Y[:, 3:], h, np.degrees(lat), lon,
-                      float(te[0]) if len(te) else None, sol.y_events[0][0] if len(te) else None,
-                      float(tg[0]) if len(tg) else None, sol.y_events[1][0] if len(tg) else None,
-                      counter[0], wall, sol.message)
+    return Trajectory(T_, Y[:, :3], Y[:, 3:], h, np.degrees(lat), lon, t_entry, y_entry, t_ground, y_ground,
+                      counter[0], wall, message)
 
 
 def lifetime_estimate(a: float, ecc: float, beta: float, profile, *, incl: float = DEFAULT_INCL,
