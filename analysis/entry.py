@@ -35,9 +35,9 @@ co-rotates) and the ballistic coefficient ``beta = m / (C_D A)`` [kg/m^2] (defau
 entry interface (first downward crossing of 120 km, not terminal) and the ground (terminal).
 
 Atmosphere (:func:`make_atmosphere`): ``msis`` (pymsis NRLMSIS 2.1 at every evaluation, with
-F10.7, F10.7a and Ap given so it never downloads), ``msis-table`` (default: a log-interpolated
-table of density vs altitude from pymsis, averaged along one revolution of the initial orbit at
-the epoch's conditions) or ``exponential`` (the piecewise-exponential CIRA-72 table of Vallado,
+F10.7, F10.7a and Ap given so it never downloads), ``msis-table`` (default: above the entry
+interface a log-interpolated table of density vs altitude from pymsis, averaged along one
+revolution of the initial orbit at the epoch's conditions; below it pymsis directly) or ``exponential`` (the piecewise-exponential CIRA-72 table of Vallado,
 *Fundamentals of Astrodynamics*, Table 8-4; also the fallback, with a warning, if pymsis fails).
 """
 from __future__ import annotations
@@ -329,6 +329,7 @@ class TableAtmosphere:
         self.h = np.asarray(heights, dtype=float)
         self.logrho = np.log(np.asarray(rho, dtype=float))
         self.source = source
+        self.below = None  # the atmosphere below the entry interface (msis-table: direct NRLMSIS)
         self._hl, self._ll = self.h.tolist(), self.logrho.tolist()
         self._top_slope = (self._ll[-1] - self._ll[-2]) / (self._hl[-1] - self._hl[-2])
 
@@ -393,9 +394,10 @@ def make_atmosphere(kind: str, earth: EarthFrame | None = None, *, r_q0=None, v_
         if warnings is not None:
             warnings.append(msg)
         return ExponentialAtmosphere(scale)
+    msis.table = table
     if kind == "msis":
-        msis.table = table
         return msis
+    table.below = msis
     return table
 
 
@@ -485,7 +487,8 @@ def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAU
     [kg/m^2], co-rotating with the Earth. Events: first downward crossing of ``h_entry`` and the
     ground ``h_ground`` (terminal); altitudes geodetic WGS84. Two phases: down to the entry interface
     with ``rtol`` / ``atol_r`` [m] / ``atol_v`` [m/s], below it (drag-dominated) with the looser
-    ``rtol_entry`` / ``atol_r_entry`` / ``atol_v_entry``. A start below ``h_entry`` has no entry event."""
+    ``rtol_entry`` / ``atol_r_entry`` / ``atol_v_entry`` and, if the atmosphere has an attribute
+    ``below`` (the ``msis-table``), that atmosphere. A start below ``h_entry`` has no entry event."""
     if not (beta > 0 and math.isfinite(beta)):
         raise EntryError(f"ballistic coefficient beta = {beta!r} kg/m^2 must be a finite number > 0")
     if not (t_max > 0 and math.isfinite(t_max)):
@@ -497,35 +500,43 @@ def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAU
     W = OMEGA_EARTH
     kJ2 = 1.5 * J2_EARTH * mu * WGS84_A ** 2 if j2 else 0.0
     inv_beta = 0.5 / beta
-    need_lon = isinstance(atm, MsisAtmosphere)
     counter = [0]
-    dens = atm.density if atm is not None else None
     sqrt, atan2, degrees = math.sqrt, math.atan2, math.degrees
 
-    def rhs(t, y):
-        counter[0] += 1
-        x, yy, z, vx, vy, vz = y
-        r2 = x * x + yy * yy + z * z
-        r = sqrt(r2)
-        k = -mu / (r2 * r)
-        ax, ay, az = k * x, k * yy, k * z
-        if kJ2:
-            f = -kJ2 / (r2 * r2 * r)
-            q = 5.0 * z * z / r2
-            ax += f * x * (1.0 - q)
-            ay += f * yy * (1.0 - q)
-            az += f * z * (3.0 - q)
-        if dens is not None and r < WGS84_A + H_TOP:
-            lat, h = geodetic_scalar(x, yy, z)
-            if h < H_TOP:
-                lon = degrees(atan2(yy, x) - W * (tau0 + t)) if need_lon else 0.0
-                rho = dens(h, degrees(lat), lon, tau0 + t)
-                wx, wy, wz = vx + W * yy, vy - W * x, vz
-                c = -inv_beta * rho * sqrt(wx * wx + wy * wy + wz * wz)
-                ax += c * wx
-                ay += c * wy
-                az += c * wz
-        return (vx, vy, vz, ax, ay, az)
+    def make_rhs(atm_):
+        dens = atm_.density if atm_ is not None else None
+        need_lon = isinstance(atm_, MsisAtmosphere)
+
+        def rhs(t, y):
+            counter[0] += 1
+            x, yy, z, vx, vy, vz = y
+            r2 = x * x + yy * yy + z * z
+            r = sqrt(r2)
+            k = -mu / (r2 * r)
+            ax, ay, az = k * x, k * yy, k * z
+            if kJ2:
+                f = -kJ2 / (r2 * r2 * r)
+                q = 5.0 * z * z / r2
+                ax += f * x * (1.0 - q)
+                ay += f * yy * (1.0 - q)
+                az += f * z * (3.0 - q)
+            if dens is not None and r < WGS84_A + H_TOP:
+                lat, h = geodetic_scalar(x, yy, z)
+                if h < H_TOP:
+                    lon = degrees(atan2(yy, x) - W * (tau0 + t)) if need_lon else 0.0
+                    rho = dens(h, degrees(lat), lon, tau0 + t)
+                    wx, wy, wz = vx + W * yy, vy - W * x, vz
+                    c = -inv_beta * rho * sqrt(wx * wx + wy * wy + wz * wz)
+                    ax += c * wx
+                    ay += c * wy
+                    az += c * wz
+            return (vx, vy, vz, ax, ay, az)
+
+        return rhs
+
+    rhs = make_rhs(atm)
+    below = getattr(atm, "below", None)
+    rhs_entry = make_rhs(below) if below is not None else rhs
 
     def ev_entry(t, y):
         return geodetic_scalar(y[0], y[1], y[2])[1] - h_entry
@@ -560,7 +571,7 @@ def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAU
         # phase 2: below the entry interface the flight is drag-dominated; the atmosphere's own
         # uncertainty (10-20 %) dwarfs the integration error, so the tolerances are relaxed (this
         # also keeps the step size from collapsing on pymsis's float32 density).
-        sol = solve_ivp(rhs, (t_start, float(t_max)), y_start, method=method, rtol=rtol_entry,
+        sol = solve_ivp(rhs_entry, (t_start, float(t_max)), y_start, method=method, rtol=rtol_entry,
                         atol=np.array([atol_r_entry] * 3 + [atol_v_entry] * 3), events=(ev_ground,))
         if sol.status < 0:
             raise EntryError(f"the integration failed: {sol.message}")
