@@ -155,12 +155,12 @@ def test_placement_and_frame_chain_against_gmst():
             assert (lon - lon_r + 180) % 360 - 180 == pytest.approx(0, abs=0.05)
             # the frozen-precession rotation of the integration frame vs astropy at that instant
             itrs = earth.q_to_itrs(earth.C0 @ rg, tau)[0]
-            lat_q, lon_q, _ = _lat_lon_bowring(itrs)
+            lat_q, lon_q, h_q = _lat_lon_bowring(itrs)
             assert lat_q == pytest.approx(lat, abs=1e-3)
             assert (lon_q - lon + 180) % 360 - 180 == pytest.approx(0, abs=1e-3)
             # closed-form geodetic vs the iterative one
             la, hh = E.geodetic_scalar(*itrs)
-            assert math.degrees(la) == pytest.approx(lat_q, abs=1e-9) and hh == pytest.approx(_, abs=1e-3)
+            assert math.degrees(la) == pytest.approx(lat_q, abs=1e-9) and hh == pytest.approx(h_q, abs=1e-3)
 
 
 def test_landing_point_against_independent_frames():
@@ -240,3 +240,40 @@ def test_cli_state_json_plots_and_errors(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     assert cmd_entry.main(["--state", st, "--beta", "-1"]) == 2
     assert "beta" in capsys.readouterr().err
+    assert cmd_entry.main(["--state", st, "--epoch", "yesterday"]) == 2
+    assert "epoch 'yesterday'" in capsys.readouterr().err
+
+
+def test_cli_on_a_recording_without_the_release(capsys):
+    """A reference recording of the plant before the release outputs: read by the real reader, then
+    a one-line error naming what is missing."""
+    from pathlib import Path
+
+    rec = Path(__file__).resolve().parents[1] / "recordings" / "backswing_initial.mcap"
+    assert cmd_entry.main([str(rec)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "lack x_P" in err
+
+
+def test_lifetime_estimate_circular_quadrature_and_full_propagation():
+    """Circular orbit, exponential profile, polar (no rotation factor): the estimate equals the
+    quadrature of da/dt = -rho(a) sqrt(mu a) / beta; and in the ISS case (exponential atmosphere)
+    it is within 15 % of the full propagation."""
+    from scipy.integrate import quad
+
+    rho0, H, beta = 3e-10, 40e3, 100.0
+    R_mean = E.WGS84_A * (1 - E.WGS84_F / 2)
+    prof = lambda h: rho0 * np.exp(-(np.asarray(h) - 200e3) / H)  # noqa: E731
+    a0 = R_mean + 250e3
+    est = E.lifetime_estimate(a0, 0.0, beta, prof, incl=math.pi / 2, h_stop=150e3)
+    ref, _ = quad(lambda a: beta / (prof(a - R_mean) * math.sqrt(MU * a)), R_mean + 150e3, a0, epsrel=1e-10)
+    assert est == pytest.approx(ref, rel=1e-3)
+    from analysis.release import dynamic_release
+
+    d = dynamic_release(20e3, 0.6)
+    r0, v0 = np.array([d.r, 0, 0]), np.array([0, d.v_t, 0])
+    full = E.entry_from_state(r0, v0, atmosphere="exponential", max_days=30).report
+    short = E.entry_from_state(r0, v0, atmosphere="exponential", max_days=0.5).report
+    assert full.entered and full.lifetime_method == "propagated"
+    assert not short.entered and short.lifetime_method == "orbit-averaged estimate"
+    assert short.lifetime_days == pytest.approx(full.lifetime_days, rel=0.15)
