@@ -385,16 +385,18 @@ def make_atmosphere(kind: str, earth: EarthFrame | None = None, *, r_q0=None, v_
         return NoAtmosphere()
     if kind == "exponential":
         return ExponentialAtmosphere(scale)
+    if kind == "msis-table" and (r_q0 is None or v_q0 is None):
+        raise EntryError("the msis-table atmosphere needs the initial state (r_q0, v_q0) for its track")
     try:
         msis = MsisAtmosphere(earth, f107, f107a, ap, scale)
-        table = msis_track_table(msis, r_q0, v_q0, tau0)
+        table = msis_track_table(msis, r_q0, v_q0, tau0) if r_q0 is not None and v_q0 is not None else None
     except Exception as e:  # noqa: BLE001 -- any failure of pymsis means: fall back
         msg = f"pymsis failed ({type(e).__name__}: {e}); using the exponential atmosphere"
         _warnings.warn(msg, RuntimeWarning, stacklevel=2)
         if warnings is not None:
             warnings.append(msg)
         return ExponentialAtmosphere(scale)
-    msis.table = table
+    msis.table = table  # None: the lifetime estimate uses the exponential profile
     if kind == "msis":
         return msis
     table.below = msis
@@ -523,7 +525,7 @@ def propagate(r0, v0, *, tau0: float = 0.0, atmosphere=None, beta: float = DEFAU
             if dens is not None and r < WGS84_A + H_TOP:
                 lat, h = geodetic_scalar(x, yy, z)
                 if h < H_TOP:
-                    lon = degrees(atan2(yy, x) - W * (tau0 + t)) if need_lon else 0.0
+                    lon = (degrees(atan2(yy, x) - W * (tau0 + t)) + 180.0) % 360.0 - 180.0 if need_lon else 0.0
                     rho = dens(h, degrees(lat), lon, tau0 + t)
                     wx, wy, wz = vx + W * yy, vy - W * x, vz
                     c = -inv_beta * rho * sqrt(wx * wx + wy * wy + wz * wz)
