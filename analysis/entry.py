@@ -124,7 +124,10 @@ def parse_epoch(epoch):
 
     s = str(epoch).strip().rstrip("Z").replace(" ", "T")
     try:
-        t = Time(s, format="isot", scale="utc")
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore")  # ERFA's "dubious year" beyond the leap-second table
+            t = Time(s, format="isot", scale="utc")
+            t.isot
     except (ValueError, TypeError):
         raise EntryError(f"epoch {epoch!r} is not an ISO 8601 UTC time (e.g. {DEFAULT_EPOCH})") from None
     return t
@@ -148,18 +151,33 @@ class EarthFrame:
     """The epoch, the N -> GCRS placement and the frozen-ITRS integration frame Q (module doc)."""
 
     def __init__(self, epoch=DEFAULT_EPOCH, incl=DEFAULT_INCL, raan=DEFAULT_RAAN, u0=DEFAULT_U0):
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore")  # ERFA's "dubious year" beyond the leap-second table
+            self._init(epoch, incl, raan, u0)
+
+    def _init(self, epoch, incl, raan, u0):
         self.epoch = parse_epoch(epoch)
         self.epoch_iso = self.epoch.isot
         self.incl, self.raan, self.u0 = float(incl), float(raan), float(u0)
         self.R_NG = n_to_gcrs(self.incl, self.raan, self.u0)
         self.C0 = gcrs_to_itrs_matrix(self.epoch)
         self.R_NQ = self.C0 @ self.R_NG
+        self.notes = []
+        from astropy.utils import iers
+
+        mjd = iers.earth_orientation_table.get()["MJD"]
+        lo, hi = float(mjd[0].value), float(mjd[-1].value)
+        if not (lo <= self.epoch.mjd <= hi):
+            self.notes.append(f"epoch {self.epoch_iso} is outside astropy's bundled IERS table (MJD {lo:.0f}-{hi:.0f}): "
+                              "UT1-UTC and polar motion are extrapolated (0.004 deg in longitude per second of UT1-UTC)")
 
     def utc(self, tau: float) -> str:
         """ISO 8601 UTC of ``tau`` seconds after the epoch."""
         from astropy.time import TimeDelta
 
-        return (self.epoch + TimeDelta(float(tau), format="sec")).isot + "Z"
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore")  # ERFA's "dubious year" beyond the leap-second table
+            return (self.epoch + TimeDelta(float(tau), format="sec")).isot + "Z"
 
     def datetime64(self, tau):
         return np.datetime64(self.epoch.isot, "us") + (np.asarray(tau) * 1e6).astype("timedelta64[us]")
@@ -179,10 +197,10 @@ class EarthFrame:
         from astropy.coordinates import GCRS, ITRS, CartesianRepresentation
         from astropy.time import TimeDelta
 
-        t = self.epoch + TimeDelta(float(tau), format="sec")
         r_g = self.C0.T @ np.asarray(r_q, dtype=float)
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore")
+            t = self.epoch + TimeDelta(float(tau), format="sec")
             g = GCRS(CartesianRepresentation(*r_g, unit=u.m), obstime=t)
             loc = g.transform_to(ITRS(obstime=t)).earth_location.to_geodetic("WGS84")
         return float(loc.lat.to_value(u.deg)), float(loc.lon.to_value(u.deg)), float(loc.height.to_value(u.m))
@@ -754,6 +772,7 @@ def entry_from_state(r_N, v_N, *, t_release: float = 0.0, t_state: float | None 
         raise EntryError(f"max_days = {max_days!r} must be > 0")
     t_state = t_release if t_state is None else float(t_state)
     earth = earth or EarthFrame(epoch, incl, raan, u0)
+    warns += earth.notes
     r_q, v_q = earth.R_NQ @ r_N, earth.R_NQ @ v_N
     atm = make_atmosphere(atmosphere, earth, r_q0=r_q, v_q0=v_q, tau0=t_state, f107=f107, f107a=f107a, ap=ap,
                           scale=density_scale, warnings=warns)

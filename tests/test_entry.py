@@ -146,6 +146,8 @@ def test_placement_and_frame_chain_against_gmst():
     assert R @ np.array([0, 0, 1.0]) == pytest.approx(
         [math.sin(incl) * math.sin(raan), -math.sin(incl) * math.cos(raan), math.cos(incl)], abs=1e-14)
     earth = E.EarthFrame("2026-09-10T13:20:00", incl, raan, u0)
+    assert earth.notes == []
+    assert "outside astropy's bundled IERS table" in E.EarthFrame("2040-01-01T00:00:00").notes[0]
     for tau in (0.0, 3600.0, 2.5 * 86400):
         iso = earth.utc(tau)
         for rg in (np.array([6.5e6, 1.2e6, 2.0e6]), np.array([-3e6, 4e6, -5.1e6])):
