@@ -16,6 +16,9 @@ topic                          fields (FMU output names, :mod:`fmu_tether.layout
                                ``r[i]``), identity orientation
 ``/tether/plant/outputs``      every scalar output (``layout.SCALAR_NAMES`` order), names in
                                the label of the single dimension
+``/tf_static``                 once, with the first step: ``station_orbital`` -> ``station_body``
+``/tf``, ``/tether/markers``   with the beads: the transform tree and the tether's 3-D markers
+                               (:mod:`msgs_conv.viz`)
 =============================  ==================================================================
 
 Outputs are given as an array in ``layout.output_names(n)`` order (what the kernel and the FMU
@@ -29,7 +32,7 @@ import numpy as np
 
 from fmu_tether import layout as L
 
-from . import cdr, topics
+from . import cdr, topics, viz
 
 
 class StepEncoder:
@@ -50,6 +53,8 @@ class StepEncoder:
         self._outputs_enc = cdr.OutputsEncoder(L.SCALAR_NAMES)
         self._beads_enc = cdr.BeadsEncoder(self.n)
         self._index = {nm: i for i, nm in enumerate(self.names)}
+        self._viz = viz.VizEncoder(O)
+        self._static_done = False  # /tf_static goes out once, with the first step
 
     # ------------------------------------------------------------- inputs
     def as_array(self, outputs) -> np.ndarray:
@@ -109,7 +114,8 @@ class StepEncoder:
 
     def step(self, stamp_ns: int, outputs, beads: bool = True) -> list[tuple[str, bytes]]:
         """All plant-side messages of one step as (topic, bytes): clock, joint states, pose,
-        outputs and (if ``beads``) the bead positions."""
+        outputs and (if ``beads``) the bead positions, ``/tf`` and ``/tether/markers``; the first
+        call also yields ``/tf_static``."""
         a = outputs if isinstance(outputs, np.ndarray) else self.as_array(outputs)
         if a.shape != (self.n_outputs,):
             raise ValueError(f"expected {self.n_outputs} outputs for n={self.n}, got shape {a.shape}")
@@ -119,8 +125,12 @@ class StepEncoder:
                 (topics.JOINT_STATES, self._state(stamp_ns, s)),
                 (topics.PAYLOAD_POSE, self._pose(stamp_ns, s)),
                 (topics.PLANT_OUTPUTS, self._outputs_enc.encode(sc))]
+        if not self._static_done:
+            msgs += self._viz.static(stamp_ns)
+            self._static_done = True
         if beads:
             msgs.append((topics.BEADS, self.beads(stamp_ns, a)))
+            msgs += self._viz.step(stamp_ns, s, a[self._sl_r], a[self._sl_u], a[self._sl_w])
         return msgs
 
 

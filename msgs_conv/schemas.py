@@ -45,6 +45,12 @@ EMBEDDED_TYPE_HASHES = {
         "RIHS01_af0cc36d190e104d546d168d6b39df04fa4b4ccecf59cb4c9ed328d3d5004aa0",
     "std_msgs/msg/Float64MultiArray":
         "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f",
+    # tf2_msgs has no wheel on the package index: this hash (Jazzy) is always the one used;
+    # it equals rosbags' Typestore(ROS2_JAZZY).hash_rihs01 (tests/test_viz_topics.py)
+    "tf2_msgs/msg/TFMessage":
+        "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "visualization_msgs/msg/MarkerArray":
+        "RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
 }
 
 

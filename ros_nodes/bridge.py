@@ -86,6 +86,17 @@ def _msg_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+class _RecordedOnly:
+    """Stands in for the publisher of a topic whose message package has no Python wheel here
+    (``tf2_msgs``: ``/tf``, ``/tf_static``): the topic is recorded, not published live."""
+
+    def __init__(self, topic: str):
+        self.topic = topic
+
+    def publish(self, data) -> None:
+        pass
+
+
 def recording_metadata(cfg, plant, source: str = SOURCE) -> dict[str, str]:
     """The metadata record: the same keys as ``tether simulate`` writes
     (:func:`analysis.options.recording_metadata`)."""
@@ -121,12 +132,18 @@ class TetherBridge:
         self.pub_matched = 0
         self.sub_matched = 0
         self.pubs = {}
-        for topic in (T.JOINT_STATES, T.CLOCK, T.PAYLOAD_POSE, T.PLANT_OUTPUTS, T.BEADS):
+        self.recorded_only = []  # topics without a message class in this environment
+        for topic in T.BRIDGE_TOPICS:  # joint states first
             kw = {}
             if topic == T.JOINT_STATES:
                 kw["event_callbacks"] = PublisherEventCallbacks(matched=self._on_pub_matched)
-            self.pubs[topic] = self.node.create_publisher(_msg_class(T.TOPIC_TYPES[topic]), topic,
-                                                          profile(topic), **kw)
+            try:
+                cls = _msg_class(T.TOPIC_TYPES[topic])
+            except (ImportError, AttributeError):
+                self.pubs[topic] = _RecordedOnly(topic)
+                self.recorded_only.append(topic)
+                continue
+            self.pubs[topic] = self.node.create_publisher(cls, topic, profile(topic), **kw)
         self.sub = self.node.create_subscription(
             _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.EFFORT_COMMAND, self._on_command,
             profile(T.EFFORT_COMMAND), raw=True,

@@ -344,7 +344,10 @@ def test_message_definitions_as_rosbag2_writes_them():
         text = schemas.message_definition(type_name)
         parts = text.split("\n" + "=" * 80 + "\n")
         pkg, _, name = type_name.split("/")
-        assert parts[0] == (Path(sys.prefix) / "share" / pkg / "msg" / f"{name}.msg").read_text()
+        src = Path(sys.prefix) / "share" / pkg / "msg" / f"{name}.msg"
+        if not src.exists():  # tf2_msgs: no wheel, the embedded copy
+            src = schemas._EMBEDDED / f"{pkg}__{name}.msg"
+        assert parts[0] == src.read_text()
         deps = [p.split("\n", 1)[0] for p in parts[1:]]
         assert all(d.startswith("MSG: ") for d in deps)
         deps = [d[5:] for d in deps]
@@ -376,12 +379,17 @@ def test_embedded_copies_match_the_installed_packages():
 def test_type_hashes_are_rihs01_and_from_the_packages():
     import json
 
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
     for type_name in sorted(set(T.TOPIC_TYPES.values())):
         h = schemas.topic_type_hash(type_name)
         assert h.startswith("RIHS01_") and len(h) == 7 + 64
+        assert h == ts.hash_rihs01(type_name)  # rosbags computes it from its own definitions
         pkg, ns, name = type_name.split("/")
-        d = json.loads((Path(sys.prefix) / "share" / pkg / ns / f"{name}.json").read_text())
-        assert h == d["type_hashes"][0]["hash_string"]
+        src = Path(sys.prefix) / "share" / pkg / ns / f"{name}.json"
+        if src.exists():  # tf2_msgs has no wheel
+            assert h == json.loads(src.read_text())["type_hashes"][0]["hash_string"]
     assert schemas.topic_type_hash("sensor_msgs/msg/JointState") != schemas.topic_type_hash(
         "rosgraph_msgs/msg/Clock")
     with pytest.raises(schemas.SchemaError):
@@ -418,9 +426,11 @@ def test_step_encoder_maps_fmu_outputs_to_fields():
     enc = StepEncoder(n)
     t = cdr.stamp_ns(12, 0.01)
     msgs = dict(enc.step(t, a))
-    assert set(msgs) == {T.CLOCK, T.JOINT_STATES, T.PAYLOAD_POSE, T.PLANT_OUTPUTS, T.BEADS}
+    assert set(msgs) == {T.CLOCK, T.JOINT_STATES, T.PAYLOAD_POSE, T.PLANT_OUTPUTS, T.BEADS,
+                         T.TF, T.MARKERS, T.TF_STATIC}  # /tf_static with the first step only
+    del msgs[T.TF_STATIC]
     assert dict(enc.step(t, val)) == msgs  # mapping input gives the same bytes
-    assert set(dict(enc.step(t, a, beads=False))) == set(msgs) - {T.BEADS}
+    assert set(dict(enc.step(t, a, beads=False))) == set(msgs) - {T.BEADS, T.TF, T.MARKERS}
     assert cdr.decode_clock(msgs[T.CLOCK]) == t
     stamp, pos, vel, eff = cdr.decode_joint_states(msgs[T.JOINT_STATES])
     assert stamp == t

@@ -90,7 +90,7 @@ def test_rosbags_opens_and_deserializes(rec_path):
             assert c.ext.serialization_format == "cdr"
         seen = {t: 0 for t in conns}
         for c, ts, raw in r.messages():
-            k = seen[c.topic] * (BEADS_EVERY if c.topic == T.BEADS else 1)
+            k = seen[c.topic] * (BEADS_EVERY if c.topic in (T.BEADS, T.TF, T.MARKERS) else 1)
             seen[c.topic] += 1
             t = cdr.stamp_ns(k, H)
             assert ts == t  # log time = simulation time
@@ -145,15 +145,17 @@ def test_mcap_reader_and_ros2_decoder(rec_path):
             assert ch.message_encoding == "cdr"
             assert set(ch.metadata) == {"offered_qos_profiles", "topic_type_hash"}
             assert ch.metadata["topic_type_hash"].startswith("RIHS01_")
-            assert yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["durability"] == "volatile"
+            assert (yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["durability"]
+                    == T.TOPIC_QOS[ch.topic].durability)
         assert summary.chunk_indexes and all(ci.compression == "zstd" for ci in summary.chunk_indexes)
         assert all(ci.message_index_offsets for ci in summary.chunk_indexes)  # message indexes
-        assert summary.statistics.message_count == 5 * K + K // BEADS_EVERY
+        n_msgs = 5 * K + 3 * (K // BEADS_EVERY) + 1  # beads, /tf, markers; /tf_static once
+        assert summary.statistics.message_count == n_msgs
         md = [(m.name, m.metadata) for m in reader.iter_metadata()]
         ours = [m for name, m in md if name == METADATA_NAME]
         assert ours[0] == META and ours[-1] == {"status": "completed", "steps": str(K)}
         bag = [yaml.safe_load(m["serialized_metadata"]) for name, m in md if name == "rosbag2"]
-        assert bag[-1]["version"] == 9 and bag[-1]["message_count"] == 5 * K + K // BEADS_EVERY
+        assert bag[-1]["version"] == 9 and bag[-1]["message_count"] == n_msgs
         assert bag[-1]["storage_identifier"] == "mcap" and bag[-1]["ros_distro"] == "jazzy"
         topics = {x["topic_metadata"]["name"]: x for x in bag[-1]["topics_with_message_count"]}
         assert topics[T.BEADS]["message_count"] == K // BEADS_EVERY
@@ -304,9 +306,13 @@ def test_missing_and_non_mcap_files(tmp_path):
 
 
 def test_damaged_chunk_is_a_clear_error(rec_path, tmp_path):
+    from mcap.reader import make_reader
+
     data = bytearray(Path(rec_path).read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 64] = bytes(64)  # zero a stretch inside a compressed chunk
+    with open(rec_path, "rb") as f:
+        ci = make_reader(f).get_summary().chunk_indexes[0]  # inside a compressed chunk
+    mid = ci.chunk_start_offset + ci.chunk_length // 2
+    data[mid:mid + 64] = bytes(64)  # zero a stretch of it
     bad = tmp_path / "damaged.mcap"
     bad.write_bytes(bytes(data))
     with pytest.raises(RecordingError, match="damaged"):
@@ -397,7 +403,7 @@ def test_writer_finishes_on_exception_and_rejects_bad_use(tmp_path):
     assert rec.complete and len(rec.series(T.JOINT_STATES)["t"]) == 40
     assert "status" not in rec.metadata  # update_metadata was never reached
     with AnyReader([p], default_typestore=_typestore()) as r:  # a finished, valid file
-        assert sum(1 for _ in r.messages()) == 40 * 5 + 4
+        assert sum(1 for _ in r.messages()) == 40 * 5 + 4 * 3 + 1
     w = RecordingWriter(tmp_path / "x.mcap", {"a": "b"}, topics=[T.CLOCK])
     with pytest.raises(RecordingWriteError, match="not registered"):
         w.write(T.JOINT_STATES, b"", 0)
