@@ -155,6 +155,8 @@ def test_parity_with_the_live_ros_run(tmp_path):
     assert np.max(np.abs(Fa)) > 1.0 and np.array_equal(Fa, Fb)  # the same forces, bit for bit
     for k in ("config", "plant_params", "fmu_guid", "l_S_eq", "orbital_rate", "gains"):
         assert a.metadata[k] == b.metadata[k], k
+    for t in ("/tf", "/tf_static", "/tether/markers"):  # the 3-D view: the same bytes
+        assert a.messages(t) == b.messages(t) and a.messages(t), t
 
 
 def test_cli_simulate_summary_and_bad_input(tmp_path):
