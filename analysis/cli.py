@@ -18,6 +18,7 @@ COMMANDS = {
     "analyse": ("analysis.cmd_analyse", "criteria, frequencies and figures from MCAP recordings"),
     "optimise": ("analysis.cmd_optimise", "SQP optimisation of the winch gains"),
     "sweep": ("analysis.cmd_sweep", "criterion over a grid of gains, with a heat-map"),
+    "animate": ("analysis.cmd_animate", "animation (mp4/gif) or a still of a recorded run"),
 }
 
 
