@@ -211,3 +211,34 @@ def test_transforms_form_one_tree(rec):
         for _, m in msgs[topic]:
             ids = [k.header.frame_id for k in m.markers] if topic == T.MARKERS else [m.header.frame_id]
             assert set(ids) <= frames
+
+
+# ------------------------------------------------------------------ Foxglove layout
+def test_shipped_foxglove_layout_is_current_and_resolves():
+    import json
+    import re
+
+    from fmu_tether import layout as L
+    from msgs_conv import foxglove
+
+    shipped = json.loads((ROOT / "config" / "foxglove_layout.json").read_text())
+    assert shipped == foxglove.layout(), "regenerate: python -m msgs_conv.foxglove"
+    panels = shipped["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(shipped["layout"])) == sorted(panels)  # every panel placed once
+    three_d = panels["3D!tether"]
+    assert three_d["followTf"] == T.FRAME_ORBITAL and three_d["topics"][T.MARKERS]["visible"]
+    labels = {}
+    for pid, cfg in panels.items():
+        for s in cfg.get("paths", []):
+            topic = re.match(r"(/[^.]+)\.", s["value"]).group(1)
+            assert topic in T.TOPIC_TYPES, s["value"]
+            m = re.fullmatch(re.escape(T.PLANT_OUTPUTS) + r"\.data\[(\d+)\]", s["value"])
+            if m:  # the index names the labelled output
+                assert L.SCALAR_NAMES[int(m.group(1))] == s["label"]
+            labels[s["label"]] = s["value"]
+    assert {"r_P", "u_P", "T_S", "W_T", "F_act"} <= set(labels)
+    assert labels["r_P"].endswith("pose.position.z")  # LVLH z = depth r
