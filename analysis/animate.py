@@ -184,7 +184,8 @@ class _Scene:
             beads, = ax.plot([], [], ".", color="tab:orange", ms=4)
             cap, = ax.plot([], [], "o", color="tab:blue", ms=7, label="capsule")
             axis, = ax.plot([], [], "-", color="tab:red", lw=2.5, label="capsule axis")
-            trace, = ax.plot([], [], "--", color="tab:blue", lw=1.0, label="path after release")
+            trace, = ax.plot([], [], "--", color="tab:blue", lw=1.0,
+                             label="path after release" if d.released.any() else None)
             self.lines[key] = (tether, beads, cap, axis, trace)
         self.ax_u.legend(loc="lower left", fontsize="small")
         title = f"{d.scenario}: " if d.scenario else ""
