@@ -189,20 +189,10 @@ def encode_tf(transforms) -> bytes:
     return bytes(o.b)
 
 
-def _marker(o: _Out, sec: int, nsec: int, mid: int, mtype: int, pose, scale, color,
-            points=None) -> None:
-    o.header(sec, nsec, T.FRAME_ORBITAL)
-    o.string(MARKER_NS)
-    o.i32(mid)
-    o.i32(mtype)
-    o.i32(ADD)
-    o.f64(*pose)  # position, orientation
-    o.f64(*scale)
-    o.f32(*color)
-    o.i32(0)  # lifetime: 0 = forever (replaced by the next message with the same id)
-    o.u32(0)
-    o.u8(0)  # frame_locked
-    o.points(np.zeros((0, 3)) if points is None else points)
+def _marker_trailer() -> bytes:
+    """The constant fields after ``points`` (empty colors, texture, uv coordinates, text, mesh),
+    which start 4-aligned and hold only 4-byte and 1-byte fields: one constant run of bytes."""
+    o = _Out()
     o.u32(0)  # colors
     o.string("")  # texture_resource
     o.header(0, 0, "")  # texture: sensor_msgs/CompressedImage
@@ -214,6 +204,35 @@ def _marker(o: _Out, sec: int, nsec: int, mid: int, mtype: int, pose, scale, col
     o.string("")  # mesh_file.filename
     o.u32(0)  # mesh_file.data
     o.u8(0)  # mesh_use_embedded_materials
+    return bytes(o.b[4:])
+
+
+_TRAILER = _marker_trailer()
+_FRAME_NS = None  # frame_id + ns strings, encoded once (both end 4-aligned from a 4-aligned start)
+#: color (4 f32), lifetime (sec i32, nanosec u32 = 0: forever), frame_locked, padding, points count
+_MID = struct.Struct("<4fiIB3xI").pack
+
+
+def _marker(o: _Out, sec: int, nsec: int, mid: int, mtype: int, pose, scale, color,
+            points=None) -> None:
+    global _FRAME_NS
+    if _FRAME_NS is None:
+        f = _Out()
+        f.string(T.FRAME_ORBITAL)
+        f.string(MARKER_NS)
+        _FRAME_NS = bytes(f.b[4:])
+    o.align(4)
+    o.b += _STAMP(sec, nsec)
+    o.b += _FRAME_NS
+    o.align(4)
+    o.b += struct.pack("<3i", mid, mtype, ADD)
+    o.f64(*pose, *scale)  # position, orientation, scale
+    k = 0 if points is None else len(points)
+    o.b += _MID(*color, 0, 0, 0, k)
+    if k:
+        o.align(8)
+        o.b += np.ascontiguousarray(points, "<f8").tobytes()
+    o.b += _TRAILER
 
 
 _IDENT = (0.0, 0.0, 0.0, 1.0)
