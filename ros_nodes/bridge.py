@@ -8,7 +8,10 @@ k = 0 .. N-1 with ``stamp = k * round(h * 1e9)`` ns and FMU time k*h:
 1. read the plant's outputs at t_k;
 2. publish ``/tether/winch/joint_states`` stamped t_k (first, so the controller starts at
    once), then ``/clock`` = t_k, ``/tether/payload/pose``, ``/tether/plant/outputs`` and, every
-   ``beads_every`` steps, ``/tether/beads``; write them to the recording (log time = t_k);
+   ``beads_every`` steps, ``/tether/beads``, ``/tf`` and ``/tether/markers`` (``/tf_static`` once,
+   with step 0); write them to the recording (log time = t_k). The publishers follow
+   ``msgs_conv.topics.BRIDGE_TOPICS``; ``/tf`` and ``/tf_static`` are recorded only, since
+   ``tf2_msgs`` has no Python wheel here;
 3. wait for ``/tether/winch/effort_command`` stamped t_k (other stamps are ignored); write
    the received bytes to the recording (log time t_k). No command within ``--timeout`` s is an
    error that ends the run (exit 1); ``/clock`` is never used for the handshake;

@@ -106,7 +106,8 @@ def test_recording_format_and_criteria(plant, tmp_path):
             d = dict(zip(names, msg.data))
             E.append(d["E_kin_rel"]), W.append(d["W_T"]), J.append(d["J_E"]), t.append(ts * 1e-9)
     assert counts == {"/clock": N, "/tether/winch/joint_states": N, "/tether/winch/effort_command": N,
-                      "/tether/payload/pose": N, "/tether/plant/outputs": N, "/tether/beads": N // 50}
+                      "/tether/payload/pose": N, "/tether/plant/outputs": N, "/tether/beads": N // 50,
+                      "/tf": N // 50, "/tether/markers": N // 50, "/tf_static": 1}
     t = np.array(t)
     assert t[0] == 0.0 and t[-1] == pytest.approx(39.99) and np.allclose(np.diff(t), 0.01)
     trap = float(np.sum(0.5 * (np.add(E[1:], E[:-1]) + np.add(W[1:], W[:-1])) * np.diff(t)))
