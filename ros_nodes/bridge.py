@@ -7,7 +7,9 @@ runs), with :class:`DdsTransport` reaching the controller node. Per sample t_k
 (``k * round(h*1e9)`` ns, the plant's own time) the transport publishes
 ``/tether/winch/joint_states`` first (so the controller starts at once), then ``/clock``,
 ``/tether/payload/pose``, ``/tether/plant/outputs`` and (every ``beads_every`` steps)
-``/tether/beads``, and waits for ``/tether/winch/effort_command`` stamped t_k (other stamps
+``/tether/beads``, ``/tf`` and ``/tether/markers`` (``/tf_static`` once, with step 0; the
+publishers follow ``msgs_conv.topics.BRIDGE_TOPICS``, and ``/tf``/``/tf_static`` are recorded
+only, since ``tf2_msgs`` has no Python wheel here), and waits for ``/tether/winch/effort_command`` stamped t_k (other stamps
 are ignored; an unanswered sample is re-published after ``resend`` s). The received bytes
 are what the recording holds; the decoded command (F_act, v_reel, release) is what the plant
 gets. No command within ``--timeout`` s is an error that ends the run (exit 1); ``/clock`` is
@@ -87,6 +89,17 @@ def _msg_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+class _RecordedOnly:
+    """Stands in for the publisher of a topic whose message package has no Python wheel here
+    (``tf2_msgs``: ``/tf``, ``/tf_static``): the topic is recorded, not published live."""
+
+    def __init__(self, topic: str):
+        self.topic = topic
+
+    def publish(self, data) -> None:
+        pass
+
+
 class _Signals(SignalFlag):
     """SIGINT/SIGTERM set a flag that the loop checks (rclpy's own handlers are off)."""
 
@@ -105,12 +118,18 @@ class TetherBridge:
         self.pub_matched = 0
         self.sub_matched = 0
         self.pubs = {}
-        for topic in (T.JOINT_STATES, T.CLOCK, T.PAYLOAD_POSE, T.PLANT_OUTPUTS, T.BEADS):
+        self.recorded_only = []  # topics without a message class in this environment
+        for topic in T.BRIDGE_TOPICS:  # joint states first
             kw = {}
             if topic == T.JOINT_STATES:
                 kw["event_callbacks"] = PublisherEventCallbacks(matched=self._on_pub_matched)
-            self.pubs[topic] = self.node.create_publisher(_msg_class(T.TOPIC_TYPES[topic]), topic,
-                                                          profile(topic), **kw)
+            try:
+                cls = _msg_class(T.TOPIC_TYPES[topic])
+            except (ImportError, AttributeError):
+                self.pubs[topic] = _RecordedOnly(topic)
+                self.recorded_only.append(topic)
+                continue
+            self.pubs[topic] = self.node.create_publisher(cls, topic, profile(topic), **kw)
         self.sub = self.node.create_subscription(
             _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.EFFORT_COMMAND, self._on_command,
             profile(T.EFFORT_COMMAND), raw=True,

@@ -108,7 +108,8 @@ def test_recording_format_and_criteria(plant, tmp_path):
             E.append(d["E_kin_rel"]), W.append(d["W_T"]), J.append(d["J_E"]), t.append(ts * 1e-9)
     # the states t_0 .. t_N (the final state at t_N has no command after it)
     assert counts == {"/clock": N + 1, "/tether/winch/joint_states": N + 1, "/tether/winch/effort_command": N,
-                      "/tether/payload/pose": N + 1, "/tether/plant/outputs": N + 1, "/tether/beads": N // 50 + 1}
+                      "/tether/payload/pose": N + 1, "/tether/plant/outputs": N + 1, "/tether/beads": N // 50 + 1,
+                      "/tf": N // 50 + 1, "/tether/markers": N // 50 + 1, "/tf_static": 1}
     t = np.array(t)
     assert t[0] == 0.0 and t[-1] == 40.0 and np.allclose(np.diff(t), 0.01)
     trap = float(np.sum(0.5 * (np.add(E[1:], E[:-1]) + np.add(W[1:], W[:-1])) * np.diff(t)))
@@ -164,6 +165,8 @@ def test_parity_with_the_live_ros_run(tmp_path):
     assert np.max(np.abs(Fa)) > 1.0 and np.array_equal(Fa, Fb)  # the same forces, bit for bit
     for k in ("config", "plant_params", "fmu_guid", "l_S_eq", "orbital_rate", "gains"):
         assert a.metadata[k] == b.metadata[k], k
+    for t in ("/tf", "/tf_static", "/tether/markers"):  # the 3-D view: the same bytes
+        assert a.messages(t) == b.messages(t) and a.messages(t), t
 
 
 def test_cli_simulate_summary_and_bad_input(tmp_path):

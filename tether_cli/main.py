@@ -18,6 +18,8 @@ COMMANDS = {
     "analyse": ("tether_cli.cmd_analyse", "criteria, frequencies and figures from MCAP recordings"),
     "optimise": ("tether_cli.cmd_optimise", "SQP optimisation of the winch gains"),
     "sweep": ("tether_cli.cmd_sweep", "criterion over a grid of gains, with a heat-map"),
+    "animate": ("tether_cli.cmd_animate", "animation (mp4/gif) or a still of a recorded run"),
+    "entry": ("tether_cli.cmd_entry", "the capsule's entry and landing point after its release"),
 }
 
 

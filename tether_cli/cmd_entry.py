@@ -52,10 +52,7 @@ def _err(msg: str) -> int:
 
 def _read_recording(path: str):
     """(outputs dict, params dict) of a recording, via the project's reader."""
-    try:
-        from msgs_conv.reader import RecordingError, read_recording
-    except ImportError:  # before the restructuring of analysis/
-        from analysis.recording import RecordingError, read_recording
+    from msgs_conv.reader import RecordingError, read_recording
     from analysis.entry import EntryError
 
     p = Path(path)
@@ -141,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    """Run as ``python -m analysis.cmd_entry`` (until the lead wires ``tether entry``)."""
+    """Run as ``tether entry`` (until the lead wires ``tether entry``)."""
     p = argparse.ArgumentParser(prog="tether entry", description=__doc__.splitlines()[0])
     add_arguments(p)
     return run(p.parse_args(argv))
