@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import cmd_entry
+from tether_cli import cmd_entry
 from analysis import entry as E
 
 MU = E.MU_EARTH

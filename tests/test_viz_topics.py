@@ -23,7 +23,7 @@ from msgs_conv import viz
 
 ROOT = Path(__file__).resolve().parents[1]
 T_END, BEADS_EVERY, H = 3.0, 50, 0.01
-N_BEAD_MSGS = int(round(T_END / H)) // BEADS_EVERY
+N_BEAD_MSGS = int(round(T_END / H)) // BEADS_EVERY + 1  # t_0 .. t_N: the final state at t_N is recorded too
 
 
 def _typestore():
