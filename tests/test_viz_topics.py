@@ -165,11 +165,12 @@ def test_new_topics_decode_with_rosbags_and_mcap(rec):
                 cap.transform.translation.z) == (p.position.x, p.position.y, p.position.z)
         assert cap.transform.rotation.w == p.orientation.w
         v = orb.transform.translation
-        assert abs(math.hypot(v.x, v.y) - R0) < 100.0 and v.z == 0.0  # the station's orbit
+        # the station's orbit (its ECI position, from the plant: z is the tiny out-of-plane drift)
+        assert abs(math.hypot(v.x, v.y) - R0) < 100.0 and abs(v.z) < 1.0
         rq = orb.transform.rotation
         nadir = _q_rotate((rq.x, rq.y, rq.z, rq.w), (0, 0, 1))
-        np.testing.assert_allclose(nadir, -np.array([v.x, v.y, v.z]) / math.hypot(v.x, v.y),
-                                   atol=1e-12)
+        np.testing.assert_allclose(nadir, -np.array([v.x, v.y, v.z]) / math.sqrt(v.x**2 + v.y**2 + v.z**2),  # the frame lies in the orbit plane
+                                   atol=1e-9)
         line = np.array([(q.x, q.y, q.z) for q in mk.markers[0].points])
         b = np.array([(q.position.x, q.position.y, q.position.z) for q in beads[t].poses])
         np.testing.assert_array_equal(line[1:-1], b)
