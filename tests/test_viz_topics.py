@@ -176,7 +176,8 @@ def test_new_topics_decode_with_rosbags_and_mcap(rec):
         np.testing.assert_array_equal(line[1:-1], b)
         np.testing.assert_array_equal(line[-1], (p.position.x, p.position.y, p.position.z))
         assert {k.header.frame_id for k in mk.markers} == {T.FRAME_ORBITAL}
-    # the orbital frame turns at the recording's orbital rate
+    # the orbital frame follows the station, which turns at about the recording's orbital rate
+    # (the tether's pull shifts it by ~1e-8 of the angle)
     import json
 
     from msgs_conv.reader import read_recording
@@ -184,7 +185,7 @@ def test_new_topics_decode_with_rosbags_and_mcap(rec):
     Om = float(json.loads(read_recording(rec).metadata["orbital_rate"]))
     (t1, tf1) = msgs[T.TF][-1]
     v = tf1.transforms[0].transform.translation
-    assert math.atan2(v.y, v.x) == pytest.approx(Om * t1 * 1e-9, rel=1e-9)
+    assert math.atan2(v.y, v.x) == pytest.approx(Om * t1 * 1e-9, rel=1e-6)
 
 
 def test_transforms_form_one_tree(rec):
