@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from fmu_tether import params as P
+from ros_nodes import deployment as D
 from ros_nodes.control import LAWS, segment_constants, validate_params
 
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
@@ -49,6 +50,10 @@ class RunConfig:
     l_ref: float | None = None  # m; None = l_S_eq of the plant (zero force at rest)
     beads_every: int = 100  # record /tether/beads every this many steps
     fmu: str | None = None  # path; None = build/cached TetherPlant.fmu for n
+    #: law ``deployment``: its parameters over :data:`ros_nodes.deployment.DEFAULTS`
+    #: (L_target, v_pay, a_stop, k_L, tol_L, brake_F0, k_brake, profile_t, profile_L); the
+    #: deployer is the plant's
+    deployment: dict = field(default_factory=dict)
 
     # ---- derived
     def plant_values(self) -> dict:
@@ -68,17 +73,36 @@ class RunConfig:
         return int(round(self.horizon() / self.step))
 
     def reference_length(self) -> float:
-        """l_ref [m]: given, or the equilibrium length of segment 0 (what the FMU reports as l_S_eq)."""
+        """l_ref [m]: given, or the equilibrium length of segment 0 (what the FMU reports as
+        l_S_eq); for law ``deployment`` that of the system at the target length L_target (the
+        length the back-swing starts from)."""
         if self.l_ref is not None:
             return float(self.l_ref)
-        return float(P.equilibrium(self.plant_values(), self.n).seg_len[0])
+        return float(P.equilibrium(self.gain_values(), self.n).seg_len[0])
+
+    def deployment_params(self) -> dict:
+        """The deployment law's parameters (defaults, ``deployment`` overrides, the plant's deployer)."""
+        d = {k: v for k, v in D.DEFAULTS.items()}
+        d.update(self.deployment)
+        d["deployer"] = self.plant_values().get("deployer", "winch")
+        d["profile_t"] = [float(v) for v in d["profile_t"]]
+        d["profile_L"] = [float(v) for v in d["profile_L"]]
+        return d
+
+    def gain_values(self) -> dict:
+        """Plant values the gains are normalised with: the plant's, at L_T = L_target for law
+        ``deployment`` (the hand-over to the longitudinal law happens at the target length)."""
+        v = self.plant_values()
+        if self.law == "deployment":
+            v = dict(v, L_T=float(self.deployment_params()["L_target"]))
+        return v
 
     def normalised_gains(self) -> tuple[float, float]:
-        c1, d1 = segment_constants(self.plant_values(), self.n)
+        c1, d1 = segment_constants(self.gain_values(), self.n)
         return self.gains["k1"] / c1, (self.gains["k2"] / d1 if d1 > 0 else math.nan)
 
     def with_normalised_gains(self, k1n: float, k2n: float) -> "RunConfig":
-        c1, d1 = segment_constants(self.plant_values(), self.n)
+        c1, d1 = segment_constants(self.gain_values(), self.n)
         g = dict(self.gains, k1=k1n * c1, k2=k2n * d1)
         return RunConfig(**{**asdict(self), "gains": g})
 
@@ -99,6 +123,15 @@ class RunConfig:
                 raise ValueError(f"gain {k} = {v!r} is not a finite number")
         if self.beads_every < 1:
             raise ValueError("--beads-every must be >= 1")
+        unknown = sorted(set(self.deployment) - set(D.DEFAULTS) - {"deployer"})
+        if unknown:
+            raise ValueError(f"unknown deployment law parameters {unknown}; known: {sorted(D.DEFAULTS)}")
+        if self.law == "deployment":
+            d = self.deployment_params()
+            validate_params(None, **d)
+            L_max = self.plant_values().get("L_max", 0.0)
+            if L_max and d["L_target"] > L_max:
+                raise ValueError(f"L_target = {d['L_target']:g} m is beyond the tether on the spool, L_max = {L_max:g} m")
         return self
 
     # ---- metadata (recordings are self-describing)
@@ -133,6 +166,8 @@ def controller_parameters(cfg: RunConfig) -> dict:
               "k3": float(g.get("k3", 0.0)), "k4": float(g.get("k4", 0.0)), "ks": float(g.get("ks", 0.0)),
               "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
               "l_ref": float(cfg.reference_length())}
+    if cfg.law == "deployment":  # the law's own parameters (an empty table is left out: YAML)
+        params.update({k: v for k, v in cfg.deployment_params().items() if v != []})
     validate_params(None, **params)
     return params
 
@@ -172,7 +207,15 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
         p.add_argument("scenario", choices=sorted(P.SCENARIOS), help="the paper's case to run")
     p.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's horizon)")
     p.add_argument("--step", type=float, default=DEFAULT_STEP, help=f"communication step [s] (default {DEFAULT_STEP})")
-    p.add_argument("--law", choices=LAWS, default="longitudinal", help="winch control law (default longitudinal)")
+    p.add_argument("--law", choices=LAWS, default=None,
+                   help="winch control law (default: deployment for scenario deployment, else longitudinal)")
+    d = p.add_argument_group("deployment law (--law deployment; ros_nodes/deployment.py)")
+    d.add_argument("--L-target", type=float, help=f"target deployed length [m] (default {D.DEFAULTS['L_target']:g})")
+    d.add_argument("--v-pay", type=float, help=f"pay-out rate [m/s] (default {D.DEFAULTS['v_pay']:g})")
+    d.add_argument("--a-stop", type=float, help=f"deceleration of the stop [m/s^2] (default {D.DEFAULTS['a_stop']:g})")
+    d.add_argument("--deploy-params", metavar="YAML",
+                   help="deployment law parameters from a ROS parameter file (tether_controller: "
+                        "ros__parameters: profile_t, profile_L, L_target, ...)")
     g = p.add_argument_group("gains (absolute, or normalised as in the paper; default (k1/c1, k2/d1) = (0, 10))")
     g.add_argument("--k1", type=float, help="longitudinal stiffness gain k1 [N/m]")
     g.add_argument("--k2", type=float, help="longitudinal damping gain k2 [N s/m]")
@@ -208,13 +251,42 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def deployment_from_yaml(path) -> dict:
+    """The deployment law's parameters from a ROS parameter YAML file (node ``tether_controller``
+    or a plain mapping); ValueError naming the file and the cause."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise ValueError(f"cannot read --deploy-params {path}: {e.strerror}") from None
+    except yaml.YAMLError as e:
+        raise ValueError(f"--deploy-params {path} is not valid YAML: {e}") from None
+    if isinstance(doc, dict) and "tether_controller" in doc:
+        doc = (doc["tether_controller"] or {}).get("ros__parameters", {})
+    if not isinstance(doc, dict):
+        raise ValueError(f"--deploy-params {path} must hold a mapping of parameters")
+    out = {k: v for k, v in doc.items() if k in D.DEFAULTS and k != "deployer"}
+    return out
+
+
+def default_law(scenario: str) -> str:
+    """The law a scenario flies with when --law is not given."""
+    return "deployment" if scenario == "deployment" else "longitudinal"
+
+
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """Build and validate a RunConfig from parsed arguments (ValueError on bad input)."""
     n = args.n if args.n is not None else P.SCENARIOS[args.scenario]["_n"]
+    law = args.law if getattr(args, "law", None) is not None else default_law(args.scenario)
+    dep = deployment_from_yaml(args.deploy_params) if getattr(args, "deploy_params", None) else {}
+    for opt, name in (("L_target", "L_target"), ("v_pay", "v_pay"), ("a_stop", "a_stop")):
+        if getattr(args, opt, None) is not None:
+            dep[name] = getattr(args, opt)
     cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
-                    step=args.step, law=args.law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
-                    beads_every=args.beads_every, fmu=args.fmu)
-    c1, d1 = segment_constants(cfg.plant_values(), n)
+                    step=args.step, law=law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
+                    beads_every=args.beads_every, fmu=args.fmu, deployment=dep)
+    c1, d1 = segment_constants(cfg.gain_values(), n)
     if args.k1 is not None and args.k1n is not None:
         raise ValueError("give --k1 or --k1n, not both")
     if args.k2 is not None and args.k2n is not None:

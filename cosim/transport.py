@@ -57,20 +57,31 @@ class InProcess(Transport):
         self._update = self.controller.update
 
     def answer(self, stamp: int, plant, msgs) -> Command:
-        s = plant.sensors()
+        s = plant.mission_sensors()
         # the sample time exactly as the ROS controller node derives it from the stamp; the
-        # answer is WinchController.command's (force only), built without its two extra calls
-        # on this hot path
-        return _new_tuple(Command, (self._update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
+        # answer is WinchController.command's, built without its extra calls on this hot path
+        c = self.controller
+        F = self._update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
+        return _new_tuple(Command, (F, c.v_reel, False))
 
     def bind(self, plant):
-        sensors, update, new, cls = plant.sensors, self._update, _new_tuple, Command
+        c, update, new, cls = self.controller, self._update, _new_tuple, Command
+        if c.p["law"] != "deployment":  # the paper's laws: no spool sensors, no pay-out
+            sensors = plant.sensors
 
-        def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
-            s = sensors()
-            return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
+            def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
+                s = sensors()
+                return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
 
-        return answer
+            return answer
+        msensors = plant.mission_sensors
+
+        def answer_deployment(stamp: int, msgs) -> Command:
+            s = msensors()
+            F = update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
+            return new(cls, (F, c.v_reel, False))
+
+        return answer_deployment
 
 
 _new_tuple = tuple.__new__

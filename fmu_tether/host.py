@@ -47,6 +47,8 @@ from .model import snapshot_header
 __all__ = ["PlantFMU", "PlantError", "PlantState", "ensure_fmu"]
 
 SENSOR_NAMES = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
+#: :meth:`PlantFMU.mission_sensors`: the winch sensors and the spool's (deployed length, rate)
+MISSION_SENSOR_NAMES = SENSOR_NAMES + ("L_dep", "dL_dep")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HOST_MAGIC = b"TPH2"
 _HOST_HEAD = "<4sq"  # magic, host time [ns]
@@ -136,6 +138,7 @@ class PlantFMU:
         self._vr_scal = arr(L.SCALAR_NAMES)
         self._vr_beads = arr(self.output_names[L.N_SCALAR_OUT:])
         self._vr_sens = arr(SENSOR_NAMES)
+        self._vr_msens = arr(MISSION_SENSOR_NAMES)
         inputs = ["F_act"] + (["v_reel"] if "v_reel" in variables else [])
         self._vr_in = arr(inputs)  # the real inputs step() sets: F_act, and v_reel if declared
         self._n_in = len(inputs)
@@ -143,6 +146,7 @@ class PlantFMU:
         self._vr_release = vr["release"] if "release" in variables else None
         self._release = False
         self._sens = (c_double * len(SENSOR_NAMES))()
+        self._msens = (c_double * len(MISSION_SENSOR_NAMES))()
         self._out = np.zeros(len(self.output_names))
         self._scal = np.zeros(L.N_SCALAR_OUT)
         self._beads = np.zeros(3 * n)
@@ -302,6 +306,14 @@ class PlantFMU:
         if st > 1:
             self._fail("fmi2GetReal", st)
         return tuple(self._sens)
+
+    def mission_sensors(self) -> tuple:
+        """(l_S, dl_S, theta_S, dtheta_S, phi_S, dphi_S, T_S, L_dep, dL_dep): the winch and spool
+        sensors in one fmi2GetReal call."""
+        st = self._fGetReal(self._c, self._vr_msens, 9, self._msens)
+        if st > 1:
+            self._fail("fmi2GetReal", st)
+        return tuple(self._msens)
 
     def scalars(self) -> np.ndarray:
         """The :data:`fmu_tether.layout.SCALAR_NAMES` outputs."""

@@ -64,7 +64,7 @@ import numpy as np
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 NS_PER_S = 1_000_000_000
 
-STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll")
+STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll", "spool")
 COMMAND_JOINT_NAME = "winch"
 #: the joints of the command: ``winch`` (effort F_act, velocity v_reel) and ``release``
 #: (position 1.0 = release, 0.0 = hold)
@@ -229,9 +229,9 @@ def _clock_layout() -> FixedLayout:
 def _state_layout() -> FixedLayout:
     lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
     lay.string_seq(STATE_JOINT_NAMES)
-    lay.f64_seq(("l_S", "theta_S", "phi_S"))
-    lay.f64_seq(("dl_S", "dtheta_S", "dphi_S"))
-    lay.f64_seq(("T_S", "effort_pitch", "effort_roll"))
+    lay.f64_seq(("l_S", "theta_S", "phi_S", "L_dep"))
+    lay.f64_seq(("dl_S", "dtheta_S", "dphi_S", "dL_dep"))
+    lay.f64_seq(("T_S", "effort_pitch", "effort_roll", "effort_spool"))
     return lay
 
 
@@ -272,8 +272,8 @@ _POSE, _POSE_C = POSE_LAYOUT.compile()
 # the hand-written pack calls below rely on these argument orders
 assert CLOCK_LAYOUT.pack_order() == ["HDR", "sec", "nanosec"]
 assert STATE_LAYOUT.pack_order() == [
-    "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "C1", "dl_S", "dtheta_S",
-    "dphi_S", "C2", "T_S", "effort_pitch", "effort_roll"], STATE_LAYOUT.pack_order()
+    "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "L_dep", "C1", "dl_S", "dtheta_S",
+    "dphi_S", "dL_dep", "C2", "T_S", "effort_pitch", "effort_roll", "effort_spool"], STATE_LAYOUT.pack_order()
 assert COMMAND_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "position_winch", "release", "C1",
                                        "v_reel", "velocity_release", "C2", "F_act", "effort_release"]
 assert POSE_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "x", "y", "z",
@@ -296,15 +296,17 @@ def encode_clock(t_ns: int) -> bytes:
 
 
 def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
-                        dtheta_S: float, phi_S: float, dphi_S: float, T_S: float) -> bytes:
+                        dtheta_S: float, phi_S: float, dphi_S: float, T_S: float,
+                        L_dep: float = 0.0, dL_dep: float = 0.0) -> bytes:
     """sensor_msgs/JointState of the winch sensors, ``header.stamp`` = stamp_ns [ns].
 
     Joints ``winch`` (l_S [m], dl_S [m/s], T_S [N]), ``tether_pitch`` (theta_S [rad],
-    dtheta_S [rad/s], 0), ``tether_roll`` (phi_S [rad], dphi_S [rad/s], 0).
+    dtheta_S [rad/s], 0), ``tether_roll`` (phi_S [rad], dphi_S [rad/s], 0), ``spool``
+    (deployed length L_dep [m], pay-out rate dL_dep [m/s], 0).
     """
     sec, nsec = divmod(stamp_ns, NS_PER_S)
-    return _pack_state(_HDR, sec, nsec, _SC0, l_S, theta_S, phi_S, _SC1, dl_S, dtheta_S, dphi_S,
-                       _SC2, T_S, 0.0, 0.0)
+    return _pack_state(_HDR, sec, nsec, _SC0, l_S, theta_S, phi_S, L_dep, _SC1, dl_S, dtheta_S, dphi_S,
+                       dL_dep, _SC2, T_S, 0.0, 0.0, 0.0)
 
 
 def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
@@ -528,13 +530,15 @@ _STATE_SIZE = STATE_LAYOUT.size
 
 
 _STATE_FIX = struct.Struct("<iI")
-_STATE_P = struct.Struct("<3d")
+_STATE_P = struct.Struct("<4d")
 _SP, _SV, _SE = (STATE_LAYOUT.offsets[k] for k in ("l_S", "dl_S", "T_S"))
 
 
 def decode_joint_states(buf):
-    """JointState state -> (stamp_ns, pos(3), vel(3), eff(3)) in the joint order
-    ``winch``, ``tether_pitch``, ``tether_roll`` (any joint order in the buffer is accepted).
+    """JointState state -> (stamp_ns, pos(4), vel(4), eff(4)) in the joint order
+    ``winch``, ``tether_pitch``, ``tether_roll``, ``spool`` (any joint order in the buffer is
+    accepted; a message without joint ``spool``, as recorded before it existed, reads as
+    L_dep = dL_dep = 0).
 
     pos/vel/eff are tuples on the fast path (our own layout) and arrays otherwise."""
     if len(buf) >= _STATE_SIZE and _is_our_state(buf):
@@ -542,15 +546,20 @@ def decode_joint_states(buf):
         return (sec * NS_PER_S + nsec, _STATE_P.unpack_from(buf, _SP),
                 _STATE_P.unpack_from(buf, _SV), _STATE_P.unpack_from(buf, _SE))
     t, _, names, pos, vel, eff = decode_joint_state_msg(buf)
-    if list(names) != list(STATE_JOINT_NAMES):
+    names = list(names)
+    if names != list(STATE_JOINT_NAMES):
+        if "spool" not in names:  # before joint spool existed: a zero spool
+            names = names + ["spool"]
+            pos, vel, eff = (np.append(a, 0.0) if len(a) == len(names) - 1 else a for a in (pos, vel, eff))
         try:
             idx = [names.index(j) for j in STATE_JOINT_NAMES]
         except ValueError:
-            raise CdrError(f"JointState joints {names} lack one of {STATE_JOINT_NAMES}") from None
+            raise CdrError(f"JointState joints {names} lack one of {STATE_JOINT_NAMES[:3]}") from None
         pos, vel, eff = (a[idx] if len(a) == len(names) else a for a in (pos, vel, eff))
+    n = len(STATE_JOINT_NAMES)
     for label, a in (("position", pos), ("velocity", vel), ("effort", eff)):
-        if len(a) != 3:
-            raise CdrError(f"JointState {label} has {len(a)} entries, expected 3")
+        if len(a) != n:
+            raise CdrError(f"JointState {label} has {len(a)} entries, expected {n}")
     return t, pos, vel, eff
 
 

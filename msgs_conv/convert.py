@@ -6,7 +6,8 @@ topic                          fields (FMU output names, :mod:`fmu_tether.layout
 ``/clock``                     ``clock`` = sample time t_k
 ``/tether/winch/joint_states`` ``header.stamp`` = t_k; joints ``winch`` (position ``l_S``,
                                velocity ``dl_S``, effort ``T_S``), ``tether_pitch`` (``theta_S``,
-                               ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0)
+                               ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0),
+                               ``spool`` (``L_dep``, ``dL_dep``, 0)
 ``/tether/winch/effort_command`` ``header.stamp`` = t_k of the answered sample; joint ``winch``,
                                effort = FMU input ``F_act``, velocity = ``v_reel``; joint
                                ``release``, position 1.0/0.0 = input ``release``
@@ -45,7 +46,7 @@ class StepEncoder:
         self.n_outputs = len(self.names)
         O = L.O
         self._i_state = [O[k] for k in ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S",
-                                        "T_S")]
+                                        "T_S", "L_dep", "dL_dep")]
         self._i_pose = [O[k] for k in ("r_P", "u_P", "w_P", "beta_P", "gamma_P")]
         s = L.N_SCALAR_OUT
         self._sl_r = slice(s, s + self.n)
@@ -88,7 +89,7 @@ class StepEncoder:
     def _state(self, stamp_ns: int, s: list) -> bytes:
         i = self._i_state
         return cdr.encode_joint_states(stamp_ns, s[i[0]], s[i[1]], s[i[2]], s[i[3]], s[i[4]],
-                                       s[i[5]], s[i[6]])
+                                       s[i[5]], s[i[6]], s[i[7]], s[i[8]])
 
     def _pose(self, stamp_ns: int, s: list) -> bytes:
         i = self._i_pose

@@ -40,6 +40,7 @@ STATE_JOINTS = (
     ("winch", "l_S", "dl_S"),
     ("tether_pitch", "theta_S", "dtheta_S"),
     ("tether_roll", "phi_S", "dphi_S"),
+    ("spool", "L_dep", "dL_dep"),  # deployed unstretched length and pay-out rate
 )
 WINCH_EFFORT_OUTPUT = "T_S"
 #: /tether/winch/effort_command: one joint, effort = F_act [N]

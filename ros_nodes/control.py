@@ -10,6 +10,8 @@ Laws (Dignath & Schiehlen 2000, section 2), all on PT1-filtered signals, then sa
 * ``lateral``       F_act = k3*theta_S + k4*dtheta_S
 * ``nonlinear``     F_act = ks*theta_S**2
 * ``off``           F_act = 0
+* ``deployment``    pay-out along a profile (``v_reel``), stop at ``L_target``, then the
+                    longitudinal law (:mod:`ros_nodes.deployment`)
 
 ``l_ref`` [m] is the length of segment 0 at the quasi-static equilibrium (the FMU's ``l_S_eq``),
 so the winch force is zero at rest. Positive F_act pulls the first bead towards the station.
@@ -28,7 +30,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-LAWS = ("longitudinal", "lateral", "nonlinear", "off")
+from ros_nodes import deployment as D
+
+LAWS = ("longitudinal", "lateral", "nonlinear", "off", "deployment")
 
 
 class Command(NamedTuple):
@@ -80,11 +84,12 @@ PARAM_RANGES: dict[str, Range] = {
     "f_max": Range(0.0, 1.0e6, "N", "upper winch force limit (saturation)"),
     "l_ref": Range(0.0, 1.0e7, "m", "reference length of segment 0 (equilibrium l_S_eq: zero force at rest)"),
 }
+PARAM_RANGES.update({k: Range(lo, hi, unit, desc, lo_open) for k, (lo, hi, unit, desc, lo_open) in D.RANGES.items()})
 LAW_DESCRIPTION = "control law: " + " | ".join(LAWS)
 
 #: default parameter values (the node's defaults; RunConfig's defaults agree)
 DEFAULTS: dict = dict(law="longitudinal", k1=0.0, k2=0.0, k3=0.0, k4=0.0, ks=0.0,
-                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0)
+                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **D.DEFAULTS)
 PARAM_NAMES = tuple(DEFAULTS)
 
 
@@ -102,10 +107,15 @@ def validate_params(current: dict | None = None, **kw) -> dict:
             out["law"] = value
         elif name in PARAM_RANGES:
             out[name] = PARAM_RANGES[name].check(name, value)
+        elif name in D.ARRAYS:
+            out[name] = D.check_array(name, value)
+        elif name in D.STRINGS:
+            out[name] = D.check_string(name, value)
         else:
             raise ValueError(f"unknown controller parameter {name!r}; known: {', '.join(PARAM_NAMES)}")
     if out["f_min"] > out["f_max"]:
         raise ValueError(f"need f_min <= f_max, got f_min = {out['f_min']:g} N > f_max = {out['f_max']:g} N")
+    D.check_consistency(out)
     return out
 
 
@@ -184,6 +194,8 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.filters = [Pt1(tau) for _ in range(6)]  # l_S, dl_S, theta, dtheta, phi, dphi
         self.t_prev: float | None = None
         self.F_prev = 0.0
+        self.v_reel = 0.0  # m/s, pay-out rate of the last answer (law deployment)
+        self.deploy = D.Deployment()
         self.n_samples = 0
 
     # ---- parameters
@@ -194,6 +206,8 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         the next interval on).
         """
         self.p = validate_params(self.p, **kw)
+        if self.p["law"] != "deployment":
+            self.v_reel = 0.0
         for f in self.filters:
             f.tau = self.p["tau"]
 
@@ -205,12 +219,16 @@ as a :class:`Command`): t [s] sample time, l_S [m]
             f.reset()
         self.t_prev = None
         self.F_prev = 0.0
+        self.v_reel = 0.0
+        self.deploy.reset()
         self.n_samples = 0
 
     # ---- the control step
     def update(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
-               phi: float = 0.0, dphi: float = 0.0) -> float:
-        """Winch force F_act [N] for the sample at time t [s] (see the class docstring)."""
+               phi: float = 0.0, dphi: float = 0.0, L_dep: float = 0.0, dL_dep: float = 0.0) -> float:
+        """Winch force F_act [N] for the sample at time t [s] (see the class docstring);
+        ``L_dep`` [m], ``dL_dep`` [m/s]: the spool sensors (used by law ``deployment``, which
+        also sets :attr:`v_reel`, the pay-out rate of this answer)."""
         if not (math.isfinite(l_S) and math.isfinite(dl_S) and math.isfinite(theta)
                 and math.isfinite(dtheta) and math.isfinite(phi) and math.isfinite(dphi)):
             raise ValueError(f"non-finite sensor sample at t = {t!r} s")
@@ -230,17 +248,24 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         f[4].update(phi, h)
         f[5].update(dphi, h)
         p = self.p
-        F = saturate(law_force(p["law"], p, lf, dlf, thf, dthf), p["f_min"], p["f_max"])
+        if p["law"] == "deployment":
+            if not (math.isfinite(L_dep) and math.isfinite(dL_dep)):
+                raise ValueError(f"non-finite spool sample at t = {t!r} s")
+            F, self.v_reel = self.deploy.step(p, t, h, L_dep, dL_dep, lf, dlf)
+            F = saturate(F, p["f_min"], p["f_max"])
+        else:
+            F = saturate(law_force(p["law"], p, lf, dlf, thf, dthf), p["f_min"], p["f_max"])
         self.t_prev = t
         self.F_prev = F
         self.n_samples += 1
         return F
 
     def command(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
-                phi: float = 0.0, dphi: float = 0.0) -> Command:
-        """The answer to the sample at time t [s]: :meth:`update`'s force as a :class:`Command`
-        (no pay-out, no release: the laws of the paper command the force only)."""
-        return Command(self.update(t, l_S, dl_S, theta, dtheta, phi, dphi))
+                phi: float = 0.0, dphi: float = 0.0, L_dep: float = 0.0, dL_dep: float = 0.0) -> Command:
+        """The answer to the sample at time t [s]: :meth:`update`'s force and pay-out rate as a
+        :class:`Command` (no release; the laws of the paper command the force only, v_reel = 0)."""
+        F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)
+        return Command(F, self.v_reel)
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

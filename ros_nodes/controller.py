@@ -11,8 +11,11 @@ controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_
 
 Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
 ``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
-change nothing): ``law`` (longitudinal | lateral | nonlinear | off), ``k1`` [N/m], ``k2``
-[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m].
+change nothing): ``law`` (longitudinal | lateral | nonlinear | off | deployment), ``k1`` [N/m],
+``k2`` [N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m], and
+the deployment law's (:mod:`ros_nodes.deployment`): ``deployer`` (winch | brake), ``L_target``
+[m], ``v_pay`` [m/s], ``a_stop`` [m/s^2], ``k_L`` [1/s], ``tol_L`` [m], ``brake_F0`` [N],
+``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays).
 A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
 ``tether_controller``). ``use_sim_time`` is true unless set otherwise.
 
@@ -39,6 +42,7 @@ except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly,
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from ros_nodes import control as C
+from ros_nodes import deployment as D
 from ros_nodes.qos import LeanSpinner, profile
 from ros_nodes.signals import SignalFlag
 
@@ -51,6 +55,16 @@ def _descriptor(name: str) -> ParameterDescriptor:
                                    description=C.LAW_DESCRIPTION,
                                    additional_constraints="one of: " + ", ".join(C.LAWS),
                                    read_only=False)
+    if name in D.STRINGS:
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING,
+                                   description="deployment law: the plant's deployer",
+                                   additional_constraints="one of: " + ", ".join(D.STRINGS[name]),
+                                   read_only=False)
+    if name in D.ARRAYS:
+        unit, desc = D.ARRAYS[name]
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                   description=f"{desc} [{unit}]", read_only=False,
+                                   additional_constraints="same length as the other profile array")
     r = C.PARAM_RANGES[name]
     return ParameterDescriptor(
         name=name, type=ParameterType.PARAMETER_DOUBLE, description=f"{r.description} [{r.unit}]",
@@ -68,12 +82,18 @@ class TetherController(Node):
         if "use_sim_time" not in overrides:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         for name, p in list(overrides.items()):  # `k1: 0` in a YAML file means 0.0
-            if name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
-                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
+            overrides[name] = _as_double(p)
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
-            self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))
+            if name in D.ARRAYS:  # an empty default has no type of its own: declare the type
+                value = list(default) if default else Parameter.Type.DOUBLE_ARRAY
+            elif name == "law" or name in D.STRINGS:
+                value = default
+            else:
+                value = float(default)
+            self.declare_parameter(name, value, _descriptor(name))
         values = {n: self.get_parameter(n).value for n in C.PARAM_NAMES}
+        values = {n: (() if v is None and n in D.ARRAYS else v) for n, v in values.items()}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
         self.add_on_set_parameters_callback(self._check_params)
@@ -88,20 +108,16 @@ class TetherController(Node):
 
     def _describe(self) -> str:
         p = self.ctrl.params()
-        return ", ".join(f"{k}={p[k]!r}" if k == "law" else f"{k}={p[k]:g}" for k in C.PARAM_NAMES)
+        return ", ".join(f"{k}={p[k]!r}" if not isinstance(p[k], float) else f"{k}={p[k]:g}" for k in C.PARAM_NAMES)
 
     # ---- parameters
     def _coerce_ints(self, params: list[Parameter]) -> list[Parameter]:
         """Accept `ros2 param set ... k1 5` (an integer) for the double-valued parameters."""
-        out = []
-        for p in params:
-            if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
-                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-            out.append(p)
-        return out
+        return [_as_double(p) for p in params]
 
     def _changes(self, params: list[Parameter]) -> dict:
-        return {p.name: p.value for p in params if p.name in C.PARAM_NAMES}
+        return {p.name: (tuple(p.value) if p.name in D.ARRAYS else p.value)
+                for p in params if p.name in C.PARAM_NAMES}
 
     def _check_params(self, params: list[Parameter]) -> SetParametersResult:
         try:
@@ -121,12 +137,21 @@ class TetherController(Node):
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
             cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
-                                    float(vel[1]), float(pos[2]), float(vel[2]))
+                                    float(vel[1]), float(pos[2]), float(vel[2]), float(pos[3]), float(vel[3]))
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
         self._pub.publish(cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release))
         self.n_answered += 1
+
+
+def _as_double(p: Parameter) -> Parameter:
+    """An integer (array) given for a double (array) parameter, as doubles (`k1: 0` means 0.0)."""
+    if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
+        return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+    if p.name in D.ARRAYS and p.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+    return p
 
 
 def spin_until_signal(node: Node, stop: SignalFlag, poll: float = 0.1) -> None:
