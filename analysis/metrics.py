@@ -28,7 +28,7 @@ from scipy.optimize import least_squares
 __all__ = [
     "trapezoid", "window_integral", "J_E", "J_L", "integral_between", "relative_difference",
     "W_T_decay", "DecayFit", "dominant_frequency", "spectral_peaks", "FrequencyEstimate",
-    "string_motion", "attitude_excursions", "tension_extremes", "slack_time",
+    "string_motion", "attitude_excursions", "tension_extremes", "slack_time", "deployment_metrics",
 ]
 
 
@@ -393,3 +393,60 @@ def slack_time(t, T_S, tol: float = 0.0) -> dict:
     st = float(np.sum(dt[slack[:-1]]))
     episodes = int(np.count_nonzero(np.diff(slack.astype(np.int8)) == 1) + (1 if slack[0] else 0))
     return {"slack_time": st, "slack_fraction": st / float(t[-1] - t[0]), "slack_episodes": episodes}
+
+
+# ------------------------------------------------------------------ the deployment mission
+def deployment_metrics(t, L_dep, dL_dep, theta_P, T_S, released=None, tol_L: float = 1e-2) -> dict:
+    """Mission metrics of a deployment run (sampled outputs; SI units).
+
+    ``deployment_time`` [s]: from the first pay-out (``dL_dep > 0``) to the stop, the first
+    sample from which on ``L_dep`` stays within ``tol_L`` [m] of its final value with
+    ``dL_dep = 0`` (NaN if the pay-out never stops); ``L_start``, ``L_final`` [m];
+    ``theta_max`` [rad] (and ``t_theta_max``): the largest swing-ahead angle, the in-plane
+    station-capsule chord angle from the local vertical (``theta_P``, positive ahead);
+    ``t_vertical`` [s]: the first time after the stop the chord swings back through the
+    vertical (NaN if not); ``T_max`` [N] (``t_T_max``): peak tension of the winch segment;
+    slack episodes of the winch segment (count, total time). Everything up to the release
+    (``released`` > 0.5 from then on), if the run has one.
+    """
+    t = np.asarray(t, float)
+    L = np.asarray(L_dep, float)
+    dL = np.asarray(dL_dep, float)
+    th = np.asarray(theta_P, float)
+    T = np.asarray(T_S, float)
+    if not (t.shape == L.shape == dL.shape == th.shape == T.shape) or t.size < 2:
+        raise ValueError("deployment_metrics needs equally long series of at least 2 samples")
+    keep = np.ones(t.size, bool)
+    t_rel = math.nan
+    if released is not None:
+        rel = np.asarray(released, float) > 0.5
+        if rel.any():
+            i_rel = int(np.argmax(rel))
+            t_rel = float(t[i_rel])
+            keep[i_rel + 1:] = False
+    tk, Lk, dLk, thk, Tk = t[keep], L[keep], dL[keep], th[keep], T[keep]
+    moving = dLk > 0.0
+    t_start = float(tk[int(np.argmax(moving))]) if moving.any() else math.nan
+    at_rest = (np.abs(Lk - Lk[-1]) <= tol_L) & (dLk == 0.0)
+    # the first sample of the final run of rest
+    not_rest = np.flatnonzero(~at_rest)
+    i_stop = (not_rest[-1] + 1) if not_rest.size else 0
+    t_stop = float(tk[i_stop]) if (i_stop < tk.size and moving.any()) else math.nan
+    t_vertical = math.nan
+    if math.isfinite(t_stop):
+        after = np.flatnonzero((tk[1:] > t_stop) & (thk[:-1] > 0.0) & (thk[1:] <= 0.0))
+        if after.size:
+            j = after[0]  # linear interpolation of the zero crossing
+            t_vertical = float(tk[j] + (tk[j + 1] - tk[j]) * thk[j] / (thk[j] - thk[j + 1]))
+    i_th, i_T = int(np.argmax(thk)), int(np.argmax(Tk))
+    sl = slack_time(tk, Tk)
+    return {
+        "L_start": float(Lk[0]), "L_final": float(Lk[-1]),
+        "t_payout_start": t_start, "t_stop": t_stop,
+        "deployment_time": (t_stop - t_start) if math.isfinite(t_stop) else math.nan,
+        "theta_max": float(thk[i_th]), "t_theta_max": float(tk[i_th]),
+        "theta_at_stop": float(thk[i_stop]) if math.isfinite(t_stop) else math.nan,
+        "t_vertical": t_vertical, "t_release": t_rel,
+        "T_max": float(Tk[i_T]), "t_T_max": float(tk[i_T]),
+        "slack_episodes": sl["slack_episodes"], "slack_time": sl["slack_time"],
+    }

@@ -13,6 +13,9 @@ safe in worker processes), writes a PNG when ``path`` is given, and returns the
 * :func:`plot_energy` -- tether elastic energy W_T over time with its vibration envelope
 * :func:`plot_overlay` -- two runs (initial vs optimised gains): depth r_P around the cut-off
   with its low-frequency part, and W_T (Fig. 5)
+* :func:`plot_deployment` -- a deployment mission: deployed length L(t), the swing angle
+  (station-capsule chord from the local vertical), the winch-segment tension, and the capsule's
+  path relative to the station in the orbital plane
 * :func:`plot_run` -- the figures that fit a run's scenario, into a directory
 """
 from __future__ import annotations
@@ -26,7 +29,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from analysis import metrics as M
-from analysis.report import load_run
+from analysis.report import is_deployment, load_run
 
 SWING_BEADS = (7, 14)  # the paper's Fig. 4 particles
 DPI = 110
@@ -222,11 +225,51 @@ def plot_overlay(rec_a, rec_b, path=None, labels=("initial", "optimised"), windo
     return _save(fig, path)
 
 
+def plot_deployment(run, path=None) -> Figure:
+    """A deployment mission: deployed length L_dep [km], swing angle theta_P [rad] (chord from
+    the local vertical, positive ahead), tension T_S [N] over time [s] (the stop and the release
+    marked), and the capsule's path (u_P, r_P) [km] relative to the station in the orbital plane."""
+    run = _as_run(run)
+    o = run.outputs
+    t = np.asarray(o["t"], float)
+    fig = Figure(figsize=(11.0, 7.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    fig.suptitle(_title(run, "Deployment: pay-out, swing ahead, stop, back-swing"), fontsize=11)
+    gs = fig.add_gridspec(3, 2)
+    a1 = fig.add_subplot(gs[0, 0])
+    a2 = fig.add_subplot(gs[1, 0], sharex=a1)
+    a3 = fig.add_subplot(gs[2, 0], sharex=a1)
+    a4 = fig.add_subplot(gs[:, 1])
+    a1.plot(t, np.asarray(o["L_dep"]) / 1e3, lw=1.0, color="C0")
+    a1.set_ylabel("deployed length $L$ [km]")
+    a2.plot(t, o["theta_P"], lw=1.0, color="C1")
+    a2.axhline(0.0, color="k", lw=0.5)
+    a2.set_ylabel(r"swing angle $\theta_P$ [rad]")
+    a3.plot(t, o["T_S"], lw=0.6, color="C2")
+    a3.set_ylabel("tension $T_S$ [N]")
+    a3.set_xlabel("time [s]")
+    d = M.deployment_metrics(t, o["L_dep"], o["dL_dep"], o["theta_P"], o["T_S"], o.get("released"))
+    for a in (a1, a2, a3):
+        a.grid(alpha=0.3)
+        for key, ls in (("t_stop", "--"), ("t_release", ":")):
+            if math.isfinite(d[key]):
+                a.axvline(d[key], color="0.4", lw=0.8, ls=ls)
+    a4.plot(np.asarray(o["u_P"]) / 1e3, np.asarray(o["r_P"]) / 1e3, lw=1.0, color="C0", label="capsule")
+    a4.plot([0.0], [0.0], "ks", label="station")
+    a4.invert_yaxis()
+    a4.set_aspect("equal", adjustable="datalim")
+    a4.set_xlabel("along-track $u_P$ [km] (ahead +)")
+    a4.set_ylabel("depth $r_P$ [km] (down +)")
+    a4.grid(alpha=0.3)
+    a4.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
 def plot_run(run, outdir, stem: str | None = None) -> list[Path]:
     """The figures that fit ``run``'s scenario, as PNGs in ``outdir``; returns their paths.
 
     stationkeeping -> response + energy; swing3d -> 3-D swing + energy; anything else ->
-    swing (depth, u, w, angles) + energy."""
+    swing (depth, u, w, angles) + energy; a run with a pay-out also the deployment figure."""
     run = _as_run(run)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -242,4 +285,8 @@ def plot_run(run, outdir, stem: str | None = None) -> list[Path]:
     p = outdir / f"{stem}_energy.png"
     plot_energy(run, p)
     paths.append(p)
+    if is_deployment(run):
+        p = outdir / f"{stem}_deployment.png"
+        plot_deployment(run, p)
+        paths.append(p)
     return paths

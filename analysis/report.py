@@ -216,8 +216,23 @@ def summarise(run: RunData) -> dict:
         "slack": M.slack_time(t, o["T_S"]),
         "payload": {"r_P_min": float(np.min(o["r_P"])), "r_P_max": float(np.max(o["r_P"])),
                     "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
+        "deployment": deployment(run),
     }
     return s
+
+
+def is_deployment(run: RunData) -> bool:
+    """True for a run whose deployed length changes (a pay-out was flown)."""
+    o = run.outputs
+    return all(k in o for k in ("L_dep", "dL_dep", "theta_P")) and float(np.ptp(o["L_dep"])) > 0.0
+
+
+def deployment(run: RunData) -> dict | None:
+    """:func:`analysis.metrics.deployment_metrics` of a deployment run, else None."""
+    if not is_deployment(run):
+        return None
+    o = run.outputs
+    return M.deployment_metrics(o["t"], o["L_dep"], o["dL_dep"], o["theta_P"], o["T_S"], o.get("released"))
 
 
 def jsonable(x):
@@ -279,6 +294,23 @@ def format_summary(summaries: list[dict]) -> str:
         ("T_S min..max [N]", lambda s: f"{s['tension']['T_S_min']:.4g}..{s['tension']['T_S_max']:.4g}"),
         ("slack time [s]", lambda s: f"{s['slack']['slack_time']:.4g} ({s['slack']['slack_episodes']} episodes)"),
     ]
+    if any(s.get("deployment") for s in summaries):
+        def dep(key, fmt):
+            return lambda s: "-" if not s.get("deployment") else _g(s["deployment"][key], fmt)
+
+        rows += [
+            ("L start..final [m]", lambda s: "-" if not s.get("deployment") else
+             f"{s['deployment']['L_start']:.6g}..{s['deployment']['L_final']:.6g}"),
+            ("deployment time [s]", dep("deployment_time", ".6g")),
+            ("max swing ahead [rad]", lambda s: "-" if not s.get("deployment") else
+             f"{s['deployment']['theta_max']:.4g} (t = {s['deployment']['t_theta_max']:.5g} s)"),
+            ("chord at the stop [rad]", dep("theta_at_stop", ".4g")),
+            ("back through vertical [s]", dep("t_vertical", ".6g")),
+            ("peak tension [N]", lambda s: "-" if not s.get("deployment") else
+             f"{s['deployment']['T_max']:.5g} (t = {s['deployment']['t_T_max']:.5g} s)"),
+            ("slack (deployment) [s]", lambda s: "-" if not s.get("deployment") else
+             f"{s['deployment']['slack_time']:.4g} ({s['deployment']['slack_episodes']} episodes)"),
+        ]
     cells = [[name] + [f(s) for s in summaries] for name, f in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]

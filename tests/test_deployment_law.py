@@ -1,0 +1,138 @@
+"""The deployment law (ros_nodes/deployment.py through ros_nodes/control.py), pure Python:
+profile following, stop at the target, hand-over, brake mode, parameter ranges.
+
+The plant here is the ideal winch spool (dL/dt = v_reel held over each sample), integrated
+independently of the law; the FMU runs in tests/test_deployment_mission.py."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ros_nodes import control as C
+from ros_nodes import deployment as D
+
+H = 0.01
+
+
+def _fly(ctrl: C.WinchController, L0: float, t_end: float, l_S=lambda L: L / 21, h=H):
+    """Integrate the ideal spool under the controller's commands; (t, L, v, F) arrays."""
+    L, ts, Ls, vs, Fs = L0, [], [], [], []
+    dL = 0.0
+    for k in range(int(round(t_end / h))):
+        t = k * h
+        cmd = ctrl.command(t, l_S(L), 0.0, 0.0, 0.0, 0.0, 0.0, L, dL)
+        ts.append(t), Ls.append(L), vs.append(cmd.v_reel), Fs.append(cmd.F_act)
+        L += cmd.v_reel * h
+        dL = cmd.v_reel
+    return np.array(ts), np.array(Ls), np.array(vs), np.array(Fs)
+
+
+def test_stages_profile_pays_out_tapers_and_stops_exactly_at_target():
+    """Constant rate v_pay, then the constant-deceleration stop: v = sqrt(2 a (L_target - L)),
+    landing on L_target (dead-beat last step) and holding v_reel = 0 from then on."""
+    v_pay, a, L0, Lt = 5.0, 0.05, 100.0, 600.0
+    ctrl = C.WinchController(law="deployment", v_pay=v_pay, a_stop=a, L_target=Lt, k1=-2.0, k2=30.0, l_ref=28.0)
+    t, L, v, F = _fly(ctrl, L0, 200.0)
+    # analytic reference: cruise to L_target - v^2/(2a), then uniform deceleration
+    L_brake = Lt - v_pay ** 2 / (2 * a)
+    t_cruise = (L_brake - L0) / v_pay
+    t_stop_ref = t_cruise + v_pay / a
+    cruise = t < t_cruise - 1.0
+    assert np.all(v[cruise] == v_pay)
+    i_stop = int(np.argmax(v == 0.0))
+    assert t[i_stop] == pytest.approx(t_stop_ref, abs=0.5)
+    decel = (t > t_cruise + 1.0) & (t < t_stop_ref - 1.0)
+    dv = np.diff(v[decel]) / H
+    assert np.allclose(dv, -a, rtol=0.05)  # uniform deceleration a_stop
+    assert np.all(L <= Lt + 1e-9)  # never beyond the target
+    assert abs(L[-1] - Lt) <= ctrl.p["tol_L"]
+    assert np.all(v[i_stop:] == 0.0) and np.all(v >= 0.0)
+    assert ctrl.deploy.phase == "backswing"
+
+
+def test_table_profile_is_followed():
+    """A (t, L) table: L tracks the linearly interpolated reference (error -> 0 with k_L)."""
+    ts = [0.0, 50.0, 150.0, 250.0]
+    Ls = [200.0, 300.0, 700.0, 800.0]
+    ctrl = C.WinchController(law="deployment", profile_t=ts, profile_L=Ls, L_target=800.0, v_pay=20.0,
+                             a_stop=1.0, k_L=0.5)
+    t, L, v, _ = _fly(ctrl, 200.0, 300.0)
+    ref = np.interp(t, ts, Ls)
+    mid = (t > 5.0) & (t < 240.0)
+    assert np.max(np.abs(L[mid] - ref[mid])) < 0.5  # m
+    # the rate follows the table's slopes (2, 4, 1 m/s) away from the corners
+    for t0, slope in ((25.0, 2.0), (100.0, 4.0), (200.0, 1.0)):
+        assert v[int(round(t0 / H))] == pytest.approx(slope, abs=0.05)
+    assert abs(L[-1] - 800.0) <= 1e-3 and v[-1] == 0.0
+
+
+def test_hand_over_is_the_longitudinal_law_at_the_stop():
+    """Before the stop: F_act = 0 (winch). After it: F = k1*(l_S - l_ref) + k2*dl_S on the
+    PT1-filtered signals, the same as a longitudinal controller fed the same samples."""
+    p = dict(k1=-3.0, k2=40.0, l_ref=30.0, tau=0.5)
+    dep = C.WinchController(law="deployment", L_target=500.0, **p)
+    lon = C.WinchController(law="longitudinal", **p)
+    rng = np.random.default_rng(1)
+    F_dep, F_lon = [], []
+    for k in range(400):
+        t = k * H
+        l_S, dl_S = 30.0 + rng.normal(0, 0.5), rng.normal(0, 0.1)
+        L = 499.0 + min(k, 100) * 0.01  # reaches the target at k = 100
+        c1 = dep.command(t, l_S, dl_S, 0.0, 0.0, 0.0, 0.0, L, 0.0)
+        c2 = lon.command(t, l_S, dl_S, 0.0, 0.0)
+        F_dep.append(c1.F_act), F_lon.append(c2.F_act)
+        if k < 100:
+            assert c1.F_act == 0.0
+    assert F_dep[100:] == F_lon[100:]
+    assert any(f != 0.0 for f in F_dep[100:])
+
+
+def test_brake_mode_never_negative_and_holds_after_the_stop():
+    """Brake: F = brake_F0 + k_brake*(dL_dep - v_ref), clipped to [0, f_max]; v_reel = 0."""
+    ctrl = C.WinchController(law="deployment", deployer="brake", L_target=1000.0, v_pay=4.0, k_brake=100.0,
+                             brake_F0=2.0, f_max=500.0)
+    rng = np.random.default_rng(2)
+    Fs = []
+    for k in range(3000):
+        L = 500.0 + k * 0.2
+        dL = rng.uniform(-2.0, 12.0)  # also a spool running back (not physical: the law must cope)
+        cmd = ctrl.command(k * H, 20.0, 0.0, 0.0, 0.0, 0.0, 0.0, min(L, 1000.0), dL)
+        assert cmd.v_reel == 0.0
+        assert 0.0 <= cmd.F_act <= 500.0
+        Fs.append(cmd.F_act)
+        v_ref = ctrl.deploy.rate(ctrl.p, k * H, H, min(L, 1000.0))
+        if ctrl.deploy.phase == "payout":
+            assert cmd.F_act == pytest.approx(min(500.0, max(0.0, 2.0 + 100.0 * (dL - v_ref))))
+    assert min(Fs) == 0.0 and max(Fs[:2400]) > 2.0
+    assert ctrl.deploy.phase == "backswing" and Fs[-1] == 500.0  # full brake after the stop
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(L_target=-1.0), "L_target"),
+    (dict(v_pay=200.0), "v_pay"),
+    (dict(a_stop=0.0), "a_stop"),
+    (dict(deployer="spring"), "deployer"),
+    (dict(profile_t=[0.0, 1.0], profile_L=[100.0]), "same length"),
+    (dict(profile_t=[0.0, 0.0], profile_L=[100.0, 200.0]), "increasing"),
+    (dict(profile_t=[0.0, 1.0], profile_L=[200.0, 100.0]), "non-decreasing"),
+    (dict(profile_t=[0.0, "x"], profile_L=[1.0, 2.0]), "profile_t"),
+    (dict(k_brake=math.nan), "k_brake"),
+])
+def test_parameter_ranges_reject_with_a_reason(kw, fragment):
+    ctrl = C.WinchController(law="deployment")
+    before = ctrl.params()
+    with pytest.raises(ValueError, match=fragment):
+        ctrl.set_params(**kw)
+    assert ctrl.params() == before  # nothing changed
+    with pytest.raises(ValueError, match=fragment):
+        C.WinchController(law="deployment", **kw)
+
+
+def test_paper_laws_answer_no_pay_out():
+    """Laws other than deployment answer v_reel = 0 whatever the spool reads."""
+    ctrl = C.WinchController(law="longitudinal", k2=10.0)
+    cmd = ctrl.command(0.0, 1.0, 0.1, 0.0, 0.0, 0.0, 0.0, 500.0, 3.0)
+    assert cmd.v_reel == 0.0 and cmd.F_act == pytest.approx(1.0)
+    assert set(D.DEFAULTS) <= set(C.DEFAULTS)
