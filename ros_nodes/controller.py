@@ -92,8 +92,7 @@ class TetherController(Node):
             else:
                 value = float(default)
             self.declare_parameter(name, value, _descriptor(name))
-        values = {n: self.get_parameter(n).value for n in C.PARAM_NAMES}
-        values = {n: (() if v is None and n in D.ARRAYS else v) for n, v in values.items()}
+        values = {n: self._initial(n) for n in C.PARAM_NAMES}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
         self.add_on_set_parameters_callback(self._check_params)
@@ -105,6 +104,12 @@ class TetherController(Node):
                                              profile(T.JOINT_STATES), raw=True)
         self.n_answered = 0
         self.get_logger().info(f"ready: {self._describe()}")
+
+    def _initial(self, name: str):
+        try:
+            return self.get_parameter(name).value
+        except rclpy.exceptions.ParameterUninitializedException:  # an array declared by type only
+            return ()
 
     def _describe(self) -> str:
         p = self.ctrl.params()

@@ -80,7 +80,7 @@ class Probe:
         m = JointState()
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         m.name = [j for j, _, _ in T.STATE_JOINTS]
-        m.position, m.velocity, m.effort = [l_S, theta, phi], [dl_S, dtheta, dphi], [100.0, 0.0, 0.0]
+        m.position, m.velocity, m.effort = [l_S, theta, phi, 0.0], [dl_S, dtheta, dphi, 0.0], [100.0, 0.0, 0.0, 0.0]
         n0 = len(self.got)
         self.pub.publish(m)
         assert self.wait(lambda: len(self.got) > n0, timeout), f"no command for the sample at {stamp_ns} ns"
