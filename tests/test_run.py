@@ -133,7 +133,7 @@ def test_run_recording_readable_by_rosbags(two_runs):
     for (t_s, s), (t_c, c) in zip(js, cmd):
         assert t_s == t_c
         assert (s.header.stamp.sec, s.header.stamp.nanosec) == (c.header.stamp.sec, c.header.stamp.nanosec)
-        assert list(s.name) == ["winch", "tether_pitch", "tether_roll"] and list(c.name) == ["winch", "release"]
+        assert list(s.name) == ["winch", "tether_pitch", "tether_roll", "spool"] and list(c.name) == ["winch", "release"]
         assert len(c.effort) == 2 and c.velocity[0] == 0.0 and c.position[1] == 0.0
     l_S = np.array([m.position[0] for _, m in js])
     assert np.all(np.isfinite(l_S)) and 900 < l_S.min() < l_S.max() < 1100  # segment 0 of 20 km / 21
