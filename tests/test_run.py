@@ -180,7 +180,7 @@ def test_paper_gains_stable_on_backswing(tmp_path):
     assert res.returncode == 0, res.stderr
     msgs, _ = read_mcap(rec)
     assert len(msgs[T.JOINT_STATES]) == 12001
-    st = np.array([np.r_[cdr.decode_joint_states(m[2])[1], cdr.decode_joint_states(m[2])[3][:1]]
+    st = np.array([np.r_[cdr.decode_joint_states(m[2])[1][:3], cdr.decode_joint_states(m[2])[3][:1]]
                    for m in msgs[T.JOINT_STATES]])
     l_S, T_S = st[:, 0], st[:, 3]
     F = np.array([cdr.decode_effort_command(m[2])[1] for m in msgs[T.EFFORT_COMMAND]])
