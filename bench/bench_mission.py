@@ -35,6 +35,7 @@ def _old_control(base: str):
     path.write_text(src)
     spec = importlib.util.spec_from_file_location("control_base", path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules["control_base"] = mod  # dataclasses look their module up
     spec.loader.exec_module(mod)
     return mod
 
@@ -115,9 +116,10 @@ def main(argv=None) -> int:
     C.run_loop(RunConfig(**{**bcfg.__dict__, "t_end": 1.0}), plant, InProcess(params))
     rows = {"base controller (branch point)": [], "this branch (deployment hooks)": []}
     J = {}
-    for _ in range(args.fixed_repeat):
-        for name, tr in (("base controller (branch point)", BaseTransport), ("this branch (deployment hooks)",
-                                                                            lambda: InProcess(params))):
+    cases = [("base controller (branch point)", BaseTransport),
+             ("this branch (deployment hooks)", lambda: InProcess(params))]
+    for rep in range(args.fixed_repeat):
+        for name, tr in (cases if rep % 2 == 0 else cases[::-1]):  # alternate the order
             plant = plants.plant_for(bcfg, plant)
             r = C.run_loop(bcfg, plant, tr())
             assert not r.diverged

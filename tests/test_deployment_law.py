@@ -136,3 +136,35 @@ def test_paper_laws_answer_no_pay_out():
     cmd = ctrl.command(0.0, 1.0, 0.1, 0.0, 0.0, 0.0, 0.0, 500.0, 3.0)
     assert cmd.v_reel == 0.0 and cmd.F_act == pytest.approx(1.0)
     assert set(D.DEFAULTS) <= set(C.DEFAULTS)
+
+
+def test_cli_defaults_and_params_yaml(tmp_path):
+    """`tether simulate deployment` picks law deployment; --deploy-params reads a ROS parameter
+    file's table; l_ref is segment 0's equilibrium length at L_target (l0 = L_target/(n+1),
+    stretched by the gravity-gradient tension: well under 1 %); gains normalised there."""
+    import argparse
+    from pathlib import Path
+
+    from cosim.config import add_run_arguments, config_from_args, controller_parameters
+
+    p = argparse.ArgumentParser()
+    add_run_arguments(p)
+    cfg = config_from_args(p.parse_args(["deployment"]))
+    assert cfg.law == "deployment"
+    assert config_from_args(p.parse_args(["backswing"])).law == "longitudinal"
+    prm = controller_parameters(cfg)
+    l0 = 20.0e3 / (cfg.n + 1)
+    assert l0 < prm["l_ref"] < 1.01 * l0
+    assert prm["deployer"] == "winch" and prm["L_target"] == 20.0e3 and "profile_t" not in prm
+    assert cfg.normalised_gains()[1] == pytest.approx(10.0)  # k2/d1 with d1 = D_T/l0 at 20 km
+    yaml_file = Path(__file__).resolve().parent.parent / "config" / "deployment_profile.yaml"
+    cfg2 = config_from_args(p.parse_args(["deployment", "--deploy-params", str(yaml_file), "--L-target", "19000"]))
+    prm2 = controller_parameters(cfg2)
+    assert len(prm2["profile_t"]) == len(prm2["profile_L"]) == 12 and prm2["L_target"] == 19000.0
+    C.WinchController(**prm2)  # the node would accept it
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tether_controller:\n  ros__parameters:\n    profile_t: [0.0, 1.0]\n    profile_L: [5.0]\n")
+    with pytest.raises(ValueError, match="same length"):
+        config_from_args(p.parse_args(["deployment", "--deploy-params", str(bad)]))
+    with pytest.raises(ValueError, match="L_max"):
+        config_from_args(p.parse_args(["deployment", "--L-target", "30000"]))
