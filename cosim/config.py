@@ -21,6 +21,9 @@ from ros_nodes.control import LAWS, segment_constants, validate_params
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
 DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
+#: default gains of law deployment's back-swing (at L_target): the paper's optimum, which damps
+#: the longitudinal vibration the stop leaves (the initial values (0, 10) barely do)
+DEPLOYMENT_K1N, DEPLOYMENT_K2N = -0.275, 101.08
 DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
 
 
@@ -216,7 +219,8 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     d.add_argument("--deploy-params", metavar="YAML",
                    help="deployment law parameters from a ROS parameter file (tether_controller: "
                         "ros__parameters: profile_t, profile_L, L_target, ...)")
-    g = p.add_argument_group("gains (absolute, or normalised as in the paper; default (k1/c1, k2/d1) = (0, 10))")
+    g = p.add_argument_group("gains (absolute, or normalised as in the paper; default (k1/c1, k2/d1) = (0, 10), "
+                             "for law deployment (-0.275, 101.08) at L_target)")
     g.add_argument("--k1", type=float, help="longitudinal stiffness gain k1 [N/m]")
     g.add_argument("--k2", type=float, help="longitudinal damping gain k2 [N s/m]")
     g.add_argument("--k1n", type=float, help="k1/c1 (c1 = EA_T/l0); paper optimum -0.275")
@@ -291,8 +295,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         raise ValueError("give --k1 or --k1n, not both")
     if args.k2 is not None and args.k2n is not None:
         raise ValueError("give --k2 or --k2n, not both")
-    k1 = args.k1 if args.k1 is not None else (args.k1n if args.k1n is not None else DEFAULT_K1N) * c1
-    k2 = args.k2 if args.k2 is not None else (args.k2n if args.k2n is not None else DEFAULT_K2N) * d1
+    k1n0, k2n0 = (DEPLOYMENT_K1N, DEPLOYMENT_K2N) if law == "deployment" else (DEFAULT_K1N, DEFAULT_K2N)
+    k1 = args.k1 if args.k1 is not None else (args.k1n if args.k1n is not None else k1n0) * c1
+    k2 = args.k2 if args.k2 is not None else (args.k2n if args.k2n is not None else k2n0) * d1
     cfg.gains = {"k1": k1, "k2": k2, "k3": args.k3, "k4": args.k4, "ks": args.ks}
     return cfg.validate()
 

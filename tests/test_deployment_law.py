@@ -156,7 +156,9 @@ def test_cli_defaults_and_params_yaml(tmp_path):
     l0 = 20.0e3 / (cfg.n + 1)
     assert l0 < prm["l_ref"] < 1.01 * l0
     assert prm["deployer"] == "winch" and prm["L_target"] == 20.0e3 and "profile_t" not in prm
-    assert cfg.normalised_gains()[1] == pytest.approx(10.0)  # k2/d1 with d1 = D_T/l0 at 20 km
+    # the paper's optimum, normalised with c1 = EA_T/l0, d1 = D_T/l0 of the 20 km tether
+    l0 = 20.0e3 / (cfg.n + 1)
+    assert cfg.gains["k2"] == pytest.approx(101.08 * 2500.0 / l0) and cfg.gains["k1"] == pytest.approx(-0.275 * 3.15e4 / l0)
     yaml_file = Path(__file__).resolve().parent.parent / "config" / "deployment_profile.yaml"
     cfg2 = config_from_args(p.parse_args(["deployment", "--deploy-params", str(yaml_file), "--L-target", "19000"]))
     prm2 = controller_parameters(cfg2)
