@@ -110,3 +110,28 @@ def test_live_deployment_equals_offline(tmp_path):
     assert len(cmds) == 3000 and all(c[2] == 8.0 for c in cmds)  # v_reel travelled over DDS
     _, pos, vel, _ = cdr.decode_joint_states(a[T.JOINT_STATES][-1][1])
     assert pos[3] == pytest.approx(500.0 + 8.0 * 30.0, abs=1e-6) and vel[3] == 8.0  # joint spool
+
+
+def test_brake_deployer_regulates_the_pay_out_rate():
+    """deployer = brake (the plant's friction-brake spool, F_act = brake tension): the law's
+    rate feedback holds the pay-out at v_pay = 6 m/s after the 8 m/s ejection, with a brake
+    tension that is never negative."""
+    from cosim import plants
+    from cosim.config import RunConfig
+    from cosim.loop import simulate
+
+    cfg = RunConfig(scenario="deployment", law="deployment", t_end=30.0, overrides={"deployer": "brake"},
+                    deployment={"v_pay": 6.0, "k_brake": 50.0})
+    try:
+        r = simulate(cfg, sample_every=100, sampled=("L_dep", "dL_dep", "T_S"))
+    finally:
+        plants.clear_cache()
+    assert not r.diverged, r.message
+    s = r.samples
+    assert s["dL_dep"][0] == pytest.approx(8.0)
+    late = s["t"] >= 15.0
+    err = np.abs(s["dL_dep"][late] - 6.0)
+    assert np.all(err < 0.05) and err[-1] < 0.01
+    assert r.F_min >= 0.0 and r.F_max > 0.0  # the brake worked, never pushed
+    # the deployed length is the integral of the pay-out rate (trapezoid on the 1 s samples)
+    assert s["L_dep"][-1] == pytest.approx(500.0 + np.trapezoid(s["dL_dep"], s["t"]), abs=2.0)
