@@ -95,8 +95,9 @@ def check_consistency(p: dict) -> None:
 
 
 def profile_length(t: float, ts: tuple, Ls: tuple) -> tuple[float, float]:
-    """(L_ref [m], dL_ref/dt [m/s]) of the table at time t [s]: linear in between, held outside."""
-    if t <= ts[0]:
+    """(L_ref [m], dL_ref/dt [m/s]) of the table at time t [s]: linear in between (the slope of
+    [t_i, t_i+1) at t_i, so the first point already has the first interval's rate), held outside."""
+    if t < ts[0]:
         return Ls[0], 0.0
     if t >= ts[-1]:
         return Ls[-1], 0.0

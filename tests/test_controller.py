@@ -1,6 +1,7 @@
 """The controller node as a real process over DDS (the test process is the other end)."""
 import os
 import signal
+from pathlib import Path
 import subprocess
 import sys
 import time
@@ -76,11 +77,13 @@ class Probe:
         assert self.wait(lambda: self.pub.get_subscription_count() > 0
                          and self.node.count_publishers(T.EFFORT_COMMAND) > 0, timeout), "controller not discovered"
 
-    def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=5.0):
+    def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=5.0,
+               L_dep=0.0, dL_dep=0.0):
         m = JointState()
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         m.name = [j for j, _, _ in T.STATE_JOINTS]
-        m.position, m.velocity, m.effort = [l_S, theta, phi, 0.0], [dl_S, dtheta, dphi, 0.0], [100.0, 0.0, 0.0, 0.0]
+        m.position, m.velocity = [l_S, theta, phi, L_dep], [dl_S, dtheta, dphi, dL_dep]
+        m.effort = [100.0, 0.0, 0.0, 0.0]
         n0 = len(self.got)
         self.pub.publish(m)
         assert self.wait(lambda: len(self.got) > n0, timeout), f"no command for the sample at {stamp_ns} ns"
@@ -176,6 +179,47 @@ def test_runtime_parameter_change_and_rejection(probe, params_yaml):
         ref.set_params(k1=-5.0)
         cmd = probe.sample(4 * 10_000_000, 953.0, 0.01)
         assert cmd.effort[0] == ref.update(0.04, 953.0, 0.01, 0, 0)  # rejected values changed nothing
+    finally:
+        rc, out, err = stop(proc, signal.SIGTERM)
+    assert rc == 0, err
+    assert "Traceback" not in err
+
+
+def test_deployment_law_parameters_at_run_time(probe):
+    """law deployment from a parameter file with a (t, L) table (config/deployment_profile.yaml):
+    v_reel answers the spool joint bit for bit like ros_nodes.control; the profile arrays and
+    the law's numbers change at run time, invalid ones are rejected with a reason."""
+    yaml_file = Path(__file__).resolve().parent.parent / "config" / "deployment_profile.yaml"
+    proc = start_controller("--params-file", str(yaml_file), "-p", "law:=deployment")
+    try:
+        probe.wait_matched()
+        client = AsyncParameterClient(probe.node, "tether_controller")
+        assert client.wait_for_services(timeout_sec=20.0)
+        import yaml
+
+        prm = yaml.safe_load(yaml_file.read_text())["tether_controller"]["ros__parameters"]
+        ref = C.WinchController(law="deployment", **prm)
+        for k in range(3):
+            L = 500.0 + 0.08 * k
+            cmd = probe.sample(k * 10_000_000, 24.0, 0.4, L_dep=L, dL_dep=8.0)
+            want = ref.command(k * 0.01, 24.0, 0.4, 0.0, 0.0, 0.0, 0.0, L, 8.0)
+            assert (cmd.effort[0], cmd.velocity[0]) == (want.F_act, want.v_reel) and want.v_reel > 7.9
+        for bad, word in [([Parameter("profile_t", Parameter.Type.DOUBLE_ARRAY, [0.0, 1.0])], "same length"),
+                          ([Parameter("L_target", Parameter.Type.DOUBLE, -1.0)], "l_target"),
+                          ([Parameter("deployer", Parameter.Type.STRING, "spring")], "deployer")]:
+            fut = client.set_parameters(bad)
+            assert probe.wait(fut.done, 10.0)
+            res = fut.result().results[0]
+            assert not res.successful and word in res.reason.lower(), res.reason
+        # both arrays at once (validated together), integers accepted for the lengths
+        fut = client.set_parameters_atomically([Parameter("profile_t", Parameter.Type.DOUBLE_ARRAY, [0.0, 100.0]),
+                                                Parameter("profile_L", Parameter.Type.INTEGER_ARRAY, [500, 700])])
+        assert probe.wait(fut.done, 10.0)
+        assert fut.result().result.successful, fut.result().result.reason
+        ref.set_params(profile_t=[0.0, 100.0], profile_L=[500.0, 700.0])
+        cmd = probe.sample(3 * 10_000_000, 24.0, 0.4, L_dep=500.24, dL_dep=8.0)
+        want = ref.command(0.03, 24.0, 0.4, 0.0, 0.0, 0.0, 0.0, 500.24, 8.0)
+        assert cmd.velocity[0] == want.v_reel and want.v_reel < 2.1  # the new table: 2 m/s
     finally:
         rc, out, err = stop(proc, signal.SIGTERM)
     assert rc == 0, err

@@ -66,6 +66,10 @@ def test_table_profile_is_followed():
     for t0, slope in ((25.0, 2.0), (100.0, 4.0), (200.0, 1.0)):
         assert v[int(round(t0 / H))] == pytest.approx(slope, abs=0.05)
     assert abs(L[-1] - 800.0) <= 1e-3 and v[-1] == 0.0
+    assert v[0] == pytest.approx(2.0)  # the first point has the first interval's rate
+    assert D.profile_length(0.0, tuple(ts), tuple(Ls)) == (200.0, 2.0)
+    assert D.profile_length(-1.0, tuple(ts), tuple(Ls)) == (200.0, 0.0)
+    assert D.profile_length(300.0, tuple(ts), tuple(Ls)) == (800.0, 0.0)
 
 
 def test_hand_over_is_the_longitudinal_law_at_the_stop():
