@@ -49,11 +49,28 @@ class RunConfig:
     l_ref: float | None = None  # m; None = l_S_eq of the plant (zero force at rest)
     beads_every: int = 100  # record /tether/beads every this many steps
     fmu: str | None = None  # path; None = build/cached TetherPlant.fmu for n
+    # the controller decides the release (ros_nodes.release); None = the scenario's release_rule /
+    # release_time. The FMU's own rule is `never` in closed-loop runs (fmu_overrides).
+    release_rule: str | None = None
+    release_time: float | None = None
 
     # ---- derived
     def plant_values(self) -> dict:
         """Validated plant parameters (scenario preset + overrides)."""
         return P.resolve(self.scenario, self.overrides, self.n)
+
+    def fmu_overrides(self) -> dict:
+        """The FMU's parameters over the scenario preset: ``overrides`` with ``release_rule =
+        never`` -- in a closed-loop run the controller decides the release (its answer carries
+        it), so the plant's own rule stays off and a live run equals the offline loop."""
+        return dict(self.overrides, release_rule="never")
+
+    def controller_release(self) -> tuple[str, float]:
+        """(release_rule, release_time [s]) of the controller: given, or the scenario's."""
+        v = self.plant_values()
+        rule = self.release_rule if self.release_rule is not None else v.get("release_rule", "never")
+        t = self.release_time if self.release_time is not None else v.get("release_time", 0.0)
+        return str(rule), float(t)
 
     def horizon(self) -> float:
         """t_end, or the scenario's horizon [s]."""
@@ -99,6 +116,10 @@ class RunConfig:
                 raise ValueError(f"gain {k} = {v!r} is not a finite number")
         if self.beads_every < 1:
             raise ValueError("--beads-every must be >= 1")
+        from ros_nodes.release import check_rule, check_time
+        rule, t_rel = self.controller_release()
+        check_rule(rule)
+        check_time(t_rel)
         return self
 
     # ---- metadata (recordings are self-describing)
@@ -126,13 +147,15 @@ class RunConfig:
 
 def controller_parameters(cfg: RunConfig) -> dict:
     """The controller's parameters for a run (:mod:`ros_nodes.control` names: law, k1..ks,
-    tau, f_min, f_max, l_ref = :meth:`RunConfig.reference_length`), validated. The one
+    tau, f_min, f_max, l_ref = :meth:`RunConfig.reference_length`, release_rule, release_time =
+    :meth:`RunConfig.controller_release`), validated. The one
     mapping used by the in-process controller, the ROS node's parameter file and gains.yaml."""
     g = cfg.gains
     params = {"law": cfg.law, "k1": float(g.get("k1", 0.0)), "k2": float(g.get("k2", 0.0)),
               "k3": float(g.get("k3", 0.0)), "k4": float(g.get("k4", 0.0)), "ks": float(g.get("ks", 0.0)),
               "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
               "l_ref": float(cfg.reference_length())}
+    params["release_rule"], params["release_time"] = cfg.controller_release()
     validate_params(None, **params)
     return params
 
@@ -184,6 +207,11 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     p.add_argument("--tau", type=float, default=1.0, help="PT1 sensor filter time constant [s] (default 1)")
     p.add_argument("--f-min", type=float, default=-1.0e4, help="winch force lower limit [N]")
     p.add_argument("--f-max", type=float, default=1.0e4, help="winch force upper limit [N]")
+    p.add_argument("--release-rule", choices=("never", "time", "vertical"), default=None,
+                   help="the controller's release rule (default: the scenario's release_rule; the FMU's own "
+                        "rule is off in closed-loop runs)")
+    p.add_argument("--release-time", type=float, default=None,
+                   help="release time [s] of --release-rule time (default: the scenario's release_time)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a plant parameter (repeatable), e.g. --set D_T=0 --set M_P=200")
     p.add_argument("--n", type=int, default=None, help="beads (default: the scenario's, 20 or 50)")
@@ -213,7 +241,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     n = args.n if args.n is not None else P.SCENARIOS[args.scenario]["_n"]
     cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
                     step=args.step, law=args.law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
-                    beads_every=args.beads_every, fmu=args.fmu)
+                    beads_every=args.beads_every, fmu=args.fmu,
+                    release_rule=getattr(args, "release_rule", None), release_time=getattr(args, "release_time", None))
     c1, d1 = segment_constants(cfg.plant_values(), n)
     if args.k1 is not None and args.k1n is not None:
         raise ValueError("give --k1 or --k1n, not both")
@@ -237,5 +266,7 @@ def recording_metadata(cfg: RunConfig, plant, source: str) -> dict[str, str]:
         "l_S_eq": repr(float(plant.l_S_eq)),
         "n_steps": str(cfg.n_steps()),
         "beads_every": str(cfg.beads_every),
+        "release_by": "controller",
+        "controller_release": json.dumps(dict(zip(("release_rule", "release_time"), cfg.controller_release()))),
     })
     return md

@@ -16,7 +16,12 @@ from pathlib import Path
 
 from cosim.config import RunConfig
 from fmu_tether.host import PlantError, PlantFMU, ensure_fmu
-from fmu_tether.params import ParameterError
+from fmu_tether.params import ParameterError, resolve
+
+
+def P_resolve(cfg: RunConfig) -> dict:
+    """The FMU's resolved parameters of ``cfg`` (scenario preset + :meth:`RunConfig.fmu_overrides`)."""
+    return resolve(cfg.scenario, cfg.fmu_overrides(), cfg.n)
 
 
 class PlantLoadError(ValueError):
@@ -33,7 +38,8 @@ _CACHE_MAX = 2
 
 def param_key(cfg: RunConfig) -> str:
     """The plant parameters of ``cfg`` as a string (plants with equal keys are interchangeable)."""
-    return json.dumps({"scenario": cfg.scenario, "values": cfg.plant_values(), "n": cfg.n}, sort_keys=True)
+    return json.dumps({"scenario": cfg.scenario, "values": cfg.plant_values(), "fmu": cfg.fmu_overrides(), "n": cfg.n},
+                      sort_keys=True)
 
 
 def fmu_path(cfg: RunConfig) -> Path:
@@ -53,7 +59,8 @@ def load_plant(cfg: RunConfig, instance_name: str = "plant") -> PlantFMU:
     :class:`PlantLoadError` (missing/invalid FMU file, bead count other than ``cfg.n``)."""
     path = fmu_path(cfg)
     try:
-        plant = PlantFMU(str(path), cfg.scenario, dict(cfg.overrides), instance_name=instance_name)
+        # the controller decides the release: the FMU's own rule is off (RunConfig.fmu_overrides)
+        plant = PlantFMU(str(path), cfg.scenario, cfg.fmu_overrides(), instance_name=instance_name)
     except ParameterError:
         raise
     except PlantError as e:
@@ -95,7 +102,7 @@ def plant_for(cfg: RunConfig, plant: PlantFMU | None = None) -> PlantFMU:
     if saved is None:
         if plant.time_ns != 0:
             raise ValueError("the plant given to simulate() is not at t = 0 and has no saved initial state")
-        if getattr(plant, "params", None) is not None and dict(plant.params) != cfg.plant_values():
+        if getattr(plant, "params", None) is not None and dict(plant.params) != P_resolve(cfg):
             raise ValueError("the plant given to simulate() was instantiated with other plant parameters "
                              "than the run's; load a new one")
         _T0[plant] = (key, plant.get_state())

@@ -57,6 +57,8 @@ class InProcess(Transport):
         self._update = self.controller.update
 
     def answer(self, stamp: int, plant, msgs) -> Command:
+        if self.controller.release.active:
+            return self.bind(plant)(stamp, msgs)
         s = plant.sensors()
         # the sample time exactly as the ROS controller node derives it from the stamp; the
         # answer is WinchController.command's (force only), built without its two extra calls
@@ -65,6 +67,18 @@ class InProcess(Transport):
 
     def bind(self, plant):
         sensors, update, new, cls = plant.sensors, self._update, _new_tuple, Command
+        decider = self.controller.release
+        if decider.active:  # a release rule: the chord angle and the pay-out rate as the node gets them
+            mission, decide = plant.mission_sensors, decider.decide
+
+            def answer_release(stamp: int, msgs) -> Command:
+                s = sensors()
+                t = stamp * 1e-9
+                F = update(t, s[0], s[1], s[2], s[3], s[4], s[5])
+                th, dL = mission()
+                return new(cls, (F, 0.0, decide(t, th, dL)))
+
+            return answer_release
 
         def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
             s = sensors()

@@ -47,6 +47,8 @@ from .model import snapshot_header
 __all__ = ["PlantFMU", "PlantError", "PlantState", "ensure_fmu"]
 
 SENSOR_NAMES = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
+#: what the controller's release rules read (:meth:`PlantFMU.mission_sensors`)
+MISSION_SENSOR_NAMES = ("theta_P", "dL_dep")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HOST_MAGIC = b"TPH2"
 _HOST_HEAD = "<4sq"  # magic, host time [ns]
@@ -136,6 +138,8 @@ class PlantFMU:
         self._vr_scal = arr(L.SCALAR_NAMES)
         self._vr_beads = arr(self.output_names[L.N_SCALAR_OUT:])
         self._vr_sens = arr(SENSOR_NAMES)
+        self._vr_mis = arr(MISSION_SENSOR_NAMES)
+        self._mis = (c_double * len(MISSION_SENSOR_NAMES))()
         inputs = ["F_act"] + (["v_reel"] if "v_reel" in variables else [])
         self._vr_in = arr(inputs)  # the real inputs step() sets: F_act, and v_reel if declared
         self._n_in = len(inputs)
@@ -302,6 +306,13 @@ class PlantFMU:
         if st > 1:
             self._fail("fmi2GetReal", st)
         return tuple(self._sens)
+
+    def mission_sensors(self) -> tuple:
+        """(theta_P [rad], dL_dep [m/s]): the chord angle and the pay-out rate (release rules)."""
+        st = self._fGetReal(self._c, self._vr_mis, len(MISSION_SENSOR_NAMES), self._mis)
+        if st > 1:
+            self._fail("fmi2GetReal", st)
+        return tuple(self._mis)
 
     def scalars(self) -> np.ndarray:
         """The :data:`fmu_tether.layout.SCALAR_NAMES` outputs."""

@@ -321,4 +321,7 @@ class TetherModel:
         self.y[:] = y
         self.time, self.F_act = t, F
         self._chord = (None, 0.0)
+        # the latched release input belongs to the state: a rewind to before the release
+        # un-latches it (release_cmd is only ever true together with the released flag in y)
+        self.release_cmd = self.released
         self.refresh_outputs()

@@ -19,7 +19,8 @@ Messages (see DESIGN.md, "ROS 2 interface"):
   [m/s], effort ``T_S`` [N]), ``tether_pitch`` (``theta_S`` [rad], ``dtheta_S`` [rad/s], effort 0),
   ``tether_roll`` (``phi_S`` [rad], ``dphi_S`` [rad/s], effort 0): :func:`encode_joint_states`
   (the pitch/roll joints are free pivots, so their effort is exactly zero, and JointState wants
-  equally long arrays)
+  equally long arrays), and the mission joints ``spool`` (``L_dep`` [m], ``dL_dep`` [m/s],
+  effort 0) and ``chord_pitch`` (``theta_P`` [rad], its rate [rad/s], effort 0)
 * ``sensor_msgs/JointState`` command: joint ``winch`` (effort ``F_act`` [N], velocity
   ``v_reel`` [m/s], position 0), joint ``release`` (position 1.0 = release, 0.0 = hold):
   :func:`encode_command` (decoded by :func:`decode_command`; commands of older recordings with
@@ -64,7 +65,9 @@ import numpy as np
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 NS_PER_S = 1_000_000_000
 
-STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll")
+STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll", "spool", "chord_pitch")
+#: the joints a foreign joint-state message must carry (the mission joints default to 0)
+REQUIRED_STATE_JOINTS = STATE_JOINT_NAMES[:3]
 COMMAND_JOINT_NAME = "winch"
 #: the joints of the command: ``winch`` (effort F_act, velocity v_reel) and ``release``
 #: (position 1.0 = release, 0.0 = hold)
@@ -229,9 +232,9 @@ def _clock_layout() -> FixedLayout:
 def _state_layout() -> FixedLayout:
     lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
     lay.string_seq(STATE_JOINT_NAMES)
-    lay.f64_seq(("l_S", "theta_S", "phi_S"))
-    lay.f64_seq(("dl_S", "dtheta_S", "dphi_S"))
-    lay.f64_seq(("T_S", "effort_pitch", "effort_roll"))
+    lay.f64_seq(("l_S", "theta_S", "phi_S", "L_dep", "theta_P"))
+    lay.f64_seq(("dl_S", "dtheta_S", "dphi_S", "dL_dep", "dtheta_P"))
+    lay.f64_seq(("T_S", "effort_pitch", "effort_roll", "effort_spool", "effort_chord"))
     return lay
 
 
@@ -272,8 +275,9 @@ _POSE, _POSE_C = POSE_LAYOUT.compile()
 # the hand-written pack calls below rely on these argument orders
 assert CLOCK_LAYOUT.pack_order() == ["HDR", "sec", "nanosec"]
 assert STATE_LAYOUT.pack_order() == [
-    "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "C1", "dl_S", "dtheta_S",
-    "dphi_S", "C2", "T_S", "effort_pitch", "effort_roll"], STATE_LAYOUT.pack_order()
+    "HDR", "sec", "nanosec", "C0", "l_S", "theta_S", "phi_S", "L_dep", "theta_P", "C1", "dl_S", "dtheta_S",
+    "dphi_S", "dL_dep", "dtheta_P", "C2", "T_S", "effort_pitch", "effort_roll", "effort_spool",
+    "effort_chord"], STATE_LAYOUT.pack_order()
 assert COMMAND_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "position_winch", "release", "C1",
                                        "v_reel", "velocity_release", "C2", "F_act", "effort_release"]
 assert POSE_LAYOUT.pack_order() == ["HDR", "sec", "nanosec", "C0", "x", "y", "z",
@@ -296,15 +300,18 @@ def encode_clock(t_ns: int) -> bytes:
 
 
 def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
-                        dtheta_S: float, phi_S: float, dphi_S: float, T_S: float) -> bytes:
+                        dtheta_S: float, phi_S: float, dphi_S: float, T_S: float,
+                        L_dep: float = 0.0, dL_dep: float = 0.0, theta_P: float = 0.0,
+                        dtheta_P: float = 0.0) -> bytes:
     """sensor_msgs/JointState of the winch sensors, ``header.stamp`` = stamp_ns [ns].
 
     Joints ``winch`` (l_S [m], dl_S [m/s], T_S [N]), ``tether_pitch`` (theta_S [rad],
-    dtheta_S [rad/s], 0), ``tether_roll`` (phi_S [rad], dphi_S [rad/s], 0).
+    dtheta_S [rad/s], 0), ``tether_roll`` (phi_S [rad], dphi_S [rad/s], 0), ``spool``
+    (L_dep [m], dL_dep [m/s], 0), ``chord_pitch`` (theta_P [rad], dtheta_P [rad/s], 0).
     """
     sec, nsec = divmod(stamp_ns, NS_PER_S)
-    return _pack_state(_HDR, sec, nsec, _SC0, l_S, theta_S, phi_S, _SC1, dl_S, dtheta_S, dphi_S,
-                       _SC2, T_S, 0.0, 0.0)
+    return _pack_state(_HDR, sec, nsec, _SC0, l_S, theta_S, phi_S, L_dep, theta_P, _SC1, dl_S, dtheta_S,
+                       dphi_S, dL_dep, dtheta_P, _SC2, T_S, 0.0, 0.0, 0.0, 0.0)
 
 
 def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
@@ -528,13 +535,15 @@ _STATE_SIZE = STATE_LAYOUT.size
 
 
 _STATE_FIX = struct.Struct("<iI")
-_STATE_P = struct.Struct("<3d")
+_STATE_P = struct.Struct(f"<{len(STATE_JOINT_NAMES)}d")
 _SP, _SV, _SE = (STATE_LAYOUT.offsets[k] for k in ("l_S", "dl_S", "T_S"))
 
 
 def decode_joint_states(buf):
-    """JointState state -> (stamp_ns, pos(3), vel(3), eff(3)) in the joint order
-    ``winch``, ``tether_pitch``, ``tether_roll`` (any joint order in the buffer is accepted).
+    """JointState state -> (stamp_ns, pos(5), vel(5), eff(5)) in the joint order
+    ``winch``, ``tether_pitch``, ``tether_roll``, ``spool``, ``chord_pitch`` (any joint order in
+    the buffer is accepted; a foreign message without the mission joints ``spool`` and
+    ``chord_pitch`` decodes with zeros for them).
 
     pos/vel/eff are tuples on the fast path (our own layout) and arrays otherwise."""
     if len(buf) >= _STATE_SIZE and _is_our_state(buf):
@@ -542,15 +551,15 @@ def decode_joint_states(buf):
         return (sec * NS_PER_S + nsec, _STATE_P.unpack_from(buf, _SP),
                 _STATE_P.unpack_from(buf, _SV), _STATE_P.unpack_from(buf, _SE))
     t, _, names, pos, vel, eff = decode_joint_state_msg(buf)
-    if list(names) != list(STATE_JOINT_NAMES):
-        try:
-            idx = [names.index(j) for j in STATE_JOINT_NAMES]
-        except ValueError:
-            raise CdrError(f"JointState joints {names} lack one of {STATE_JOINT_NAMES}") from None
-        pos, vel, eff = (a[idx] if len(a) == len(names) else a for a in (pos, vel, eff))
+    names = list(names)
+    if any(j not in names for j in REQUIRED_STATE_JOINTS):
+        raise CdrError(f"JointState joints {names} lack one of {REQUIRED_STATE_JOINTS}")
     for label, a in (("position", pos), ("velocity", vel), ("effort", eff)):
-        if len(a) != 3:
-            raise CdrError(f"JointState {label} has {len(a)} entries, expected 3")
+        if len(a) != len(names):
+            raise CdrError(f"JointState {label} has {len(a)} entries, expected {len(names)}")
+    if names != list(STATE_JOINT_NAMES):
+        idx = [names.index(j) if j in names else -1 for j in STATE_JOINT_NAMES]
+        pos, vel, eff = (np.array([a[i] if i >= 0 else 0.0 for i in idx]) for a in (pos, vel, eff))
     return t, pos, vel, eff
 
 

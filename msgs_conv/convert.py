@@ -6,7 +6,9 @@ topic                          fields (FMU output names, :mod:`fmu_tether.layout
 ``/clock``                     ``clock`` = sample time t_k
 ``/tether/winch/joint_states`` ``header.stamp`` = t_k; joints ``winch`` (position ``l_S``,
                                velocity ``dl_S``, effort ``T_S``), ``tether_pitch`` (``theta_S``,
-                               ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0)
+                               ``dtheta_S``, 0), ``tether_roll`` (``phi_S``, ``dphi_S``, 0),
+                               ``spool`` (``L_dep``, ``dL_dep``, 0), ``chord_pitch``
+                               (``theta_P``, its rate from ``x_P..vz_S``: :func:`chord_rate`, 0)
 ``/tether/winch/effort_command`` ``header.stamp`` = t_k of the answered sample; joint ``winch``,
                                effort = FMU input ``F_act``, velocity = ``v_reel``; joint
                                ``release``, position 1.0/0.0 = input ``release``
@@ -27,6 +29,7 @@ wrapper produce) or as a mapping name -> value.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -34,6 +37,32 @@ import numpy as np
 from fmu_tether import layout as L
 
 from . import cdr, topics, viz
+
+
+def chord_rate(X, V, XP, VP) -> float:
+    """Rate [rad/s] of the chord angle theta_P = atan2(d.e_t, -d.e_r) (d = X_P - X_S, e_r =
+    X_S/|X_S|, e_t = e_n x e_r, e_n along X_S x V_S) from the station's (X, V) and the capsule's
+    (XP, VP) ECI states [m, m/s] (3-tuples), taking the station's orbit normal as constant over
+    the instant. Plain float arithmetic."""
+    X0, X1, X2 = X
+    V0, V1, V2 = V
+    d0, d1, d2 = XP[0] - X0, XP[1] - X1, XP[2] - X2
+    w0, w1, w2 = VP[0] - V0, VP[1] - V1, VP[2] - V2
+    rX = math.sqrt(X0 * X0 + X1 * X1 + X2 * X2)
+    r0, r1, r2 = X0 / rX, X1 / rX, X2 / rX
+    h0, h1, h2 = X1 * V2 - X2 * V1, X2 * V0 - X0 * V2, X0 * V1 - X1 * V0
+    rh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    n0, n1, n2 = h0 / rh, h1 / rh, h2 / rh
+    t0, t1, t2 = n1 * r2 - n2 * r1, n2 * r0 - n0 * r2, n0 * r1 - n1 * r0
+    vr = V0 * r0 + V1 * r1 + V2 * r2
+    dr0, dr1, dr2 = (V0 - vr * r0) / rX, (V1 - vr * r1) / rX, (V2 - vr * r2) / rX  # de_r/dt
+    dt0, dt1, dt2 = n1 * dr2 - n2 * dr1, n2 * dr0 - n0 * dr2, n0 * dr1 - n1 * dr0  # de_t/dt
+    a = d0 * t0 + d1 * t1 + d2 * t2
+    b = -(d0 * r0 + d1 * r1 + d2 * r2)
+    da = w0 * t0 + w1 * t1 + w2 * t2 + d0 * dt0 + d1 * dt1 + d2 * dt2
+    db = -(w0 * r0 + w1 * r1 + w2 * r2 + d0 * dr0 + d1 * dr1 + d2 * dr2)
+    q = a * a + b * b
+    return (b * da - a * db) / q if q > 0.0 else 0.0
 
 
 class StepEncoder:
@@ -46,6 +75,9 @@ class StepEncoder:
         O = L.O
         self._i_state = [O[k] for k in ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S",
                                         "T_S")]
+        self._i_mission = [O[k] for k in ("L_dep", "dL_dep", "theta_P")]
+        self._i_eci = [O[k] for k in ("x_S", "y_S", "z_S", "vx_S", "vy_S", "vz_S",
+                                      "x_P", "y_P", "z_P", "vx_P", "vy_P", "vz_P")]
         self._i_pose = [O[k] for k in ("r_P", "u_P", "w_P", "beta_P", "gamma_P")]
         s = L.N_SCALAR_OUT
         self._sl_r = slice(s, s + self.n)
@@ -87,8 +119,11 @@ class StepEncoder:
 
     def _state(self, stamp_ns: int, s: list) -> bytes:
         i = self._i_state
+        m = self._i_mission
+        e = [s[j] for j in self._i_eci]
         return cdr.encode_joint_states(stamp_ns, s[i[0]], s[i[1]], s[i[2]], s[i[3]], s[i[4]],
-                                       s[i[5]], s[i[6]])
+                                       s[i[5]], s[i[6]], s[m[0]], s[m[1]], s[m[2]],
+                                       chord_rate(e[0:3], e[3:6], e[6:9], e[9:12]))
 
     def _pose(self, stamp_ns: int, s: list) -> bytes:
         i = self._i_pose
@@ -136,4 +171,4 @@ class StepEncoder:
         return msgs
 
 
-__all__ = ["StepEncoder"]
+__all__ = ["StepEncoder", "chord_rate"]

@@ -383,15 +383,16 @@ def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.nda
             t[i], F[i], v[i], rel[i] = cdr.decode_command(d)
         return _times({"F_act": F, "v_reel": v, "release": rel}, t, log_ns)
     if type_name == "sensor_msgs/msg/JointState":
-        keys = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
+        keys = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S", "L_dep", "dL_dep", "theta_P",
+                "dtheta_P")
         a = _fixed(datas, cdr.STATE_LAYOUT)
         if a is not None:
             return _times({k: a[k].copy() for k in keys}, _stamp(a), log_ns)
         t = np.empty(n, np.int64)
-        v = np.empty((n, 7))
-        for i, d in enumerate(datas):
+        v = np.empty((n, len(keys)))
+        for i, d in enumerate(datas):  # other layouts (older recordings: no mission joints -> 0)
             t[i], pos, vel, eff = cdr.decode_joint_states(d)
-            v[i] = (pos[0], vel[0], pos[1], vel[1], pos[2], vel[2], eff[0])
+            v[i] = (pos[0], vel[0], pos[1], vel[1], pos[2], vel[2], eff[0], pos[3], vel[3], pos[4], vel[4])
         return _times({k: v[:, j].copy() for j, k in enumerate(keys)}, t, log_ns)
     if type_name == "geometry_msgs/msg/PoseStamped":
         a = _fixed(datas, cdr.POSE_LAYOUT)

@@ -28,6 +28,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from ros_nodes import release as R
+
 LAWS = ("longitudinal", "lateral", "nonlinear", "off")
 
 
@@ -80,11 +82,15 @@ PARAM_RANGES: dict[str, Range] = {
     "f_max": Range(0.0, 1.0e6, "N", "upper winch force limit (saturation)"),
     "l_ref": Range(0.0, 1.0e7, "m", "reference length of segment 0 (equilibrium l_S_eq: zero force at rest)"),
 }
+PARAM_RANGES["release_time"] = Range(*R.RELEASE_TIME_RANGE, "s", "release time of release_rule = time")
 LAW_DESCRIPTION = "control law: " + " | ".join(LAWS)
+#: the string-valued parameters and their choices
+CHOICES: dict[str, tuple] = {"law": LAWS, "release_rule": R.RULES}
+DESCRIPTIONS: dict[str, str] = {"law": LAW_DESCRIPTION, "release_rule": R.RULE_DESCRIPTION}
 
 #: default parameter values (the node's defaults; RunConfig's defaults agree)
 DEFAULTS: dict = dict(law="longitudinal", k1=0.0, k2=0.0, k3=0.0, k4=0.0, ks=0.0,
-                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0)
+                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **R.DEFAULTS)
 PARAM_NAMES = tuple(DEFAULTS)
 
 
@@ -96,10 +102,10 @@ def validate_params(current: dict | None = None, **kw) -> dict:
     """
     out = dict(DEFAULTS if current is None else current)
     for name, value in kw.items():
-        if name == "law":
-            if value not in LAWS:
-                raise ValueError(f"law must be one of {', '.join(LAWS)}, not {value!r}")
-            out["law"] = value
+        if name in CHOICES:
+            if value not in CHOICES[name]:
+                raise ValueError(f"{name} must be one of {', '.join(CHOICES[name])}, not {value!r}")
+            out[name] = value
         elif name in PARAM_RANGES:
             out[name] = PARAM_RANGES[name].check(name, value)
         else:
@@ -180,6 +186,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
 
     def __init__(self, **params):
         self.p = validate_params(None, **params)
+        self.release = R.ReleaseDecider(self.p["release_rule"], self.p["release_time"])
         tau = self.p["tau"]
         self.filters = [Pt1(tau) for _ in range(6)]  # l_S, dl_S, theta, dtheta, phi, dphi
         self.t_prev: float | None = None
@@ -196,6 +203,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.p = validate_params(self.p, **kw)
         for f in self.filters:
             f.tau = self.p["tau"]
+        self.release.set_params(self.p["release_rule"], self.p["release_time"])
 
     def params(self) -> dict:
         return dict(self.p)
@@ -206,6 +214,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.t_prev = None
         self.F_prev = 0.0
         self.n_samples = 0
+        self.release.reset()
 
     # ---- the control step
     def update(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
@@ -237,10 +246,13 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         return F
 
     def command(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
-                phi: float = 0.0, dphi: float = 0.0) -> Command:
-        """The answer to the sample at time t [s]: :meth:`update`'s force as a :class:`Command`
-        (no pay-out, no release: the laws of the paper command the force only)."""
-        return Command(self.update(t, l_S, dl_S, theta, dtheta, phi, dphi))
+                phi: float = 0.0, dphi: float = 0.0, theta_P: float = 0.0, dL_dep: float = 0.0) -> Command:
+        """The answer to the sample at time t [s]: :meth:`update`'s force and the release
+        decision (:class:`ros_nodes.release.ReleaseDecider`: rule ``release_rule`` on the chord
+        angle theta_P [rad] and the pay-out rate dL_dep [m/s], latched) as a :class:`Command`
+        (no pay-out: the laws of the paper command the force only)."""
+        F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi)
+        return Command(F, 0.0, self.release.decide(t, theta_P, dL_dep))
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

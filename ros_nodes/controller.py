@@ -12,7 +12,13 @@ controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_
 Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
 ``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
 change nothing): ``law`` (longitudinal | lateral | nonlinear | off), ``k1`` [N/m], ``k2``
-[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m].
+[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m],
+``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s].
+
+Release: decided per sample by :class:`ros_nodes.release.ReleaseDecider` from the joints
+``chord_pitch`` and ``spool`` (latched, joint ``release`` of the answer); by hand with
+``ros2 service call /tether_controller/release std_srvs/srv/Trigger`` (the next answered
+sample carries release = true).
 A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
 ``tether_controller``). ``use_sim_time`` is true unless set otherwise.
 
@@ -33,6 +39,7 @@ try:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
     from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly, as on a later signal
     raise SystemExit(0) from None
 
@@ -46,10 +53,10 @@ NODE_NAME = "tether_controller"
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
-    if name == "law":
+    if name in C.CHOICES:
         return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING,
-                                   description=C.LAW_DESCRIPTION,
-                                   additional_constraints="one of: " + ", ".join(C.LAWS),
+                                   description=C.DESCRIPTIONS[name],
+                                   additional_constraints="one of: " + ", ".join(C.CHOICES[name]),
                                    read_only=False)
     r = C.PARAM_RANGES[name]
     return ParameterDescriptor(
@@ -72,7 +79,7 @@ class TetherController(Node):
                 overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
-            self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))
+            self.declare_parameter(name, default if name in C.CHOICES else float(default), _descriptor(name))
         values = {n: self.get_parameter(n).value for n in C.PARAM_NAMES}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
@@ -83,12 +90,14 @@ class TetherController(Node):
         self._pub = self.create_publisher(JointState, T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
         self._sub = self.create_subscription(JointState, T.JOINT_STATES, self._on_sample,
                                              profile(T.JOINT_STATES), raw=True)
+        # hand release: the next answered sample carries release = true
+        self._release_srv = self.create_service(Trigger, f"/{NODE_NAME}/release", self._on_release)
         self.n_answered = 0
         self.get_logger().info(f"ready: {self._describe()}")
 
     def _describe(self) -> str:
         p = self.ctrl.params()
-        return ", ".join(f"{k}={p[k]!r}" if k == "law" else f"{k}={p[k]:g}" for k in C.PARAM_NAMES)
+        return ", ".join(f"{k}={p[k]!r}" if k in C.CHOICES else f"{k}={p[k]:g}" for k in C.PARAM_NAMES)
 
     # ---- parameters
     def _coerce_ints(self, params: list[Parameter]) -> list[Parameter]:
@@ -116,12 +125,22 @@ class TetherController(Node):
             self.ctrl.set_params(**changes)
             self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
+    def _on_release(self, request, response):
+        rel = self.ctrl.release
+        if rel.released:
+            response.success, response.message = True, f"already released (sample t = {rel.t_decided:.9g} s)"
+        else:
+            rel.request()
+            response.success, response.message = True, "release requested: the next answered sample carries it"
+        self.get_logger().info(f"release service: {response.message}")
+        return response
+
     # ---- the control step
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
             cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
-                                    float(vel[1]), float(pos[2]), float(vel[2]))
+                                    float(vel[1]), float(pos[2]), float(vel[2]), float(pos[4]), float(vel[3]))
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return

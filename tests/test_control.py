@@ -93,7 +93,7 @@ def test_set_params_validated_and_atomic():
 def test_param_ranges_accept_their_bounds_and_refuse_beyond():
     """Every range accepts its closed bounds, refuses a value just outside (naming the
     parameter and the valid range), and the defaults are valid."""
-    assert set(C.PARAM_RANGES) | {"law"} == set(C.PARAM_NAMES)
+    assert set(C.PARAM_RANGES) | set(C.CHOICES) == set(C.PARAM_NAMES)
     C.validate_params(None, **C.DEFAULTS)
     for name, r in C.PARAM_RANGES.items():
         assert r.check(name, r.hi) == r.hi

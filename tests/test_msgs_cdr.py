@@ -77,11 +77,12 @@ def _rclpy_type_name(msg) -> str:
     return f"{mod}/msg/{type(msg).__name__}"
 
 
-def _joint_state_msg(stamp, l_S, dl_S, theta, dtheta, phi, dphi, T_S) -> JointState:
+def _joint_state_msg(stamp, l_S, dl_S, theta, dtheta, phi, dphi, T_S, L_dep=0.0, dL_dep=0.0, theta_P=0.0,
+                     dtheta_P=0.0) -> JointState:
     return JointState(header=Header(stamp=_time(stamp), frame_id=""),
-                      name=["winch", "tether_pitch", "tether_roll"],
-                      position=[l_S, theta, phi], velocity=[dl_S, dtheta, dphi],
-                      effort=[T_S, 0.0, 0.0])
+                      name=["winch", "tether_pitch", "tether_roll", "spool", "chord_pitch"],
+                      position=[l_S, theta, phi, L_dep, theta_P], velocity=[dl_S, dtheta, dphi, dL_dep, dtheta_P],
+                      effort=[T_S, 0.0, 0.0, 0.0, 0.0])
 
 
 # --------------------------------------------------------------- byte-exact
@@ -94,16 +95,16 @@ def test_clock_exact(t):
 
 @pytest.mark.parametrize("t", STAMPS)
 def test_joint_states_exact_and_round_trip(t):
-    v = RNG.normal(size=7) * [1e3, 1, 1, 0.1, 1, 0.1, 1e4]
+    v = RNG.normal(size=11) * [1e3, 1, 1, 0.1, 1, 0.1, 1e4, 2e4, 8, 0.6, 1e-3]
     ours = cdr.encode_joint_states(t, *v)
     msg = _joint_state_msg(t, *v)
     _assert_exact(ours, msg, cdr.STATE_LAYOUT.padding)
     assert _rosbags_bytes("sensor_msgs/msg/JointState", msg) == ours
     stamp, pos, vel, eff = cdr.decode_joint_states(ours)
     assert stamp == t
-    assert list(pos) == [v[0], v[2], v[4]]
-    assert list(vel) == [v[1], v[3], v[5]]
-    assert list(eff) == [v[6], 0.0, 0.0]
+    assert list(pos) == [v[0], v[2], v[4], v[7], v[9]]
+    assert list(vel) == [v[1], v[3], v[5], v[8], v[10]]
+    assert list(eff) == [v[6], 0.0, 0.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize("t", STAMPS)
@@ -150,7 +151,8 @@ def test_decoders_accept_rclpy_buffers_with_slack_and_garbage_padding():
     msg = JointState(header=Header(stamp=_time(5)), name=["tether_roll", "winch", "tether_pitch"],
                      position=[3.0, 1.0, 2.0], velocity=[6.0, 4.0, 5.0], effort=[9.0, 7.0, 8.0])
     t, pos, vel, eff = cdr.decode_joint_states(bytes(serialization.serialize_message(msg)))
-    assert t == 5 and list(pos) == [1, 2, 3] and list(vel) == [4, 5, 6] and list(eff) == [7, 8, 9]
+    # (a foreign message without the mission joints spool/chord_pitch: zeros for them)
+    assert t == 5 and list(pos) == [1, 2, 3, 0, 0] and list(vel) == [4, 5, 6, 0, 0] and list(eff) == [7, 8, 9, 0, 0]
     cmd = JointState(header=Header(stamp=_time(7)), name=["other", "winch"],
                      position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[1.0, -2.5])
     assert cdr.decode_effort_command(bytes(serialization.serialize_message(cmd))) == (7, -2.5)
@@ -453,8 +455,8 @@ def test_step_encoder_maps_fmu_outputs_to_fields():
     assert cdr.decode_clock(msgs[T.CLOCK]) == t
     stamp, pos, vel, eff = cdr.decode_joint_states(msgs[T.JOINT_STATES])
     assert stamp == t
-    assert list(pos) == [val["l_S"], val["theta_S"], val["phi_S"]]
-    assert list(vel) == [val["dl_S"], val["dtheta_S"], val["dphi_S"]]
+    assert list(pos) == [val["l_S"], val["theta_S"], val["phi_S"], val["L_dep"], val["theta_P"]]
+    assert list(vel)[:4] == [val["dl_S"], val["dtheta_S"], val["dphi_S"], val["dL_dep"]]
     assert eff[0] == val["T_S"]
     tp, r, u, w, beta, gamma = cdr.decode_payload_pose(msgs[T.PAYLOAD_POSE])
     assert (tp, r, u, w) == (t, val["r_P"], val["u_P"], val["w_P"])
