@@ -63,10 +63,16 @@ OMEGA_EARTH = 7.292115146706979e-5  # rad/s, Earth rotation rate (the ERA rate, 
 H_ENTRY = 120.0e3  # m, entry interface (geodetic)
 H_TOP = 1500.0e3  # m, no drag above this geodetic altitude
 
-DEFAULT_EPOCH = "2026-06-01T00:00:00"  # UTC; inside astropy's bundled IERS tables
-DEFAULT_INCL = math.radians(51.6)  # rad (the ISS)
-DEFAULT_RAAN = 0.0  # rad
-DEFAULT_U0 = 0.0  # rad
+from fmu_tether.params import STRING_PARAMETERS as _PLANT_STRINGS  # noqa: E402
+
+#: UTC of plant time 0: the plant parameter ``epoch``'s default (one source of truth,
+#: :data:`fmu_tether.params.STRING_PARAMETERS`); inside astropy's bundled IERS tables
+DEFAULT_EPOCH = _PLANT_STRINGS["epoch"][0]
+from fmu_tether.params import PARAMETERS as _PLANT_PARAMS  # noqa: E402
+
+DEFAULT_INCL = _PLANT_PARAMS["incl_orbit"][0]  # rad (the ISS's 51.6 deg), the plant parameter's default
+DEFAULT_RAAN = _PLANT_PARAMS["raan_orbit"][0]  # rad
+DEFAULT_U0 = _PLANT_PARAMS["u0_orbit"][0]  # rad
 DEFAULT_BETA = 100.0  # kg/m^2: e.g. 170 kg, C_D 2.2 (free molecular), 0.77 m^2 (1 m diameter)
 DEFAULT_F107 = 150.0  # sfu: moderate solar activity
 DEFAULT_F107A = 150.0  # sfu

@@ -160,6 +160,36 @@ def frequencies(run: RunData, string_bead: int | None = None) -> dict:
     return out
 
 
+def mission(run: RunData) -> dict | None:
+    """The mission section: deployed length, and the release (``released``, ``t_release``
+    [s], the capsule's osculating perigee/apogee altitudes [m] and eccentricity at the first
+    sample after the release, and at the end of the record); None for recordings without the
+    mission outputs."""
+    o = run.outputs
+    if "released" not in o or "t_release" not in o:
+        return None
+    rel = np.asarray(o["released"]) > 0.5
+    out = {"released": bool(rel.any()), "t_release": None, "release_by": run.metadata.get("release_by", "fmu")}
+    try:
+        out["controller_release"] = json.loads(run.metadata.get("controller_release", "null"))
+    except ValueError:
+        out["controller_release"] = None
+    if "L_dep" in o:
+        L = np.asarray(o["L_dep"], float)
+        out["L_dep_start"], out["L_dep_end"] = float(L[0]), float(L[-1])
+    keys = ("perigee_alt_P", "apogee_alt_P", "ecc_P")
+    if all(k in o for k in keys):
+        out["before"] = {k: float(np.asarray(o[k])[0]) for k in keys}
+        if rel.any():
+            i = int(np.argmax(rel))
+            out["t_release"] = float(np.asarray(o["t_release"])[i])
+            out["after"] = {k: float(np.asarray(o[k])[i]) for k in keys}
+            out["end"] = {k: float(np.asarray(o[k])[-1]) for k in keys}
+            out["state_at_release"] = {k: float(np.asarray(o[k])[i]) for k in
+                                       ("x_P", "y_P", "z_P", "vx_P", "vy_P", "vz_P") if k in o}
+    return out
+
+
 def summarise(run: RunData) -> dict:
     """Every metric of a run as a plain dict (floats, bools, strings, nested dicts)."""
     o = run.outputs
@@ -216,6 +246,7 @@ def summarise(run: RunData) -> dict:
         "slack": M.slack_time(t, o["T_S"]),
         "payload": {"r_P_min": float(np.min(o["r_P"])), "r_P_max": float(np.max(o["r_P"])),
                     "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
+        "mission": mission(run),
     }
     return s
 
@@ -279,6 +310,24 @@ def format_summary(summaries: list[dict]) -> str:
         ("T_S min..max [N]", lambda s: f"{s['tension']['T_S_min']:.4g}..{s['tension']['T_S_max']:.4g}"),
         ("slack time [s]", lambda s: f"{s['slack']['slack_time']:.4g} ({s['slack']['slack_episodes']} episodes)"),
     ]
+    def km(s, when, key):
+        m = s.get("mission") or {}
+        v = (m.get(when) or {}).get(key)
+        return "-" if v is None else f"{v / 1e3:.2f}"
+
+    if any(s.get("mission") for s in summaries):
+        rows += [
+            ("mission: released", lambda s: "-" if not s.get("mission") else (
+                f"at t = {s['mission']['t_release']:.6g} s (by {s['mission']['release_by']})"
+                if s["mission"]["released"] else "no")),
+            ("deployed length L [m]", lambda s: "-" if "L_dep_start" not in (s.get("mission") or {}) else
+             f"{s['mission']['L_dep_start']:.6g} -> {s['mission']['L_dep_end']:.6g}"),
+            ("perigee, apogee before [km]", lambda s: f"{km(s, 'before', 'perigee_alt_P')}, {km(s, 'before', 'apogee_alt_P')}"),
+            ("perigee, apogee after release [km]",
+             lambda s: f"{km(s, 'after', 'perigee_alt_P')}, {km(s, 'after', 'apogee_alt_P')}"),
+            ("eccentricity after release", lambda s: "-" if not (s.get("mission") or {}).get("after") else
+             f"{s['mission']['after']['ecc_P']:.5f}"),
+        ]
     cells = [[name] + [f(s) for s in summaries] for name, f in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]

@@ -98,10 +98,12 @@ def test_rosbags_opens_and_deserializes(rec_path):
             a = _outputs(k)
             if c.topic == T.JOINT_STATES:
                 assert msg.__msgtype__ == "sensor_msgs/msg/JointState"
-                assert list(msg.name) == ["winch", "tether_pitch", "tether_roll"]
+                assert list(msg.name) == ["winch", "tether_pitch", "tether_roll", "spool", "chord_pitch"]
                 assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(t, 10**9)
-                assert list(msg.position) == [a[L.O["l_S"]], a[L.O["theta_S"]], a[L.O["phi_S"]]]
-                assert list(msg.velocity) == [a[L.O["dl_S"]], a[L.O["dtheta_S"]], a[L.O["dphi_S"]]]
+                assert list(msg.position) == [a[L.O["l_S"]], a[L.O["theta_S"]], a[L.O["phi_S"]], a[L.O["L_dep"]],
+                                              a[L.O["theta_P"]]]
+                assert list(msg.velocity)[:4] == [a[L.O["dl_S"]], a[L.O["dtheta_S"]], a[L.O["dphi_S"]],
+                                                  a[L.O["dL_dep"]]]
                 assert msg.effort[0] == a[L.O["T_S"]]
             elif c.topic == T.EFFORT_COMMAND:
                 assert list(msg.name) == ["winch", "release"] and list(msg.position) == [0.0, 0.0]
