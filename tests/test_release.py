@@ -153,3 +153,22 @@ def test_controller_release_equals_the_fmus_own_rule_bit_for_bit():
     assert sc[O["released"]] == 1.0 and ctl["released"] == 1.0
     for k in ("t_release", "x_P", "y_P", "vx_P", "vy_P", "perigee_alt_P"):
         assert sc[O[k]] == ctl[k], k
+
+
+def test_chord_pitch_rate_matches_the_finite_difference_of_theta_P():
+    """The joint `chord_pitch` velocity (msgs_conv.convert.chord_rate from the ECI states) is
+    the time derivative of the plant's theta_P output (central differences, 0.05 s)."""
+    from msgs_conv.convert import chord_rate
+
+    keys = MISSION + ("vx_S", "vy_S", "vz_S")
+    cfg = RunConfig(scenario="backswing", t_end=200.0, law="off").validate()
+    res = simulate(cfg, sample_every=5, sampled=keys)
+    s = res.samples
+    rate = np.array([chord_rate((s["x_S"][j], s["y_S"][j], s["z_S"][j]), (s["vx_S"][j], s["vy_S"][j], s["vz_S"][j]),
+                                (s["x_P"][j], s["y_P"][j], s["z_P"][j]), (s["vx_P"][j], s["vy_P"][j], s["vz_P"][j]))
+                     for j in range(len(s["t"]))])
+    fd = np.gradient(s["theta_P"], s["t"])
+    inner = slice(1, -1)
+    scale = np.max(np.abs(fd[inner]))
+    assert scale > 1e-4  # the swing moves (about 1e-3 rad/s)
+    assert np.max(np.abs(rate[inner] - fd[inner])) < 1e-3 * scale

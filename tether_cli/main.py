@@ -20,6 +20,7 @@ COMMANDS = {
     "sweep": ("tether_cli.cmd_sweep", "criterion over a grid of gains, with a heat-map"),
     "animate": ("tether_cli.cmd_animate", "animation (mp4/gif) or a still of a recorded run"),
     "entry": ("tether_cli.cmd_entry", "the capsule's entry and landing point after its release"),
+    "montecarlo": ("tether_cli.cmd_montecarlo", "Monte Carlo dispersion of the mission (release + entry)"),
 }
 
 
