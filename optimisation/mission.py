@@ -36,8 +36,11 @@ class _Released(Exception):
     """Raised by the loop's check after the step that carried the release."""
 
 
-def mission_item(cfg: RunConfig, entry: dict | None = None, tag=None) -> dict:
-    """The work item of one mission: the run configuration (plain dict) and the entry settings."""
+def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> dict:
+    """The work item of one mission: the run configuration (plain dict) and the entry settings
+    (``False``: the closed loop only, no entry flight)."""
+    if entry is False:
+        return {"config": asdict(cfg), "entry": False, "tag": tag}
     e = dict(ENTRY_DEFAULTS)
     e.update(entry or {})
     unknown = sorted(set(e) - set(ENTRY_DEFAULTS))
@@ -59,7 +62,7 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     """
     cfg.validate()
     e = dict(ENTRY_DEFAULTS)
-    e.update(entry or {})
+    e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
     plant = plant_for(cfg, plant)
     decider = transport.controller.release
@@ -89,6 +92,8 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
         return out
     if not out["released"]:
         out["status"], out["message"] = "not released", f"the capsule was not released by t = {plant.time:g} s"
+        return out
+    if entry is False:  # the closed loop only (aiming at a perigee)
         return out
     from analysis import entry as E
 

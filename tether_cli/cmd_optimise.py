@@ -64,6 +64,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default=None, metavar="DIR",
                    help="output directory (default optimise_<scenario>)")
     p.add_argument("--no-record", action="store_true", help="skip initial/optimised recordings and the overlay")
+    a = p.add_argument_group("aiming the release (optimisation.aim)")
+    a.add_argument("--target", metavar="perigee=ALT_KM", default=None,
+                   help="instead of the gains alone: tune the release swing theta_0 and k2/d1 so that the "
+                        "perigee after the release hits ALT_KM, J_L kept low (SLSQP, J_L objective, "
+                        "perigee equality constraint); e.g. tether optimise dynamic_release --target perigee=170")
+    a.add_argument("--aim-start", nargs=2, type=float, metavar=("THETA_0", "K2N"), default=None,
+                   help="start of the aiming (default: the scenario's theta_0 and k2/d1 = 101.08)")
     p.add_argument("-q", "--quiet", action="store_true", help="no per-iteration lines")
 
 
@@ -82,7 +89,47 @@ def problem_from_args(args) -> O.Problem:
     return prob.check()
 
 
+def run_aim(args) -> int:
+    import importlib.util
+
+    from optimisation import aim as A
+
+    try:
+        target = A.parse_target(args.target)
+        if args.scenario == "deployment" and importlib.util.find_spec("ros_nodes.deployment") is None:
+            raise ValueError("aiming `deployment` needs the controller's deployment law (ros_nodes/deployment.py), "
+                             "not on this branch: aim dynamic_release (the swing stands for the pay-out)")
+        base = config_from_args(args)
+        ex = make_executor(workers=args.workers, scheduler=args.scheduler)
+    except (ValueError, RuntimeError, OSError) as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
+        return 2
+
+    def show(h):
+        if not args.quiet:
+            print(f"  theta_0 {h['theta_0']:.5f} rad, k2/d1 {h['k2n']:.3f}: perigee {h['perigee_alt'] / 1e3:.3f} km, "
+                  f"J_L {h['J_L']:.6g} J s", flush=True)
+
+    try:
+        prob = A.Aim(base, target, ex, x0=args.aim_start, maxiter=args.maxiter, progress=show)
+        print(f"tether optimise {args.scenario} --target perigee={target / 1e3:g} km on {ex.describe()}", flush=True)
+        res = prob.solve()
+    except ValueError as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
+        return 2
+    finally:
+        ex.close()
+    print(A.format_result(res))
+    outdir = Path(args.output or f"optimise_{args.scenario}")
+    outdir.mkdir(parents=True, exist_ok=True)
+    (outdir / "aim.json").write_text(json.dumps(res, indent=1))
+    print(f"  aim.json  {outdir / 'aim.json'}")
+    return 0 if res["hit"] else 3
+
+
 def run(args) -> int:
+    if getattr(args, "target", None):
+        return run_aim(args)
     try:
         prob = problem_from_args(args)
     except ValueError as e:

@@ -1,0 +1,72 @@
+"""Monte Carlo of a mission (real FMU + controller + entry, in process): the dispersions are
+applied (release time, mass, density), a denser atmosphere lands the capsule earlier along
+track, the down-/cross-range frame is checked against spherical trigonometry, and the outputs
+(CSV, JSON, plots) are written."""
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cosim import plants
+from cosim.config import RunConfig
+from optimisation import montecarlo as MC
+from optimisation.executor import make_executor
+from optimisation.mission import down_cross_range, great_circle
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _free_cached_plants():
+    yield
+    plants.clear_cache()
+
+
+def test_down_cross_range_frame():
+    """A point reached by flying d along the heading is (d, 0); one to the right is (0, +d)
+    (the destination formula of spherical trigonometry, independent of the projection code)."""
+    R = 6371.0e3
+
+    def dest(lat, lon, brg, d):
+        p1, l1, a = math.radians(lat), math.radians(lon), d / R
+        p2 = math.asin(math.sin(p1) * math.cos(a) + math.cos(p1) * math.sin(a) * math.cos(brg))
+        l2 = l1 + math.atan2(math.sin(brg) * math.sin(a) * math.cos(p1), math.cos(a) - math.sin(p1) * math.sin(p2))
+        return math.degrees(p2), math.degrees(l2)
+
+    lat0, lon0, hd = -9.8, 75.5, math.radians(143.4)
+    dr, cr = down_cross_range(*dest(lat0, lon0, hd, 150e3), lat0, lon0, hd)
+    assert dr == pytest.approx(150e3, rel=1e-9) and abs(cr) < 1e-3
+    dr, cr = down_cross_range(*dest(lat0, lon0, hd + math.pi / 2, 20e3), lat0, lon0, hd)
+    assert cr == pytest.approx(20e3, rel=1e-9) and abs(dr) < 1e-3
+    assert great_circle(0, 0, 0, 90)[0] == pytest.approx(math.pi / 2)
+
+
+def test_montecarlo_of_a_landing_static_release(tmp_path):
+    cfg = RunConfig(scenario="static_release", t_end=12.0, law="off", overrides={"h_orbit": 250e3}).validate()
+    sig = MC.sigmas_for(cfg, {"density_scale": 0.3, "M_P": 0.0})
+    assert set(sig) == {"release_time", "density_scale", "M_P"}  # no theta_0: the tether hangs
+    with pytest.raises(ValueError, match="unknown dispersion"):
+        MC.sigmas_for(cfg, {"wind": 1.0})
+    ex = make_executor(workers=0)
+    try:
+        doc = MC.run_montecarlo(cfg, 6, ex, sigmas=sig, seed=3)
+    finally:
+        ex.close()
+    rows = doc["rows"]
+    assert doc["t_release_nominal"] == pytest.approx(10.0)
+    assert MC.draw(cfg, 6, sig, 3) == [{k[2:]: r[k] for k in r if k.startswith("d_")} for r in rows]
+    for r in rows:
+        assert r["status"] == "ok" and r["landed"]
+        assert r["t_release"] == pytest.approx(round((10.0 + r["d_release_time"]) / 0.01) * 0.01, abs=1e-9)
+    # a denser atmosphere brings the capsule down earlier: down-range falls with the density error
+    d = np.array([r["d_density_scale"] for r in rows])
+    dr = np.array([r["down_range"] for r in rows])
+    assert np.corrcoef(d, dr)[0, 1] < -0.8
+    land = doc["summary"]["landing"]
+    assert land["std_down"] > 10 * land["std_cross"]  # the dispersion is along the track
+    paths = MC.write_outputs(doc, tmp_path)
+    names = {p.name for p in paths}
+    assert names == {"runs.csv", "montecarlo.json", "perigee_dispersion.png", "landing_dispersion.png"}
+    with open(tmp_path / "runs.csv") as f:
+        assert len(list(csv.DictReader(f))) == 6
+    assert json.loads((tmp_path / "montecarlo.json").read_text())["summary"]["landed"] == 6
