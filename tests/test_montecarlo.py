@@ -70,3 +70,18 @@ def test_montecarlo_of_a_landing_static_release(tmp_path):
     with open(tmp_path / "runs.csv") as f:
         assert len(list(csv.DictReader(f))) == 6
     assert json.loads((tmp_path / "montecarlo.json").read_text())["summary"]["landed"] == 6
+
+
+def test_aim_rejects_bad_targets_clearly():
+    from optimisation import aim as A
+
+    assert A.parse_target("perigee=170") == 170e3
+    for bad, msg in (("apogee=3", "expected perigee=ALT_KM"), ("perigee=abc", "not a number"),
+                     ("perigee=nan", "not a finite")):
+        with pytest.raises(ValueError, match=msg):
+            A.parse_target(bad)
+    ex = make_executor(workers=0)
+    with pytest.raises(ValueError, match="must be between 0 and the station"):
+        A.Aim(RunConfig(scenario="dynamic_release"), 500e3, ex)
+    with pytest.raises(ValueError, match="does not release at the vertical"):
+        A.Aim(RunConfig(scenario="static_release"), 100e3, ex)
