@@ -236,7 +236,7 @@ def test_gains_yaml_loads_into_the_controller_node(opt):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter_client import AsyncParameterClient
 
-    names = ["law", "k1", "k2", "k3", "k4", "ks", "l_ref", "tau", "f_min", "f_max"]
+    names = ["law", "k1", "k2", "k3", "k4", "ks", "l_ref", "tau", "f_min", "f_max", "release_rule", "release_time"]
     want = yaml.safe_load((opt["dir"] / "gains.yaml").read_text())["tether_controller"]["ros__parameters"]
     proc = subprocess.Popen([sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file",
                              str(opt["dir"] / "gains.yaml")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -255,7 +255,7 @@ def test_gains_yaml_loads_into_the_controller_node(opt):
             ex.spin_once(timeout_sec=0.05)
         assert fut.done()
         vals = fut.result().values
-        got = {n: (v.string_value if n == "law" else v.double_value) for n, v in zip(names, vals)}
+        got = {n: (v.string_value if n in ("law", "release_rule") else v.double_value) for n, v in zip(names, vals)}
         assert got == want
         assert proc.poll() is None  # the node runs with these parameters
     finally:

@@ -75,3 +75,24 @@ def test_hand_release_by_service_during_a_live_run(tmp_path):
     assert not released[t_o <= t_r + 1e-9].any()  # the plant's output at that sample: still attached
     assert released[t_o > t_r + 1e-9].all()  # ... and released from the next sample on
     assert t_rel[-1] == pytest.approx(t_r, abs=1e-9)
+
+
+def test_live_release_equals_offline_bit_for_bit(tmp_path):
+    """static_release with the controller's rule `time` (10 s): the live run over DDS and the
+    offline loop release at the same sample, and the plant outputs after it are identical."""
+    recs = {}
+    for cmd in ("run", "simulate"):
+        recs[cmd] = tmp_path / f"{cmd}.mcap"
+        extra = ["--no-progress"] if cmd == "run" else []
+        p = subprocess.run([sys.executable, "-m", "tether_cli.main", cmd, "static_release", "--t-end", "12",
+                            "--k1n", "-0.275", "--k2n", "101.08", "-o", str(recs[cmd]), *extra],
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr[-2000:]
+    live, off = (read_recording(recs[c]) for c in ("run", "simulate"))
+    cl, co = live.series(T.EFFORT_COMMAND), off.series(T.EFFORT_COMMAND)
+    k = int(np.argmax(cl["release"]))
+    assert cl["t"][k] == pytest.approx(10.0, abs=1e-9)
+    assert np.array_equal(cl["release"], co["release"]) and np.array_equal(cl["F_act"], co["F_act"])
+    ol, oo = live.series(T.PLANT_OUTPUTS), off.series(T.PLANT_OUTPUTS)
+    for name in ("released", "t_release", "x_P", "vx_P", "perigee_alt_P", "T_S"):
+        assert np.array_equal(ol[name], oo[name]), name

@@ -133,7 +133,8 @@ def test_run_recording_readable_by_rosbags(two_runs):
     for (t_s, s), (t_c, c) in zip(js, cmd):
         assert t_s == t_c
         assert (s.header.stamp.sec, s.header.stamp.nanosec) == (c.header.stamp.sec, c.header.stamp.nanosec)
-        assert list(s.name) == ["winch", "tether_pitch", "tether_roll"] and list(c.name) == ["winch", "release"]
+        assert list(s.name) == ["winch", "tether_pitch", "tether_roll", "spool", "chord_pitch"]
+        assert list(c.name) == ["winch", "release"]
         assert len(c.effort) == 2 and c.velocity[0] == 0.0 and c.position[1] == 0.0
     l_S = np.array([m.position[0] for _, m in js])
     assert np.all(np.isfinite(l_S)) and 900 < l_S.min() < l_S.max() < 1100  # segment 0 of 20 km / 21
@@ -180,7 +181,7 @@ def test_paper_gains_stable_on_backswing(tmp_path):
     assert res.returncode == 0, res.stderr
     msgs, _ = read_mcap(rec)
     assert len(msgs[T.JOINT_STATES]) == 12001
-    st = np.array([np.r_[cdr.decode_joint_states(m[2])[1], cdr.decode_joint_states(m[2])[3][:1]]
+    st = np.array([np.r_[cdr.decode_joint_states(m[2])[1][:3], cdr.decode_joint_states(m[2])[3][:1]]
                    for m in msgs[T.JOINT_STATES]])
     l_S, T_S = st[:, 0], st[:, 3]
     F = np.array([cdr.decode_effort_command(m[2])[1] for m in msgs[T.EFFORT_COMMAND]])
