@@ -28,6 +28,31 @@ from optimisation.executor import make_executor  # noqa: E402
 from optimisation.mission import mission_item, run_mission_item  # noqa: E402
 
 
+def _burn(n: int = 20_000_000) -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i
+    return time.perf_counter() - t0
+
+
+def machine_bound() -> float:
+    """The speed-up this machine gives right now to two pure-CPU processes over one (the same
+    fixed work, 2 x 1 vs 1 x 1 jobs in spawned processes): the ceiling for any 2-worker pool."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_burn, [1000, 1000]))  # start both
+        t0 = time.perf_counter()
+        list(pool.map(_burn, [20_000_000]))
+        t1 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        list(pool.map(_burn, [20_000_000, 20_000_000]))
+        t2 = time.perf_counter() - t0
+    return 2 * t1 / t2
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=64)
@@ -40,6 +65,8 @@ def main() -> int:
         cfg = RunConfig(scenario=args.scenario, law="off")
     cfg.validate()
     out = {}
+    print(f"load average at the start: {os.getloadavg()[0]:.2f}; machine bound (2 vs 1 CPU processes): "
+          f"{machine_bound():.2f}", flush=True)
     for w in (1, 2):
         t0 = time.perf_counter()
         ex = make_executor(workers=w)
@@ -57,8 +84,11 @@ def main() -> int:
               f"{out[w]['entry']:.1f} s), start-up + warm-up {t_start:.1f} s, {s['runs_ok']} ok, {s['landed']} landed",
               flush=True)
     sp = out[1]["wall_runs"] / out[2]["wall_runs"]
-    print(f"speed-up 2 workers / 1 worker: {sp:.2f} (target >= 1.8)")
-    print(json.dumps({"runs": args.runs, "scenario": args.scenario, "results": out, "speedup": sp}))
+    bound = machine_bound()
+    print(f"speed-up 2 workers / 1 worker: {sp:.2f} (target >= 1.8); the machine's own bound right now "
+          f"(2 pure-CPU processes vs 1): {bound:.2f}; load average {os.getloadavg()[0]:.2f}")
+    print(json.dumps({"runs": args.runs, "scenario": args.scenario, "results": out, "speedup": sp,
+                      "machine_bound": bound}))
     return 0
 
 
