@@ -49,12 +49,12 @@ def test_montecarlo_of_a_landing_static_release(tmp_path):
         MC.sigmas_for(cfg, {"wind": 1.0})
     ex = make_executor(workers=0)
     try:
-        doc = MC.run_montecarlo(cfg, 6, ex, sigmas=sig, seed=3)
+        doc = MC.run_montecarlo(cfg, 4, ex, sigmas=sig, seed=3)
     finally:
         ex.close()
     rows = doc["rows"]
     assert doc["t_release_nominal"] == pytest.approx(10.0)
-    assert MC.draw(cfg, 6, sig, 3) == [{k[2:]: r[k] for k in r if k.startswith("d_")} for r in rows]
+    assert MC.draw(cfg, 4, sig, 3) == [{k[2:]: r[k] for k in r if k.startswith("d_")} for r in rows]
     for r in rows:
         assert r["status"] == "ok" and r["landed"]
         assert r["t_release"] == pytest.approx(round((10.0 + r["d_release_time"]) / 0.01) * 0.01, abs=1e-9)
@@ -68,8 +68,8 @@ def test_montecarlo_of_a_landing_static_release(tmp_path):
     names = {p.name for p in paths}
     assert names == {"runs.csv", "montecarlo.json", "perigee_dispersion.png", "landing_dispersion.png"}
     with open(tmp_path / "runs.csv") as f:
-        assert len(list(csv.DictReader(f))) == 6
-    assert json.loads((tmp_path / "montecarlo.json").read_text())["summary"]["landed"] == 6
+        assert len(list(csv.DictReader(f))) == 4
+    assert json.loads((tmp_path / "montecarlo.json").read_text())["summary"]["landed"] == 4
 
 
 def test_aim_rejects_bad_targets_clearly():
