@@ -61,12 +61,14 @@ class InProcess(Transport):
         # the sample time exactly as the ROS controller node derives it from the stamp; the
         # answer is WinchController.command's, built without its extra calls on this hot path
         c = self.controller
-        F = self._update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-        return _new_tuple(Command, (F, c.v_reel, False))
+        t = stamp * 1e-9
+        F = self._update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
+        return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8])))
 
     def bind(self, plant):
         c, update, new, cls = self.controller, self._update, _new_tuple, Command
-        if c.p["law"] != "deployment":  # the paper's laws: no spool sensors, no pay-out
+        if c.p["law"] != "deployment" and not c.release.active:
+            # the paper's laws without a release rule: no spool or chord sensors, no pay-out
             sensors = plant.sensors
 
             def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
@@ -74,14 +76,17 @@ class InProcess(Transport):
                 return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
 
             return answer
-        msensors = plant.mission_sensors
+        # law deployment and/or a release rule: the spool sensors and the chord angle as the
+        # node gets them from the joint states (joints spool, chord_pitch)
+        msensors, decide = plant.mission_sensors, c.release.decide
 
-        def answer_deployment(stamp: int, msgs) -> Command:
+        def answer_mission(stamp: int, msgs) -> Command:
             s = msensors()
-            F = update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-            return new(cls, (F, c.v_reel, False))
+            t = stamp * 1e-9
+            F = update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
+            return new(cls, (F, c.v_reel, decide(t, s[9], s[8])))
 
-        return answer_deployment
+        return answer_mission
 
 
 _new_tuple = tuple.__new__

@@ -47,8 +47,9 @@ from .model import snapshot_header
 __all__ = ["PlantFMU", "PlantError", "PlantState", "ensure_fmu"]
 
 SENSOR_NAMES = ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")
-#: :meth:`PlantFMU.mission_sensors`: the winch sensors and the spool's (deployed length, rate)
-MISSION_SENSOR_NAMES = SENSOR_NAMES + ("L_dep", "dL_dep")
+#: :meth:`PlantFMU.mission_sensors`: the winch sensors, the spool's (deployed length L_dep, rate
+#: dL_dep) and the chord angle theta_P: what the deployment law and the release rules read
+MISSION_SENSOR_NAMES = SENSOR_NAMES + ("L_dep", "dL_dep", "theta_P")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HOST_MAGIC = b"TPH2"
 _HOST_HEAD = "<4sq"  # magic, host time [ns]
@@ -308,9 +309,9 @@ class PlantFMU:
         return tuple(self._sens)
 
     def mission_sensors(self) -> tuple:
-        """(l_S, dl_S, theta_S, dtheta_S, phi_S, dphi_S, T_S, L_dep, dL_dep): the winch and spool
-        sensors in one fmi2GetReal call."""
-        st = self._fGetReal(self._c, self._vr_msens, 9, self._msens)
+        """(l_S, dl_S, theta_S, dtheta_S, phi_S, dphi_S, T_S, L_dep [m], dL_dep [m/s], theta_P [rad]):
+        the winch and spool sensors and the chord angle in one fmi2GetReal call."""
+        st = self._fGetReal(self._c, self._vr_msens, len(MISSION_SENSOR_NAMES), self._msens)
         if st > 1:
             self._fail("fmi2GetReal", st)
         return tuple(self._msens)

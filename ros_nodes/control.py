@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from ros_nodes import deployment as D
+from ros_nodes import release as R
 
 LAWS = ("longitudinal", "lateral", "nonlinear", "off", "deployment")
 
@@ -85,11 +86,16 @@ PARAM_RANGES: dict[str, Range] = {
     "l_ref": Range(0.0, 1.0e7, "m", "reference length of segment 0 (equilibrium l_S_eq: zero force at rest)"),
 }
 PARAM_RANGES.update({k: Range(lo, hi, unit, desc, lo_open) for k, (lo, hi, unit, desc, lo_open) in D.RANGES.items()})
+PARAM_RANGES["release_time"] = Range(*R.RELEASE_TIME_RANGE, "s", "release time of release_rule = time")
 LAW_DESCRIPTION = "control law: " + " | ".join(LAWS)
+#: the string-valued parameters and their choices
+CHOICES: dict[str, tuple] = {"law": LAWS, "release_rule": R.RULES, **D.STRINGS}
+DESCRIPTIONS: dict[str, str] = {"law": LAW_DESCRIPTION, "release_rule": R.RULE_DESCRIPTION,
+                                "deployer": "deployment law: the plant's deployer"}
 
 #: default parameter values (the node's defaults; RunConfig's defaults agree)
 DEFAULTS: dict = dict(law="longitudinal", k1=0.0, k2=0.0, k3=0.0, k4=0.0, ks=0.0,
-                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **D.DEFAULTS)
+                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **D.DEFAULTS, **R.DEFAULTS)
 PARAM_NAMES = tuple(DEFAULTS)
 
 
@@ -101,16 +107,14 @@ def validate_params(current: dict | None = None, **kw) -> dict:
     """
     out = dict(DEFAULTS if current is None else current)
     for name, value in kw.items():
-        if name == "law":
-            if value not in LAWS:
-                raise ValueError(f"law must be one of {', '.join(LAWS)}, not {value!r}")
-            out["law"] = value
+        if name in CHOICES:
+            if value not in CHOICES[name]:
+                raise ValueError(f"{name} must be one of {', '.join(CHOICES[name])}, not {value!r}")
+            out[name] = value
         elif name in PARAM_RANGES:
             out[name] = PARAM_RANGES[name].check(name, value)
         elif name in D.ARRAYS:
             out[name] = D.check_array(name, value)
-        elif name in D.STRINGS:
-            out[name] = D.check_string(name, value)
         else:
             raise ValueError(f"unknown controller parameter {name!r}; known: {', '.join(PARAM_NAMES)}")
     if out["f_min"] > out["f_max"]:
@@ -190,6 +194,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
 
     def __init__(self, **params):
         self.p = validate_params(None, **params)
+        self.release = R.ReleaseDecider(self.p["release_rule"], self.p["release_time"])
         tau = self.p["tau"]
         self.filters = [Pt1(tau) for _ in range(6)]  # l_S, dl_S, theta, dtheta, phi, dphi
         self.t_prev: float | None = None
@@ -210,6 +215,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
             self.v_reel = 0.0
         for f in self.filters:
             f.tau = self.p["tau"]
+        self.release.set_params(self.p["release_rule"], self.p["release_time"])
 
     def params(self) -> dict:
         return dict(self.p)
@@ -222,6 +228,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.v_reel = 0.0
         self.deploy.reset()
         self.n_samples = 0
+        self.release.reset()
 
     # ---- the control step
     def update(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
@@ -261,11 +268,15 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         return F
 
     def command(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
-                phi: float = 0.0, dphi: float = 0.0, L_dep: float = 0.0, dL_dep: float = 0.0) -> Command:
-        """The answer to the sample at time t [s]: :meth:`update`'s force and pay-out rate as a
-        :class:`Command` (no release; the laws of the paper command the force only, v_reel = 0)."""
+                phi: float = 0.0, dphi: float = 0.0, L_dep: float = 0.0, dL_dep: float = 0.0,
+                theta_P: float = 0.0) -> Command:
+        """The answer to the sample at time t [s]: :meth:`update`'s force, the pay-out rate
+        (law ``deployment``; the laws of the paper command the force only, v_reel = 0) and the
+        release decision (:class:`ros_nodes.release.ReleaseDecider`: rule ``release_rule`` on
+        the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], latched) as a
+        :class:`Command`."""
         F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)
-        return Command(F, self.v_reel)
+        return Command(F, self.v_reel, self.release.decide(t, theta_P, dL_dep))
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

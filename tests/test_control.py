@@ -95,8 +95,9 @@ def test_param_ranges_accept_their_bounds_and_refuse_beyond():
     parameter and the valid range), and the defaults are valid."""
     from ros_nodes import deployment as D
 
-    # every parameter is the law, a ranged number, or one of the deployment law's arrays/strings
-    assert set(C.PARAM_RANGES) | {"law"} | set(D.ARRAYS) | set(D.STRINGS) == set(C.PARAM_NAMES)
+    # every parameter is a choice (law, release_rule, deployer), a ranged number, or one of the
+    # deployment law's arrays
+    assert set(C.PARAM_RANGES) | set(C.CHOICES) | set(D.ARRAYS) == set(C.PARAM_NAMES)
     C.validate_params(None, **C.DEFAULTS)
     for name, r in C.PARAM_RANGES.items():
         assert r.check(name, r.hi) == r.hi

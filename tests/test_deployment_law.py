@@ -174,3 +174,49 @@ def test_cli_defaults_and_params_yaml(tmp_path):
         config_from_args(p.parse_args(["deployment", "--deploy-params", str(bad)]))
     with pytest.raises(ValueError, match="L_max"):
         config_from_args(p.parse_args(["deployment", "--L-target", "30000"]))
+
+
+def test_deployment_and_vertical_release_in_one_controller():
+    """Law deployment and release_rule vertical together (the deployment mission): the answers
+    pay out (v_reel > 0, never a release while paying out, even with the chord crossing), stop
+    at L_target, and release at the first sample after the stop where the chord angle theta_P
+    crosses back through 0 -- latched from then on, the pay-out staying 0."""
+    ctrl = C.WinchController(law="deployment", v_pay=5.0, a_stop=0.5, L_target=600.0, k1=-2.0, k2=30.0,
+                             l_ref=28.0, release_rule="vertical")
+    L, dL, k_stop, k_rel = 100.0, 0.0, None, None
+    for k in range(int(300.0 / H)):
+        t = k * H
+        theta_P = 0.3 * math.cos(0.05 * t)  # crosses 0 (falling) at t = 10 pi = 31.4 s (still paying out)
+        cmd = ctrl.command(t, L / 21, 0.0, 0.0, 0.0, 0.0, 0.0, L, dL, theta_P)
+        if dL > 0.0:
+            assert cmd.release is False
+        if k_stop is None and dL == 0.0 and k > 0:
+            k_stop = k
+        if cmd.release and k_rel is None:
+            k_rel = k
+            th_prev = 0.3 * math.cos(0.05 * (k - 1) * H)
+            assert th_prev > 0.0 >= theta_P and cmd.v_reel == 0.0
+        if k_rel is not None:
+            assert cmd.release is True and cmd.v_reel == 0.0
+        L += cmd.v_reel * H
+        dL = cmd.v_reel
+    assert L == pytest.approx(600.0, abs=1e-3)
+    assert k_stop is not None and k_rel is not None and k_rel > k_stop
+    # the falling zero crossing after the stop: t = (2 m + 1/2) pi / 0.05 for the first m past it
+    t_stop = k_stop * H
+    m = math.ceil((t_stop * 0.05 / math.pi - 0.5) / 2)
+    t_cross = (2 * m + 0.5) * math.pi / 0.05
+    assert k_rel * H == pytest.approx(t_cross, abs=H + 1e-9)
+
+
+def test_deployment_scenario_controller_releases_at_the_vertical():
+    """The deployment scenario's controller flies law deployment with release_rule vertical
+    (the scenario's rule), and the FMU's own rule is off in closed loop."""
+    from cosim.config import RunConfig, controller_parameters, default_law
+
+    cfg = RunConfig(scenario="deployment", law=default_law("deployment")).validate()
+    p = controller_parameters(cfg)
+    assert p["law"] == "deployment" and p["release_rule"] == "vertical"
+    assert cfg.fmu_overrides()["release_rule"] == "never"
+    assert controller_parameters(RunConfig(scenario="deployment", law="deployment",
+                                           release_rule="never"))["release_rule"] == "never"

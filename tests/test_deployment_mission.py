@@ -68,6 +68,13 @@ def test_mission_reaches_the_target_stops_and_swings_back(mission):
     assert np.all(th[(t > 60.0) & (t < t_stop)] > 0.0)
     assert dep["t_vertical"] is not None and dep["t_vertical"] > t_stop
     assert np.any(th[after] < 0.0) or (dep["t_release"] is not None and dep["t_release"] >= dep["t_vertical"] - 1.0)
+    # the release at the vertical is the controller's (its rule `vertical`; the FMU's own rule is
+    # off in closed loop): released right after the chord crossed back, within two steps
+    mis = doc["recordings"][0]["mission"]
+    assert mis["released"] and mis["release_by"] == "controller"
+    assert dep["t_vertical"] <= mis["t_release"] <= dep["t_vertical"] + 0.02 + 1e-9
+    rel = np.asarray(o["released"]) > 0.5
+    assert not rel[t < dep["t_vertical"]].any() and rel[-1]
     assert dep["T_max"] > 0 and dep["deployment_time"] == pytest.approx(t_stop - dep["t_payout_start"])
     assert any(f.endswith("_deployment.png") for f in doc["figures"])
 
