@@ -21,12 +21,15 @@ GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
 DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
+MAX_STEP = 1.0e6  # s, largest communication step accepted
+MAX_T_END = 1.0e9  # s, largest --t-end accepted (~32 years)
 
 
 def step_ns(h: float) -> int:
     """The communication step h [s] in integer ns; ValueError unless h is a positive whole
     number of nanoseconds (stamps and FMU time are both k * step_ns(h))."""
-    h_ns = round(h * 1e9) if (isinstance(h, (int, float)) and math.isfinite(h)) else 0
+    ok = isinstance(h, (int, float)) and math.isfinite(h) and 0 < h <= MAX_STEP
+    h_ns = round(h * 1e9) if ok else 0
     if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
         raise ValueError(f"--step must be > 0 s and a whole number of nanoseconds, not {h!r}")
     return h_ns
@@ -88,8 +91,11 @@ class RunConfig:
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, not {self.law!r}")
         step_ns(self.step)
-        if self.horizon() <= 0:
-            raise ValueError("--t-end must be > 0 s")
+        t_end = self.horizon()
+        if not (math.isfinite(t_end) and 0 < t_end <= MAX_T_END):
+            raise ValueError(f"--t-end must be a finite number of seconds in (0, {MAX_T_END:g}], not {t_end!r}")
+        if t_end < self.step * (1 - 1e-9):
+            raise ValueError(f"--t-end {t_end:g} s is shorter than one step (--step {self.step:g} s)")
         if not (self.tau > 0):
             raise ValueError(f"tau must be > 0 s, not {self.tau}")
         if not (self.f_min <= 0.0 <= self.f_max):
@@ -191,20 +197,36 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     p.add_argument("--fmu", default=None, help="TetherPlant.fmu to use (default: built on demand for --n)")
 
 
+_TRUE, _FALSE = ("true", "1"), ("false", "0")
+
+
 def parse_overrides(items: list[str]) -> dict:
+    """``--set NAME=VALUE`` items parsed by the parameter's kind: Real a finite float, Bool
+    true/false/1/0 only, String one of its allowed choices (free text where it has none).
+    ValueError naming the parameter otherwise (unknown names are refused by the validation)."""
     out = {}
     for item in items:
         if "=" not in item:
             raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
-        k = k.strip()
+        k, v = k.strip(), v.strip()
         if k in P.BOOL_PARAMETERS:
-            out[k] = v.strip().lower() in ("1", "true", "yes", "on")
+            if v.lower() not in _TRUE + _FALSE:
+                raise ValueError(f"--set {k}: {v!r} is not a boolean (true, false, 1 or 0)")
+            out[k] = v.lower() in _TRUE
+        elif k in P.STRING_PARAMETERS:
+            choices = P.STRING_PARAMETERS[k][2]
+            if choices is not None and v not in choices:
+                raise ValueError(f"--set {k}: {v!r} is not one of {', '.join(choices)}")
+            out[k] = v
         else:
             try:
-                out[k] = float(v)
+                x = float(v)
             except ValueError:
                 raise ValueError(f"--set {k}: {v!r} is not a number") from None
+            if not math.isfinite(x):
+                raise ValueError(f"--set {k}: {v!r} is not a finite number")
+            out[k] = x
     return out
 
 
