@@ -63,11 +63,15 @@ def free_domain_id(rng: random.Random | None = None) -> int:
     raise RuntimeError("no free ROS_DOMAIN_ID in 1..101 (every DDS port range is in use)")
 
 
-def run_environment(env: dict | None = None) -> dict:
-    """The children's environment: the caller's, plus a free ROS_DOMAIN_ID and localhost
-    discovery unless already set."""
+def run_environment(env: dict | None = None, domain: int | None = None) -> dict:
+    """The children's environment: the caller's, plus ``ROS_DOMAIN_ID`` = ``domain`` if given,
+    else a free one unless already set, and localhost discovery unless already set."""
     env = dict(os.environ if env is None else env)
-    if not env.get("ROS_DOMAIN_ID"):
+    if domain is not None:
+        if not (0 <= int(domain) <= 232):
+            raise ValueError(f"--domain must be a ROS domain id in 0..232, not {domain}")
+        env["ROS_DOMAIN_ID"] = str(int(domain))
+    elif not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(free_domain_id())
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -91,6 +95,20 @@ class LiveResult:
     wall: float  # s, wall time of the whole run (start-up included)
     output: str | None
     message: str
+
+
+def die_with_parent() -> None:
+    """``preexec_fn`` of the children: SIGTERM when the launcher dies, even by SIGKILL
+    (PR_SET_PDEATHSIG; the bridge then finishes its recording, the controller exits)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the parent died before prctl
+            os._exit(1)
+    except (OSError, AttributeError):  # pragma: no cover - no prctl
+        pass
 
 
 def _kill_group(proc: subprocess.Popen, sig: int) -> None:
@@ -119,7 +137,7 @@ def _stop(proc: subprocess.Popen | None, grace: float, sig: int = signal.SIGINT)
 def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float = 5.0,
              discovery_timeout: float = 30.0, progress: bool = True, overwrite: bool = False,
              env: dict | None = None, controller_log_level: str = "warn", grace: float = 10.0,
-             out=sys.stdout, err=sys.stderr) -> LiveResult:
+             domain: int | None = None, out=sys.stdout, err=sys.stderr) -> LiveResult:
     """Run ``cfg`` live (module docstring); ``output`` None = no recording (benchmarks).
 
     Returns a LiveResult whose ``rc`` is the bridge's exit code (0 ok, 1 error, 3 diverged,
@@ -129,7 +147,8 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     controller_parameters(cfg)  # ValueError for parameters the controller would refuse
     n_steps = cfg.n_steps()
     h = float(cfg.step)
-    env = run_environment(env)
+    chosen = domain is None and not (env if env is not None else os.environ).get("ROS_DOMAIN_ID")
+    env = run_environment(env, domain)
     if output is not None:
         output = str(output)
         if Path(output).exists() and not overwrite:
@@ -153,19 +172,28 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
         signals_seen.append(signum)
         forward(signum)
 
-    with tempfile.TemporaryDirectory(prefix="tether_run_") as tmp:
+    if chosen:
+        d = env["ROS_DOMAIN_ID"]
+        print(f"tether run: on free ROS_DOMAIN_ID={d} (see the nodes: ROS_DOMAIN_ID={d} ros2 node list)",
+              file=err, flush=True)
+    # the bridge removes this folder once the controller has matched (both files read) and when
+    # it ends, so a launcher killed by SIGKILL leaves nothing behind
+    with tempfile.TemporaryDirectory(prefix="tether_run_", ignore_cleanup_errors=True) as tmp:
         params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml")
         config = write_config(cfg, Path(tmp) / "run.json")
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
                    "--log-level", controller_log_level]
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
-                  "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout))]
+                  "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
+                  "--remove-when-matched", tmp]
         br_cmd += ["-o", output, "--overwrite"] if output is not None else ["--no-record"]
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 old[s] = signal.signal(s, on_signal)
-            ctl = subprocess.Popen(ctl_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL)
+            ctl = subprocess.Popen(ctl_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL,
+                                   preexec_fn=die_with_parent)
             br = subprocess.Popen(br_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL,
+                                  preexec_fn=die_with_parent,
                                   stdout=subprocess.PIPE, text=True, bufsize=1)
             lines: queue.Queue = queue.Queue()
 

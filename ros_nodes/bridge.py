@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shutil
 import signal
 import sys
 import time
@@ -82,6 +83,7 @@ class BridgeOptions:
     discovery_timeout: float = 30.0  # s, wait for the controller before step 0
     progress: bool = False  # PROGRESS lines on stdout
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
+    remove_when_matched: str | None = None  # a folder (tether run's temp files) removed once matched
 
 
 def _msg_class(type_name: str):
@@ -139,7 +141,10 @@ class TetherBridge:
         self.spinner = LeanSpinner(self.node, [self.sub])
         self.want = None  # stamp [ns] of the sample waiting for its command
         self.reply = None  # (Command, bytes) of the command for `want`
-        self.duplicates = 0
+        self.duplicates = 0  # extra answers to the awaited stamp
+        self.foreign = 0  # commands stamped for no awaited sample (stale, or a stranger's): ignored
+        self.late = 0  # of these: answers to the sample before the awaited one (a second controller?)
+        self.prev = None  # stamp [ns] of the previous sample
         self.bad = 0
         self.last_bad = ""
 
@@ -157,10 +162,14 @@ class TetherBridge:
             self.bad += 1
             self.last_bad = str(e)
             return
-        if stamp == self.want and self.reply is None:
+        if stamp != self.want:
+            self.foreign += 1  # a stale answer or a stranger's message: ignored, whatever the rate
+            if stamp == self.prev:
+                self.late += 1  # a (second) answer to the previous sample
+        elif self.reply is None:
             self.reply = (Command(F, v_reel, release), data)
         else:
-            self.duplicates += 1  # a stale or repeated answer: ignored
+            self.duplicates += 1  # a repeated answer to the awaited sample
 
     # ---- waiting
     def spin(self, timeout: float) -> None:
@@ -183,11 +192,14 @@ class TetherBridge:
         settle = time.monotonic() + 0.3  # let a second controller, if any, show up too
         while time.monotonic() < settle:
             self.executor.spin_once(timeout_sec=0.05)
-        if self.sub_matched > 1:
+        if self.sub_matched > 1:  # a stranger may only publish junk: the loop tells them apart
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            raise BridgeError(f"{self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}: "
-                              "another controller is running there; stop it or use another domain")
+            self.warn(f"warning: {self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}; "
+                      "commands for samples the bridge does not await are ignored")
         return time.monotonic() - t0
+
+    def warn(self, msg: str) -> None:
+        print(f"tether-bridge: {msg}", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         try:
@@ -212,7 +224,7 @@ class DdsTransport(Transport):
 
     def answer(self, stamp: int, plant, msgs):
         bridge, pub_js = self.bridge, self.pub_js
-        bridge.want, bridge.reply = stamp, None
+        bridge.prev, bridge.want, bridge.reply = bridge.want, stamp, None
         js = None
         for topic, data in msgs:  # joint states first, the rest while the controller works
             if topic == T.JOINT_STATES:
@@ -242,9 +254,10 @@ class DdsTransport(Transport):
                 pub_js(js)
                 self.resends += 1
                 t_resend = now + self.resend
-        if bridge.duplicates > self.resends + 3:  # each re-sent sample may be answered twice, no more
+        extra = bridge.duplicates + bridge.late
+        if extra > self.resends + 3:  # each re-sent sample may be answered twice, no more
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            raise BridgeError(f"{bridge.duplicates} extra commands by step {self.k}: more than one controller is "
+            raise BridgeError(f"{extra} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         self.k += 1
         return bridge.reply[0]
@@ -275,6 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--discovery-timeout", type=float, default=30.0,
                    help="seconds to wait for the controller before step 0 (default 30)")
     p.add_argument("--progress", action="store_true", help="print 'PROGRESS k N' lines on stdout")
+    p.add_argument("--remove-when-matched", metavar="DIR", default=None,
+                   help="remove DIR (tether run's temporary files) once the controller matched, and at exit")
     return p
 
 
@@ -298,7 +313,7 @@ def config_and_options(argv: list[str]):
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress)
+                              progress=args.progress, remove_when_matched=args.remove_when_matched)
 
 
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
@@ -313,6 +328,10 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
     plant = rec = bridge = ctx = None
     steps = 0
     in_loop = False
+
+    def remove_folder() -> None:
+        if opts.remove_when_matched:
+            shutil.rmtree(opts.remove_when_matched, ignore_errors=True)
 
     def say(msg: str) -> None:
         print(f"tether-bridge: {msg}", file=err, flush=True)
@@ -346,7 +365,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
         try:
             waited = bridge.wait_for_controller(opts.discovery_timeout, signals)
-            say(f"controller matched after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
+            remove_folder()
+            say(f"controller matched on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
                 f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
             in_loop = True  # from here on the loop finishes the recording on every path
             res = run_loop(cfg, plant, DdsTransport(bridge, opts, signals), rec, progress=progress,
@@ -366,7 +386,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             return EXIT_ERROR
         rc = EXIT_CODES[res.status]
         if res.status == "ok":
-            dup = bridge.duplicates
+            dup = bridge.duplicates + bridge.foreign
             per = 1e6 / max(res.steps, 1)
             say(res.message + (f"; ignored {dup} repeated commands" if dup else "")
                 + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
@@ -388,6 +408,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             if plant is not None:
                 plant.close()
             signals.restore()
+            remove_folder()
 
 
 def main(argv: list[str] | None = None) -> int:

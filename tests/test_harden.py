@@ -50,3 +50,111 @@ def test_time_options_refused(capsys, cmd, opt, value):
     assert rc != 0
     assert len(err.splitlines()) == 1, err
     assert opt in err, err
+
+
+# ---------------------------------------------------------------- strangers on the lock-step
+JUNK = r'''
+import sys, time, rclpy
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node("stray_junk")
+pub = node.create_publisher(JointState, "/tether/winch/effort_command", 10)
+print("up", flush=True)
+k = 0
+while True:
+    m = JointState()
+    if k % 2:  # stamp 0, no joints (malformed for the bridge)
+        pass
+    else:  # a well-formed command, stamped off the sample grid
+        m.header.stamp.nanosec = 1 + k
+        m.name, m.position, m.velocity, m.effort = ["winch"], [0.0], [0.0], [9999.0]
+    pub.publish(m)
+    k += 1
+    time.sleep(0.02)
+'''
+
+
+def _criteria(text):
+    return {ln.split()[0]: ln.split()[2] for ln in text.splitlines() if ln.startswith(("J_E", "J_L"))}
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_stray_command_publisher_is_ignored(tmp_path):
+    junk = subprocess.Popen([sys.executable, "-c", JUNK], stdout=subprocess.PIPE, text=True)
+    try:
+        assert junk.stdout.readline().strip() == "up"
+        import time
+        time.sleep(1.0)  # discovered by then (localhost)
+        live = tmp_path / "live.mcap"
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "20",
+                            "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stderr
+    finally:
+        junk.kill()
+        junk.wait()
+    off = tmp_path / "off.mcap"
+    s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "20",
+                        "--no-progress", "-o", str(off)], capture_output=True, text=True, timeout=240)
+    assert s.returncode == 0, s.stderr
+    from msgs_conv import topics as T
+    from msgs_conv.reader import read_recording
+
+    ra, rb = read_recording(live), read_recording(off)
+    for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS):  # every command and criterion, bit for bit
+        ma, mb = ra.messages(topic), rb.messages(topic)
+        assert len(ma) == len(mb) == (2000 if topic == T.EFFORT_COMMAND else 2001)
+        assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], topic
+    assert "ignored" in r.stderr  # the junk was counted
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
+    import tempfile
+    import time
+
+    from proc_helpers import PPID, pids_where
+
+    before = set(Path(tempfile.gettempdir()).glob("tether_run_*"))
+    p = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "400",
+                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and "matched" not in (line := p.stderr.readline()):
+            assert line, "tether run ended before the controller matched"
+        children = pids_where(PPID, p.pid, zombies=False)
+        assert len(children) == 2, children
+    finally:
+        p.kill()
+        p.wait()
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(os.path.exists(f"/proc/{c}") and
+                                              open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+                                              for c in children):
+        time.sleep(0.2)
+    alive = [c for c in children if os.path.exists(f"/proc/{c}")
+             and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert alive == []
+    left = set(Path(tempfile.gettempdir()).glob("tether_run_*")) - before
+    assert left == set()
+    # the bridge finished its recording on the way out
+    from msgs_conv.reader import read_recording
+    assert read_recording(tmp_path / "k.mcap").metadata_value("status") == "interrupted"
+
+
+def test_run_prints_its_free_domain_and_takes_domain_option(tmp_path):
+    from cosim.live import free_domain_id
+
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "0.05", "--no-progress",
+           "--no-record"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    import re
+    m = re.search(r"ROS_DOMAIN_ID=(\d+) ros2 node list", r.stderr)
+    assert m, r.stderr
+    assert f"matched on ROS_DOMAIN_ID={m.group(1)} " in r.stderr
+    d = free_domain_id()
+    r = subprocess.run(cmd + ["--domain", str(d)], env=dict(env, ROS_DOMAIN_ID="0"), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert f"matched on ROS_DOMAIN_ID={d} " in r.stderr and "ros2 node list" not in r.stderr

@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds the bridge waits for each command before it gives up (default 5)")
     p.add_argument("--discovery-timeout", type=float, default=30.0,
                    help="seconds to wait for the controller to appear (default 30)")
+    p.add_argument("--domain", type=int, default=None, metavar="N",
+                   help="ROS_DOMAIN_ID of the two nodes (default: $ROS_DOMAIN_ID, else a free one, printed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--controller-log-level", default="warn", choices=["debug", "info", "warn", "error"],
                    help="log level of the controller process (default warn)")
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
         res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
                        progress=not args.no_progress, overwrite=args.overwrite,
-                       controller_log_level=args.controller_log_level)
+                       controller_log_level=args.controller_log_level, domain=args.domain)
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
         return 1
