@@ -158,3 +158,20 @@ def test_run_prints_its_free_domain_and_takes_domain_option(tmp_path):
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert f"matched on ROS_DOMAIN_ID={d} " in r.stderr and "ros2 node list" not in r.stderr
+
+
+# ---------------------------------------------------------------- the ROS user's path
+@pytest.mark.parametrize("name", ["controller", "bridge"])
+def test_installed_ros2_run_scripts_use_the_install_interpreter(name, tmp_path):
+    script = Path(sys.prefix) / "lib" / "tether_sim" / name
+    assert script.is_file() and os.access(script, os.X_OK), script
+    fake = tmp_path / "bin"  # a python3 first on PATH that is not the venv's
+    fake.mkdir()
+    (fake / "python3").write_text("#!/bin/sh\necho 'wrong python3' >&2\nexit 97\n")
+    (fake / "python3").chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
+    env["PATH"] = f"{fake}:/usr/bin:/bin"
+    r = subprocess.run([str(script), "--help"], env=env, capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "tether" in r.stdout and "usage" in r.stdout.lower()
