@@ -6,7 +6,7 @@
 # Integers are accepted for the double-valued parameters (k2: 265 means 265.0).
 tether_controller:
   ros__parameters:
-    law: longitudinal      # longitudinal | lateral | nonlinear | off
+    law: longitudinal      # longitudinal | lateral | nonlinear | passive
     k1: -9.095625          # N/m      [-1e4, 1e4]   F = k1*(l_S - l_ref) + k2*dl_S
     k2: 265.335            # N s/m    [0, 1e5]
     k3: 0.0                # N/rad    lateral law: F = k3*theta_S + k4*dtheta_S

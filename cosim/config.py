@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from fmu_tether import params as P
-from ros_nodes.control import LAWS, segment_constants, validate_params
+from ros_nodes.control import LAW_ALIASES, LAWS, law_name, segment_constants, validate_params
 
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
@@ -178,7 +178,8 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
         p.add_argument("scenario", choices=sorted(P.SCENARIOS), help="the paper's case to run")
     p.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's horizon)")
     p.add_argument("--step", type=float, default=DEFAULT_STEP, help=f"communication step [s] (default {DEFAULT_STEP})")
-    p.add_argument("--law", choices=LAWS, default="longitudinal", help="winch control law (default longitudinal)")
+    p.add_argument("--law", choices=LAWS + tuple(LAW_ALIASES), default="longitudinal",
+                   help="winch control law (default longitudinal; off = passive, deprecated)")
     g = p.add_argument_group("gains (absolute, or normalised as in the paper; default (k1/c1, k2/d1) = (0, 10))")
     g.add_argument("--k1", type=float, help="longitudinal stiffness gain k1 [N/m]")
     g.add_argument("--k2", type=float, help="longitudinal damping gain k2 [N s/m]")
@@ -234,7 +235,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     """Build and validate a RunConfig from parsed arguments (ValueError on bad input)."""
     n = args.n if args.n is not None else P.SCENARIOS[args.scenario]["_n"]
     cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
-                    step=args.step, law=args.law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
+                    step=args.step, law=law_name(args.law), tau=args.tau, f_min=args.f_min, f_max=args.f_max,
                     beads_every=args.beads_every, fmu=args.fmu)
     c1, d1 = segment_constants(cfg.plant_values(), n)
     if args.k1 is not None and args.k1n is not None:

@@ -9,7 +9,8 @@ Laws (Dignath & Schiehlen 2000, section 2), all on PT1-filtered signals, then sa
 * ``longitudinal``  F_act = k1*(l_S - l_ref) + k2*dl_S        (eq. 2.3, measured from l_ref)
 * ``lateral``       F_act = k3*theta_S + k4*dtheta_S
 * ``nonlinear``     F_act = ks*theta_S**2
-* ``off``           F_act = 0
+* ``passive``       F_act = 0 (no control; ``off`` is a deprecated alias: a bare ``off`` is a
+  YAML boolean, so ROS parameter files, ``-p law:=off`` and ``ros2 param set`` send false)
 
 ``l_ref`` [m] is the length of segment 0 at the quasi-static equilibrium (the FMU's ``l_S_eq``),
 so the winch force is zero at rest. Positive F_act pulls the first bead towards the station.
@@ -28,7 +29,17 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-LAWS = ("longitudinal", "lateral", "nonlinear", "off")
+LAWS = ("longitudinal", "lateral", "nonlinear", "passive")
+#: deprecated law names -> their law
+LAW_ALIASES = {"off": "passive"}
+
+
+def law_name(value):
+    """The law a value names: ``off`` (also as the YAML boolean false a bare ``off`` becomes)
+    is ``passive``; anything else unchanged (validated by :func:`validate_params`)."""
+    if value is False:
+        return "passive"
+    return LAW_ALIASES.get(value, value) if isinstance(value, str) else value
 
 
 class Command(NamedTuple):
@@ -97,6 +108,7 @@ def validate_params(current: dict | None = None, **kw) -> dict:
     out = dict(DEFAULTS if current is None else current)
     for name, value in kw.items():
         if name == "law":
+            value = law_name(value)
             if value not in LAWS:
                 raise ValueError(f"law must be one of {', '.join(LAWS)}, not {value!r}")
             out["law"] = value
@@ -153,7 +165,7 @@ def law_force(law: str, p: dict, l_S: float, dl_S: float, theta: float, dtheta: 
         return p["k3"] * theta + p["k4"] * dtheta
     if law == "nonlinear":
         return p["ks"] * theta * theta
-    if law == "off":
+    if law == "passive":
         return 0.0
     raise ValueError(f"unknown law {law!r}")
 

@@ -11,7 +11,8 @@ controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_
 
 Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
 ``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
-change nothing): ``law`` (longitudinal | lateral | nonlinear | off), ``k1`` [N/m], ``k2``
+change nothing): ``law`` (longitudinal | lateral | nonlinear | passive; ``off``, also as the YAML
+boolean false, is a deprecated alias of passive), ``k1`` [N/m], ``k2``
 [N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m].
 A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
 ``tether_controller``). ``use_sim_time`` is true unless set otherwise.
@@ -70,6 +71,8 @@ class TetherController(Node):
         for name, p in list(overrides.items()):  # `k1: 0` in a YAML file means 0.0
             if name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
                 overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
+            if name == "law" and p.type_ == Parameter.Type.BOOL and p.value is False:  # `law: off`
+                overrides[name] = Parameter(name, Parameter.Type.STRING, C.law_name(False))
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
             self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))
@@ -97,6 +100,10 @@ class TetherController(Node):
         for p in params:
             if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
                 p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if p.name == "law" and p.type_ in (Parameter.Type.BOOL, Parameter.Type.STRING):
+                law = C.law_name(p.value)  # `ros2 param set ... law off` sends false
+                if law != p.value or p.type_ == Parameter.Type.BOOL:
+                    p = Parameter(p.name, Parameter.Type.STRING, law)
             out.append(p)
         return out
 

@@ -38,7 +38,7 @@ def test_controller_first_sample_has_no_transient():
     ("longitudinal", dict(k1=-9.0, k2=260.0, l_ref=950.0), -9.0 * (952.5 - 950.0) + 260.0 * 0.02),
     ("lateral", dict(k3=100.0, k4=-30.0), 100.0 * 0.3 - 30.0 * 0.01),
     ("nonlinear", dict(ks=500.0), 500.0 * 0.09),
-    ("off", dict(k1=1e3, k2=1e3, k3=1e3, ks=1e3), 0.0),
+    ("passive", dict(k1=1e3, k2=1e3, k3=1e3, ks=1e3), 0.0),
 ])
 def test_law_forces_on_constant_inputs(law, kw, expected):
     # constant inputs: the filtered signals equal the inputs at every sample
