@@ -238,3 +238,57 @@ def test_passive_law_and_off_alias_offline():
         c = C.WinchController(law=law, k1=1e3, k2=1e3, k3=1e3, ks=1e3)
         assert c.params()["law"] == "passive"
         assert c.update(0.0, 952.5, 0.02, 0.3, 0.01, 0.05, -0.02) == 0.0
+
+
+# ---------------------------------------------------------------- output places, checked first
+@pytest.fixture(scope="module")
+def ro_dir(tmp_path_factory):
+    """A read-only folder (a read-only tmpfs when we may mount; else a path under a file)."""
+    d = tmp_path_factory.mktemp("ro") / "ro"
+    d.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(d)], capture_output=True)
+    if r.returncode == 0:
+        yield d
+        subprocess.run(["umount", str(d)], capture_output=True)
+    else:
+        f = d / "file"
+        f.write_text("x")
+        yield f  # anything "under" a regular file cannot be created either
+
+
+REC = str(ROOT / "recordings" / "backswing_initial.mcap")
+
+
+@pytest.mark.parametrize("argv", [
+    ["build-fmu", "-o", "{ro}/fmu"],
+    ["run", "backswing", "--t-end", "1", "--no-progress", "-o", "{ro}/x.mcap"],
+    ["simulate", "backswing", "--t-end", "1", "--no-progress", "-o", "{ro}/x.mcap"],
+    ["analyse", REC, "--plots", "{ro}/figs"],
+    ["optimise", "backswing", "--t-end", "5", "--workers", "0", "--maxiter", "1", "-q", "-o", "{ro}/opt"],
+    ["sweep", "backswing", "--t-end", "5", "--workers", "0", "--k1n", "0:0:1", "--k2n", "10,20", "-o", "{ro}/sw"],
+    ["entry", "--state", "6778137,0,0,0,7668.6,0", "--max-days", "0.01", "--plots", "{ro}/entry"],
+    ["animate", REC, "--still", "10", "-o", "{ro}/still.png"],
+], ids=lambda a: a[0])
+def test_unwritable_output_refused_before_any_run(ro_dir, argv):
+    import time
+
+    argv = [a.replace("{ro}", str(ro_dir)) for a in argv]
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "tether_cli.main", *argv], capture_output=True, text=True,
+                       timeout=300, cwd=ROOT)
+    wall = time.monotonic() - t0
+    err = r.stderr.strip()
+    assert r.returncode != 0
+    assert len(err.splitlines()) == 1 and str(ro_dir) in err, err
+    assert "Traceback" not in err
+    assert wall < 20, wall  # refused before the work, not after it
+
+
+@pytest.mark.parametrize("cmd", ["simulate", "run"])
+def test_directory_as_recording_refused(tmp_path, cmd):
+    for extra in ([], ["--overwrite"]):
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", cmd, "backswing", "--t-end", "0.1",
+                            "--no-progress", "-o", str(tmp_path), *extra], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode != 0 and "folder" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr

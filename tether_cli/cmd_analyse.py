@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+from tether_cli.outputs import OutputError, check_output_dir
 import sys
 from pathlib import Path
 
@@ -27,6 +29,12 @@ def run(args: argparse.Namespace) -> int:
     if labels and len(labels) != len(args.recordings):
         print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
         return 2
+    if args.plots:
+        try:
+            check_output_dir(args.plots, "--plots folder")
+        except OutputError as e:
+            print(f"tether analyse: error: {e}", file=sys.stderr)
+            return 2
     runs = []
     for i, path in enumerate(args.recordings):
         try:

@@ -14,6 +14,8 @@ import math
 import sys
 from pathlib import Path
 
+from tether_cli.outputs import OutputError, check_output_dir
+
 OUTPUTS_TOPIC = "/tether/plant/outputs"
 
 
@@ -92,6 +94,11 @@ def run(args: argparse.Namespace) -> int:
 
     if (args.recording is None) == (args.state is None):
         return _err("give either a recording REC.mcap or --state x,y,z,vx,vy,vz")
+    if args.plots:
+        try:
+            check_output_dir(args.plots, "--plots folder")
+        except OutputError as e:
+            return _err(str(e))
     warns: list[str] = []
     try:
         place = {"incl": E.DEFAULT_INCL, "raan": E.DEFAULT_RAAN, "u0": E.DEFAULT_U0, "epoch": E.DEFAULT_EPOCH}

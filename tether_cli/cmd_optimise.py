@@ -16,6 +16,7 @@ from cosim.config import add_run_arguments, config_from_args
 from optimisation import optimise as O
 from optimisation.executor import make_executor, preflight
 from optimisation.results import write_outputs
+from tether_cli.outputs import OutputError, check_output_dir
 
 EPILOG = f"""criteria (time integrals over [0, t_end], computed inside the FMU):
   J_L = {O.CRITERIA['J_L']}   (default)
@@ -89,8 +90,10 @@ def run(args) -> int:
         print(f"tether optimise: {e}", file=sys.stderr)
         return 2
     outdir = Path(args.output or f"optimise_{args.scenario}")
-    if outdir.exists() and not outdir.is_dir():
-        print(f"tether optimise: {outdir} exists and is not a directory", file=sys.stderr)
+    try:
+        check_output_dir(outdir, "-o folder")
+    except OutputError as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
         return 2
     try:
         preflight(prob.base)

@@ -12,6 +12,7 @@ import sys
 
 from cosim.config import add_run_arguments, config_from_args
 from cosim.live import run_live
+from tether_cli.outputs import check_output_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -38,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
         if not (args.timeout > 0 and args.discovery_timeout > 0):
             raise ValueError("--timeout and --discovery-timeout must be > 0 s")
         output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
+        if output is not None:
+            check_output_file(output, args.overwrite, "recording")
         res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
                        progress=not args.no_progress, overwrite=args.overwrite,
                        controller_log_level=args.controller_log_level, domain=args.domain)

@@ -18,6 +18,7 @@ from cosim.loop import simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
+from tether_cli.outputs import OutputError, check_output_file
 
 EXIT_OK, EXIT_USAGE, EXIT_DIVERGED = 0, 2, 3
 
@@ -65,11 +66,10 @@ def run(args: argparse.Namespace) -> int:
         return err("--record-every must be >= 1")
     out = args.output
     if out:
-        p = Path(out)
-        if p.exists() and not args.overwrite:
-            return err(f"{p} exists; choose another -o/--output or pass --overwrite")
-        if not p.parent.is_dir():
-            return err(f"directory {p.parent} does not exist")
+        try:
+            check_output_file(out, args.overwrite, "recording")
+        except OutputError as e:
+            return err(str(e))
     try:
         res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every)
     except (ValueError, ParameterError, PlantError, FileNotFoundError) as e:

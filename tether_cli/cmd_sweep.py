@@ -19,6 +19,7 @@ from fmu_tether import params as P
 from optimisation import optimise as O
 from optimisation.executor import make_executor, preflight
 from optimisation.sweep import best_cell, parse_axis, plot_heatmap, sweep_with_progress, write_grid
+from tether_cli.outputs import OutputError, check_output_dir
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -68,7 +69,11 @@ def run(args) -> int:
         print(f"tether sweep: {e}", file=sys.stderr)
         return 2
     outdir = Path(args.output or f"sweep_{args.scenario}")
-    outdir.mkdir(parents=True, exist_ok=True)
+    try:
+        check_output_dir(outdir, "-o folder")
+    except OutputError as e:
+        print(f"tether sweep: {e}", file=sys.stderr)
+        return 2
     n_runs = len(configs) * k1n.size * k2n.size
     try:
         for cfg in configs.values():
