@@ -186,7 +186,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
                   "--remove-when-matched", tmp]
-        br_cmd += ["-o", output, "--overwrite"] if output is not None else ["--no-record"]
+        br_cmd += (["-o", output] + (["--overwrite"] if overwrite else [])) if output is not None else ["--no-record"]
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 old[s] = signal.signal(s, on_signal)

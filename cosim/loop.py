@@ -217,7 +217,8 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
 
 
 def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
-             sample_every: int = 0, sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1) -> SimResult:
+             sample_every: int = 0, sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1,
+             overwrite: bool = True) -> SimResult:
     """Run ``cfg`` with the controller in this process (:class:`cosim.transport.InProcess`).
 
     ``record``: path of an MCAP recording to write (same topics and metadata keys as the
@@ -233,7 +234,7 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
     transport = InProcess(controller_parameters(cfg))
     plant = plant_for(cfg, plant)
     N = cfg.n_steps()
-    rec = Recorder(record, cfg, plant, SOURCE, record_every) if record is not None else None
+    rec = Recorder(record, cfg, plant, SOURCE, record_every, overwrite) if record is not None else None
     bar = None
     if progress:
         bar = tqdm(total=N, unit="step", desc=f"simulate {cfg.scenario}", mininterval=0.5, smoothing=0.1)

@@ -19,11 +19,12 @@ from msgs_conv.writer import RecordingWriter
 class Recorder:
     """One recording of one run (``source``: "tether simulate" or "tether run")."""
 
-    def __init__(self, path, cfg, plant, source: str, record_every: int = 1):
+    def __init__(self, path, cfg, plant, source: str, record_every: int = 1, overwrite: bool = True):
         md = recording_metadata(cfg, plant, source)
         if record_every != 1:
             md["record_every"] = str(record_every)
-        self.writer = RecordingWriter(str(path), md)
+        # staged: written to path.partial under an exclusive lock, moved to path when closed
+        self.writer = RecordingWriter(str(path), md, staged=True, overwrite=overwrite)
         self._write = self.writer.write
         self.seconds = 0.0  # s of wall time spent in the writer
 

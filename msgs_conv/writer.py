@@ -41,6 +41,8 @@ path takes about a tenth of ``Writer.add_message``'s time, see docs/recordings.m
 """
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import os
 import struct
@@ -92,14 +94,53 @@ class RecordingWriteError(RuntimeError):
     """Writing a recording failed (bad topic, closed writer, file system error)."""
 
 
+class RecordingBusyError(RecordingWriteError):
+    """Another run is writing the same recording (its ``.partial`` file is locked)."""
+
+
+PARTIAL_SUFFIX = ".partial"
+
+
+def partial_path(path) -> str:
+    """Where a staged recording of ``path`` is written while its run goes on: ``path.partial``
+    (a run that is killed leaves its partial recording there)."""
+    return os.fspath(path) + PARTIAL_SUFFIX
+
+
 class _UnbufferedSink:
     """File sink without user-space buffering: every record batch reaches the OS immediately.
 
     (The writer batches records itself: messages are written once per chunk.)
+    ``lock``: hold an exclusive ``flock`` on the file while it is open (RecordingBusyError if
+    another process holds it); ``stale_ok``: an existing unlocked file (a dead run's) may be
+    truncated, else RecordingWriteError.
     """
 
-    def __init__(self, path):
-        self._fd = os.open(os.fspath(path), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    def __init__(self, path, lock: bool = False, stale_ok: bool = True):
+        path = os.fspath(path)
+        if not lock:
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        else:
+            existed = False
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                existed = True
+                fd = os.open(path, os.O_WRONLY)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                os.close(fd)
+                if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise RecordingBusyError(f"{path} is being written by another run: "
+                                             "choose another -o/--output") from None
+                raise
+            if existed and not stale_ok:
+                os.close(fd)
+                raise RecordingWriteError(f"{path} holds the partial recording of a run that died: "
+                                          "move it away or pass --overwrite")
+            os.ftruncate(fd, 0)
+            self._fd = fd
         self._pos = 0
 
     def write(self, data) -> int:
@@ -161,7 +202,8 @@ class RecordingWriter:
     """
 
     def __init__(self, path, metadata: dict[str, str] | None = None, topics=None, *,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd"):
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd", staged: bool = False,
+                 overwrite: bool = True):
         if topics is None:
             topics = dict(TOPIC_TYPES)
         elif not isinstance(topics, dict):
@@ -179,10 +221,16 @@ class RecordingWriter:
         self._compression = "" if compress is None else compression
         self._compress = compress
         self._chunk_size = int(chunk_size)
+        self.staged = bool(staged)
+        self.overwrite = bool(overwrite)
+        self.write_path = partial_path(self.path) if self.staged else self.path
+        self.error: str | None = None  # the first write error (then nothing more is written)
+        if self.staged and os.path.isdir(self.path):
+            raise RecordingWriteError(f"recording {self.path} is a folder; give a file name")
         try:
-            self._sink = _UnbufferedSink(self.path)
+            self._sink = _UnbufferedSink(self.write_path, lock=self.staged, stale_ok=self.overwrite)
         except OSError as exc:
-            raise RecordingWriteError(f"cannot create recording {self.path}: {exc.strerror}") from None
+            raise RecordingWriteError(f"cannot create recording {self.write_path}: {exc.strerror}") from None
         self._closed = False
         self.counts: dict[str, int] = {t: 0 for t in self.topics}  # = last sequence number
         # topic -> (channel id, [log_time, offset, log_time, offset, ...] of the open chunk)
@@ -227,6 +275,11 @@ class RecordingWriter:
             self._buf += rb.end()
         except BaseException:
             self._sink.close()
+            if self.staged:  # nothing of a run in it yet
+                try:
+                    os.unlink(self.write_path)
+                except OSError:
+                    pass
             raise
         self.write = self._make_write()
 
@@ -301,15 +354,33 @@ class RecordingWriter:
         self._closed = True
         self._channels.clear()  # write() now fails with "closed"
         try:
-            if self._extra_metadata:
-                self._add_metadata(METADATA_NAME, self._extra_metadata)
-            self._add_metadata(ROSBAG2_METADATA_NAME,
-                               {"serialized_metadata": self._bag_metadata(final=True)})
+            if self.error is None:
+                try:
+                    if self._extra_metadata:
+                        self._add_metadata(METADATA_NAME, self._extra_metadata)
+                    self._add_metadata(ROSBAG2_METADATA_NAME,
+                                       {"serialized_metadata": self._bag_metadata(final=True)})
+                finally:
+                    self._finish()
         finally:
             try:
-                self._finish()
+                if self.staged:
+                    self._publish()
             finally:
                 self._sink.close()
+
+    def _publish(self) -> None:
+        """Move the staged file to its final path (atomic; still under the lock): replace an
+        existing file only with ``overwrite``, else leave the ``.partial`` and say so."""
+        try:
+            if self.overwrite:
+                os.replace(self.write_path, self.path)
+            else:
+                os.link(self.write_path, self.path)  # fails if the final path appeared meanwhile
+                os.unlink(self.write_path)
+        except OSError as exc:
+            raise RecordingWriteError(f"cannot move the recording {self.write_path} to {self.path}: "
+                                      f"{exc.strerror}; the recording is left in {self.write_path}") from None
 
     def __enter__(self) -> "RecordingWriter":
         return self
@@ -319,7 +390,14 @@ class RecordingWriter:
 
     # ------------------------------------------------------------- internals
     def _write_bytes(self, data) -> None:
-        self._sink.write(data)  # OSError propagates, as from the mcap writer before
+        if self.error is not None:
+            raise RecordingWriteError(self.error)
+        try:
+            self._sink.write(data)
+        except OSError as exc:  # disk full, I/O error: the file keeps what fitted
+            self.error = (f"writing the recording {self.write_path} failed: {exc.strerror or exc}; "
+                          "it holds the run up to what fitted")
+            raise RecordingWriteError(self.error) from None
 
     def _write_record(self, record) -> int:
         """Serialize one mcap record outside chunks; returns its length in bytes."""

@@ -83,6 +83,7 @@ class BridgeOptions:
     discovery_timeout: float = 30.0  # s, wait for the controller before step 0
     progress: bool = False  # PROGRESS lines on stdout
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
+    overwrite: bool = False  # replace an existing recording
     remove_when_matched: str | None = None  # a folder (tether run's temp files) removed once matched
 
 
@@ -313,7 +314,7 @@ def config_and_options(argv: list[str]):
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress, remove_when_matched=args.remove_when_matched)
+                              progress=args.progress, overwrite=args.overwrite, remove_when_matched=args.remove_when_matched)
 
 
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
@@ -344,7 +345,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         try:
             plant = load_plant(cfg)
             if opts.output is not None:
-                rec = Recorder(opts.output, cfg, plant, SOURCE)
+                rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite)
         except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR

@@ -292,3 +292,92 @@ def test_directory_as_recording_refused(tmp_path, cmd):
                            timeout=120)
         assert r.returncode != 0 and "folder" in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+# ---------------------------------------------------------------- one path, one run
+def _sim(out, *extra, t_end="60"):
+    return [sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", t_end, "--no-progress",
+            "-o", str(out), *extra]
+
+
+def _wait_for(path, proc, timeout=120):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not Path(path).exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+
+
+def test_two_runs_on_one_path_one_is_refused(tmp_path):
+    from msgs_conv.reader import read_recording
+
+    out = tmp_path / "same.mcap"
+    a = subprocess.Popen(_sim(out, t_end="200"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        import signal
+        _wait_for(str(out) + ".partial", a)
+        a.send_signal(signal.SIGSTOP)  # A is mid-run while B tries
+        for extra in ([], ["--overwrite"]):
+            b = subprocess.run(_sim(out, *extra, t_end="1"), capture_output=True, text=True, timeout=120)
+            assert b.returncode != 0
+            assert len(b.stderr.strip().splitlines()) == 1 and "another run" in b.stderr, b.stderr
+        assert not out.exists()  # the running one writes only its .partial
+        a.send_signal(signal.SIGCONT)
+        ra, ea = a.communicate(timeout=300)
+        assert a.returncode == 0, ea
+    finally:
+        a.kill()
+    rec = read_recording(out)
+    assert rec.complete and rec.metadata["status"] == "ok" and rec.metadata["steps_done"] == "20000"
+    assert not Path(str(out) + ".partial").exists()
+
+
+def test_overwrite_killed_midway_keeps_the_old_recording(tmp_path):
+    import signal
+
+    from msgs_conv.reader import read_recording
+
+    out = tmp_path / "r.mcap"
+    assert subprocess.run(_sim(out, t_end="2"), capture_output=True, timeout=120).returncode == 0
+    old = out.read_bytes()
+    b = subprocess.Popen(_sim(out, "--overwrite", t_end="400"), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    try:
+        part = Path(str(out) + ".partial")
+        _wait_for(part, b)
+        import time
+        deadline = time.monotonic() + 60
+        while part.stat().st_size < 600_000 and time.monotonic() < deadline:  # a chunk or more written
+            time.sleep(0.05)
+        b.send_signal(signal.SIGKILL)
+        b.wait(30)
+    finally:
+        b.kill()
+    assert out.read_bytes() == old  # never a mix of two runs
+    rec = read_recording(part)  # the dead run's partial recording, where the docs say
+    assert not rec.complete and rec.message_count > 0
+    # the next run to this path is told about the partial one
+    r = subprocess.run(_sim(tmp_path / "r.mcap", t_end="1"), capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "exists" in r.stderr
+
+
+def test_disk_full_midrun_one_line_and_a_readable_recording(tmp_path):
+    from msgs_conv.reader import read_recording
+
+    d = tmp_path / "small"
+    d.mkdir()
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(d)], capture_output=True)
+    assert m.returncode == 0, m.stderr  # root in this sandbox (see docs: ENOSPC test)
+    try:
+        out = d / "full.mcap"
+        r = subprocess.run(_sim(out, t_end="120"), capture_output=True, text=True, timeout=300)
+        assert r.returncode == 1, r.stderr
+        err = r.stderr.strip()
+        assert len(err.splitlines()) == 1 and "No space left" in err and "Traceback" not in err, err
+        rec = read_recording(out)
+        assert not rec.complete and rec.message_count > 0
+        assert rec.metadata["scenario"] == "backswing"
+    finally:
+        subprocess.run(["umount", str(d)], capture_output=True)

@@ -18,9 +18,10 @@ from cosim.loop import simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
+from msgs_conv.writer import RecordingWriteError
 from tether_cli.outputs import OutputError, check_output_file
 
-EXIT_OK, EXIT_USAGE, EXIT_DIVERGED = 0, 2, 3
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -71,7 +72,11 @@ def run(args: argparse.Namespace) -> int:
         except OutputError as e:
             return err(str(e))
     try:
-        res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every)
+        res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every,
+                       overwrite=args.overwrite)
+    except RecordingWriteError as e:  # disk full, another run on the same path
+        print(f"tether simulate: error: {e}", file=sys.stderr)
+        return EXIT_ERROR
     except (ValueError, ParameterError, PlantError, FileNotFoundError) as e:
         return err(str(e).splitlines()[0] if str(e) else type(e).__name__)
     finally:

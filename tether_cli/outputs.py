@@ -7,6 +7,7 @@ probe file is created and removed in it, so a read-only mount, a path under a re
 folder the user cannot write are all refused, whatever the permission bits say (root)."""
 from __future__ import annotations
 
+import fcntl
 import os
 import tempfile
 from pathlib import Path
@@ -54,4 +55,19 @@ def check_output_file(path, overwrite: bool = False, what: str = "output") -> Pa
         raise OutputError(f"the folder of {what} {p} does not exist" if not parent.exists()
                           else f"{parent} (the folder of {what} {p}) is not a folder")
     _probe(parent, f"{what} {p}")
+    partial = Path(str(p) + ".partial")  # msgs_conv.writer.partial_path: a run writing p holds its lock
+    if partial.exists():
+        try:
+            fd = os.open(partial, os.O_RDONLY)
+        except OSError:
+            return p
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            raise OutputError(f"{p} is being written by another run: choose another -o/--output") from None
+        finally:
+            os.close(fd)
+        if not overwrite:
+            raise OutputError(f"{partial} holds the partial recording of a run that died: "
+                              "move it away or pass --overwrite")
     return p
