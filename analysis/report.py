@@ -47,6 +47,8 @@ class RunData:
     stem: str = ""
     complete: bool = True
     warnings: list = field(default_factory=list)
+    duplicates: int = 0  # duplicate samples (all one-per-sample topics, msgs_conv.reader.ORDERED_TOPICS)
+    out_of_order: int = 0  # out-of-order samples (same topics)
 
     @property
     def scenario(self) -> str:
@@ -105,12 +107,15 @@ def load_run(path, label: str | None = None) -> RunData:
         beads = None
     md = dict(rec.metadata or {})
     complete = bool(getattr(rec, "complete", True))
-    if not complete and not any("truncat" in w.lower() or "incomplete" in w.lower() for w in warnings):
+    if not complete and not any("truncat" in w.lower() or "incomplete" in w.lower() or "out-of-order" in w
+                                for w in warnings):
         warnings.append("recording is incomplete (its writer did not finish): analysed up to the last readable sample")
     return RunData(outputs={k: np.asarray(v) for k, v in outputs.items()},
                    beads=({k: np.asarray(v) for k, v in beads.items()} if beads is not None else None),
                    metadata=md, omega_orb=_omega_from(md, outputs), label=label or p.stem, stem=p.stem,
-                   complete=complete, warnings=warnings)
+                   complete=complete, warnings=warnings,
+                   duplicates=sum(getattr(rec, "duplicates", {}).values()),
+                   out_of_order=sum(getattr(rec, "out_of_order", {}).values()))
 
 
 # ------------------------------------------------------------------ metrics
@@ -193,6 +198,8 @@ def summarise(run: RunData) -> dict:
         "gains": gains,
         "gains_normalised": gains_n,
         "complete": run.complete,
+        "duplicates": run.duplicates,
+        "out_of_order": run.out_of_order,
         "status": md.get("status", ""),
         "status_message": md.get("message", ""),
         "warnings": list(run.warnings),
@@ -261,7 +268,9 @@ def format_summary(summaries: list[dict]) -> str:
         ("k1/c1, k2/d1", lambda s: f"{gn(s, 'k1/c1')}, {gn(s, 'k2/d1')}"),
         ("k1 [N/m], k2 [N s/m]", lambda s: f"{_g(s['gains'].get('k1'), '.4g')}, {_g(s['gains'].get('k2'), '.4g')}"),
         ("time [s] (orbits)", lambda s: f"{s['t_end']:.6g} ({s['orbits']:.3f})"),
-        ("complete", lambda s: "yes" if s["complete"] else "NO (truncated)"),
+        ("complete", lambda s: "yes" if s["complete"] else (
+            f"NO ({s['duplicates']} duplicate, {s['out_of_order']} out-of-order samples)"
+            if s.get("duplicates") or s.get("out_of_order") else "NO (truncated)")),
         ("run status", lambda s: s["status"] or "-"),
         ("J_E [J s] (FMU)", lambda s: _g(s["J_E"])),
         ("J_L [J s] (FMU)", lambda s: _g(s["J_L"])),

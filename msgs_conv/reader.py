@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import json
 import struct
+from io import BytesIO
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +48,7 @@ from pathlib import Path
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, DataEnd, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
@@ -57,6 +59,75 @@ from msgs_conv.writer import METADATA_NAME
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER = 0x02
+
+#: a chunk may decompress to at most this many times its compressed size (+ CHUNK_SLACK bytes),
+#: all chunks together to at most this many times the file's size (+ TOTAL_SLACK): our
+#: recordings compress about 3x; a file that claims more is refused as implausible (a zstd bomb)
+MAX_EXPANSION = 100
+CHUNK_SLACK = 64 * 1024
+TOTAL_SLACK = 16 * 1024 * 1024
+
+
+class _Budget:
+    """Bounds memory and time of a file's decompression by its real content (its size)."""
+
+    def __init__(self, p: Path, file_size: int):
+        self.p = p
+        self.left = MAX_EXPANSION * file_size + TOTAL_SLACK
+
+    def chunk(self, chunk: Chunk, where: str = "") -> bytes:
+        """The decompressed, CRC-checked records of ``chunk``; RecordingError for a chunk that
+        claims (or turns out) to decompress to more than its bound or its own size field."""
+        n, size = len(chunk.data), int(chunk.uncompressed_size)
+        bound = min(MAX_EXPANSION * n + CHUNK_SLACK, self.left)
+        at = f" {where}" if where else ""
+        if size > bound:
+            raise RecordingError(
+                f"{self.p}: a chunk{at} claims {size} bytes uncompressed from {n} compressed bytes "
+                f"(more than {MAX_EXPANSION}x, or beyond {MAX_EXPANSION}x the file size): implausible, refused")
+        if chunk.compression == "zstd":
+            import zstandard
+
+            with zstandard.ZstdDecompressor().stream_reader(chunk.data, read_across_frames=True) as r:
+                parts, got = [], 0
+                while got <= size:
+                    b = r.read(min(size + 1 - got, 1 << 20))
+                    if not b:
+                        break
+                    parts.append(b)
+                    got += len(b)
+            data = b"".join(parts)
+        elif chunk.compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+        elif chunk.compression == "":
+            data = bytes(chunk.data)
+        else:
+            raise RecordingError(f"{self.p}: a chunk{at} has unknown compression {chunk.compression!r}")
+        if len(data) != size:
+            raise RecordingError(f"{self.p}: a chunk{at} decompresses to "
+                                 f"{'more than' if len(data) > size else ''} {len(data)} bytes, "
+                                 f"not the {size} its header says: damaged or hostile, refused")
+        if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+            raise RecordingError(f"{self.p}: a chunk{at} fails its CRC check")
+        self.left -= size
+        return data
+
+
+class _Capped:
+    """A file whose reads never ask for more than what is left in it (a record length field
+    claiming terabytes must not make Python allocate them)."""
+
+    def __init__(self, f, size: int):
+        self._f, self._size = f, size
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(0, self._size - self._f.tell())
+        return self._f.read(left if n is None or n < 0 else min(n, left))
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
 
 
 class RecordingError(ValueError):
@@ -90,6 +161,8 @@ class Recording:
     topics: dict = field(default_factory=dict)
     complete: bool = True
     warnings: list = field(default_factory=list)
+    duplicates: dict = field(default_factory=dict)  # topic -> samples with the previous log time
+    out_of_order: dict = field(default_factory=dict)  # topic -> samples earlier than the previous
     schemas: dict = field(default_factory=dict)  # type name -> (encoding, definition text)
     _raw: dict = field(default_factory=dict, repr=False)  # topic -> (list[int], list[bytes])
     _series: dict = field(default_factory=dict, repr=False)
@@ -180,18 +253,22 @@ def read_recording(path, topics=None) -> Recording:
                              f"{MAGIC!r})")
     want = None if topics is None else set(topics)
     rec = Recording(path=str(p))
+    budget = _Budget(p, size)
     if size >= 8 + 9 + 20 + 8 and tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
         try:
-            _scan(p, rec, want)
-        except (McapError, RecordingError, struct.error, ValueError, IndexError, KeyError, EOFError) as exc:
+            _scan(p, rec, want, budget)
+        except RecordingError:
+            raise
+        except (McapError, struct.error, ValueError, IndexError, KeyError, EOFError) as exc:
             raise RecordingError(f"{p} is a damaged MCAP file: {exc}") from None
         except Exception as exc:  # noqa: BLE001 - zstd errors of a damaged chunk and the like
             raise RecordingError(f"{p} is a damaged MCAP file: {type(exc).__name__}: {exc}") from None
     else:
-        _recover(p, rec, want)
+        _recover(p, rec, want, budget)
     for info in rec.topics.values():
         if info.name in rec._raw:
             info.count = len(rec._raw[info.name][0])
+    _check_order(rec)
     if want is not None:
         missing = sorted(want - set(rec.topics))
         if missing:
@@ -261,20 +338,21 @@ def _chunk_messages(buf: bytes, lists: dict) -> None:
         pos = nxt
 
 
-def _scan(p: Path, rec: Recording, want) -> None:
+def _scan(p: Path, rec: Recording, want, budget: _Budget) -> None:
     """A finished file, with mcap's seeking reader: header, the summary's schemas and channels,
     the metadata records (metadata index); then, in file order, every chunk that holds a
     wanted channel (chunk indexes), read as mcap ``Chunk`` records and decompressed and
     CRC-checked by mcap (``get_chunk_data_stream``)."""
     st = _State(rec, want)
-    with open(p, "rb") as f:
+    with open(p, "rb") as raw:
+        f = _Capped(raw, budget_size(raw))
         reader = make_reader(f, validate_crcs=True)
         header = reader.get_header()
         rec.profile, rec.library = header.profile, header.library
         summary = reader.get_summary()
         if summary is None or not summary.chunk_indexes:  # unchunked or unindexed: read linearly
             f.seek(0)
-            _stream_records(f, st)
+            _stream_records(f, st, budget)
             return
         for s in summary.schemas.values():
             st.schema(s.id, s.name, s.encoding, bytes(s.data))
@@ -290,16 +368,42 @@ def _scan(p: Path, rec: Recording, want) -> None:
                 continue  # no wanted channel in this chunk
             f.seek(ci.chunk_start_offset + 9)  # past the record's opcode and length
             chunk = Chunk.read(ReadDataStream(f))
-            data, size = get_chunk_data_stream(chunk, validate_crc=True)
-            _chunk_messages(data.read(size), lists)
+            _chunk_messages(budget.chunk(chunk, f"at offset {ci.chunk_start_offset}"), lists)
 
 
-def _stream_records(f, st: "_State") -> bool:
-    """Every record of a stream with mcap's non-seeking stream reader (chunks decompressed and
-    CRC-checked by mcap; ``st.n_msgs`` counts the messages); True if it ended at DataEnd."""
-    reader = StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True)
-    rec = st.rec
+def _chunk_records(data: bytes):
+    """The Schema, Channel and Message records of a decompressed chunk (as mcap's breakup_chunk)."""
+    stream, n = ReadDataStream(BytesIO(data)), len(data)
+    while stream.count < n:
+        opcode = stream.read1()
+        length = stream.read8()
+        if length > n - stream.count:
+            raise RecordingError("a chunk record runs past its chunk")
+        if opcode == Opcode.CHANNEL:
+            yield Channel.read(stream)
+        elif opcode == Opcode.MESSAGE:
+            yield Message.read(stream, length)
+        elif opcode == Opcode.SCHEMA:
+            yield Schema.read(stream)
+        else:
+            stream.read(length)
+
+
+def _records(reader: StreamReader, budget: _Budget):
     for r in reader.records:
+        if isinstance(r, Chunk):
+            yield from _chunk_records(budget.chunk(r))
+        else:
+            yield r
+
+
+def _stream_records(f, st: "_State", budget: _Budget) -> bool:
+    """Every record of a stream with mcap's non-seeking stream reader (chunks decompressed
+    within the file's budget and CRC-checked; ``st.n_msgs`` counts the messages); True if it
+    ended at DataEnd."""
+    reader = StreamReader(f, skip_magic=False, emit_chunks=True, validate_crcs=True)
+    rec = st.rec
+    for r in _records(reader, budget):
         if isinstance(r, Message):
             lst = st.lists.get(r.channel_id)
             if lst is not None:
@@ -319,15 +423,18 @@ def _stream_records(f, st: "_State") -> bool:
     return False
 
 
-def _recover(p: Path, rec: Recording, want) -> None:
+def _recover(p: Path, rec: Recording, want, budget: _Budget) -> None:
     """Recovery of a file without footer, with mcap's non-seeking stream reader."""
     rec.complete = False
     st = _State(rec, want)
     reason = "the file ends without the MCAP footer (its writer did not finish)"
-    with open(p, "rb") as f:
+    with open(p, "rb") as raw:
+        f = _Capped(raw, budget_size(raw))
         try:
-            if _stream_records(f, st):
+            if _stream_records(f, st, budget):
                 reason = "the file ends after its data section (no summary/footer)"
+        except RecordingError as exc:  # an implausible chunk: refused, never reported complete
+            reason += f"; reading stopped: {exc}"
         except (McapError, EOFError, struct.error, ValueError, zlib.error) as exc:
             detail = str(exc) or type(exc).__name__
             reason += f"; reading stopped at a truncated or damaged record ({detail})"
@@ -335,6 +442,33 @@ def _recover(p: Path, rec: Recording, want) -> None:
             reason += f"; reading stopped at a damaged record ({type(exc).__name__}: {exc})"
     rec.warnings.append(f"{p}: incomplete recording: {reason}; recovered {st.n_msgs} messages "
                         "up to the last complete chunk")
+
+
+#: topics with one message per sample: their log times must rise strictly
+ORDERED_TOPICS = (T.JOINT_STATES, T.EFFORT_COMMAND, T.CLOCK, T.PAYLOAD_POSE, T.PLANT_OUTPUTS)
+
+
+def _check_order(rec: Recording) -> None:
+    """Count duplicate (equal) and out-of-order (earlier) samples of the one-per-sample topics:
+    such a recording is not a complete run (``complete`` False, ``duplicates``,
+    ``out_of_order`` and a warning per topic)."""
+    for topic in ORDERED_TOPICS:
+        if topic not in rec._raw or len(rec._raw[topic][0]) < 2:
+            continue
+        d = np.diff(np.asarray(rec._raw[topic][0], dtype=np.int64))
+        dup, back = int(np.count_nonzero(d == 0)), int(np.count_nonzero(d < 0))
+        if dup or back:
+            rec.complete = False
+            rec.duplicates[topic], rec.out_of_order[topic] = dup, back
+            rec.warnings.append(f"{rec.path}: {topic} has {dup} duplicate and {back} out-of-order samples: "
+                                "not one complete run")
+
+
+def budget_size(f) -> int:
+    pos = f.tell()
+    size = f.seek(0, 2)
+    f.seek(pos)
+    return size
 
 
 # -------------------------------------------------------------- decoding

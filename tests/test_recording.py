@@ -514,7 +514,9 @@ def test_file_is_byte_identical_to_mcap_writer(tmp_path, chunk_size, compression
     assert bag["duration"]["nanoseconds"] == t1 - t0
     assert bag["files"][0]["message_count"] == bag["message_count"] == len(msgs)
     rec = read_recording(p)
-    assert rec.complete and rec.metadata["status"] == "completed"
+    # shuffled log times are out-of-order samples: not one complete run (issue 9)
+    assert rec.complete == (not shuffle or not rec.out_of_order) and rec.metadata["status"] == "completed"
+    assert bool(rec.out_of_order) == (shuffle and any(rec.out_of_order.values()))
 
 
 def test_empty_recordings_are_byte_identical_to_mcap_writer(tmp_path):
