@@ -39,6 +39,7 @@ from pathlib import Path
 try:
     import rclpy
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
@@ -84,7 +85,8 @@ class BridgeOptions:
     progress: bool = False  # PROGRESS lines on stdout
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
     overwrite: bool = False  # replace an existing recording
-    remove_when_matched: str | None = None  # a folder (tether run's temp files) removed once matched
+    remove_when_matched: str | None = None
+    service_every: float = 0.05  # s of wall time between servicing the node's services during the run  # a folder (tether run's temp files) removed once matched
 
 
 def _msg_class(type_name: str):
@@ -114,10 +116,14 @@ class _Signals(SignalFlag):
 class TetherBridge:
     """The bridge's ROS side: raw publishers of every topic, the command subscription."""
 
-    def __init__(self, context=None):
+    def __init__(self, context=None, describe: dict | None = None):
         self.T = T
         self._decode = cdr.decode_command
-        self.node = rclpy.create_node(NODE_NAME, context=context, start_parameter_services=False)
+        self.node = rclpy.create_node(NODE_NAME, context=context)
+        # read-only parameters that describe the run (``ros2 param get /tether_bridge law``)
+        for name, value in (describe or {}).items():
+            self.node.declare_parameter(name, value, ParameterDescriptor(
+                name=name, read_only=True, description="the run's configuration (read-only)"))
         self.pub_matched = 0
         self.sub_matched = 0
         self.pubs = {}
@@ -201,6 +207,11 @@ class TetherBridge:
 
     def warn(self, msg: str) -> None:
         print(f"tether-bridge: {msg}", file=sys.stderr, flush=True)
+        self.node.get_logger().warning(msg)
+
+    def service(self) -> None:
+        """Serve parameter, type-description and graph requests and QoS events now (no wait)."""
+        self.executor.spin_once(timeout_sec=0.0)
 
     def close(self) -> None:
         try:
@@ -222,6 +233,8 @@ class DdsTransport(Transport):
         self.pub_js = self.pub[T.JOINT_STATES]
         self.resends = 0
         self.k = 0  # samples answered
+        self.service_every = float(opts.service_every)  # s of wall time between services
+        self._next_service = time.monotonic() + self.service_every
 
     def answer(self, stamp: int, plant, msgs):
         bridge, pub_js = self.bridge, self.pub_js
@@ -261,6 +274,9 @@ class DdsTransport(Transport):
             raise BridgeError(f"{extra} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         self.k += 1
+        if time.monotonic() >= self._next_service:
+            bridge.service()  # parameters, type description, QoS events: ~20 Hz of wall time
+            self._next_service = time.monotonic() + self.service_every
         return bridge.reply[0]
 
     def message(self, stamp: int, cmd) -> bytes:
@@ -317,6 +333,16 @@ def config_and_options(argv: list[str]):
                               progress=args.progress, overwrite=args.overwrite, remove_when_matched=args.remove_when_matched)
 
 
+def describe(cfg, opts: BridgeOptions) -> dict:
+    """The bridge's read-only parameters: the run's scenario, step, horizon, law, gains, PT1
+    time constant, force limits, beads and recording path."""
+    d = {"scenario": cfg.scenario, "step": float(cfg.step), "t_end": float(cfg.horizon()),
+         "n_steps": int(cfg.n_steps()), "n": int(cfg.n), "law": cfg.law, "tau": float(cfg.tau),
+         "f_min": float(cfg.f_min), "f_max": float(cfg.f_max), "recording": opts.output or ""}
+    d.update({k: float(v) for k, v in cfg.gains.items()})
+    return d
+
+
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
                err=sys.stderr) -> int:
     """Load the plant, start the node, run :func:`cosim.loop.run_loop` over DDS, finish the
@@ -336,6 +362,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
     def say(msg: str) -> None:
         print(f"tether-bridge: {msg}", file=err, flush=True)
+        if bridge is not None:  # and to /rosout
+            (bridge.node.get_logger().error if msg.startswith("error") else bridge.node.get_logger().info)(msg)
 
     def closing(status: str, message: str) -> None:
         if rec is not None:
@@ -351,7 +379,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             return EXIT_ERROR
         ctx = rclpy.Context()
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-        bridge = TetherBridge(context=ctx)
+        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts))
         N = cfg.n_steps()
         last = [0.0]
 

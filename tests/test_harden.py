@@ -509,3 +509,65 @@ def test_duplicate_and_out_of_order_samples_make_a_recording_incomplete(tmp_path
     tether(["analyse", str(bad)])
     out, err = capsys.readouterr()
     assert "NO (4 duplicate, 1 out-of-order samples)" in out
+
+
+BRIDGE_PROBE = r'''
+import sys, time, rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy
+from rcl_interfaces.msg import Log
+rclpy.init()
+node = rclpy.create_node("bridge_probe")
+logs = []
+node.create_subscription(Log, "/rosout", lambda m: logs.append((m.name, m.msg)),
+                         QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                    reliability=ReliabilityPolicy.RELIABLE))
+def call(fut):
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+    assert fut.done(), "no answer"
+    return fut.result()
+cl = AsyncParameterClient(node, "/tether_bridge")
+assert cl.wait_for_services(timeout_sec=20), "no parameter services"
+names = sorted(call(cl.list_parameters()).result.names)
+vals = call(cl.get_parameters(["scenario", "law", "step", "k2", "use_sim_time"])).values
+got = [vals[0].string_value, vals[1].string_value, vals[2].double_value, vals[3].double_value, vals[4].bool_value]
+res = call(cl.set_parameters([Parameter("k2", value=1.0)])).results[0]
+deadline = time.monotonic() + 10
+while time.monotonic() < deadline and not any(n == "tether_bridge" for n, _ in logs):
+    rclpy.spin_once(node, timeout_sec=0.1)
+deadline = time.monotonic() + 10
+while time.monotonic() < deadline and not {"tether_bridge", "tether_controller"} <= set(node.get_node_names()):
+    rclpy.spin_once(node, timeout_sec=0.1)
+nodes = node.get_node_names()
+topics = [t for t, _ in node.get_topic_names_and_types()]
+print(repr({"names": names, "got": got, "set_ok": res.successful, "reason": res.reason, "nodes": nodes,
+            "topics": topics, "logs": [m for n, m in logs if n == "tether_bridge"]}))
+'''
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_bridge_serves_parameters_graph_and_rosout_during_the_lockstep(tmp_path):
+    import ast
+
+    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "200",
+                            "--k2n", "101.08", "--no-progress", "--no-record"], stderr=subprocess.PIPE, text=True)
+    try:
+        while "matched" not in (line := run.stderr.readline()):
+            assert line, "tether run ended before the controller matched"
+        r = subprocess.run([sys.executable, "-c", BRIDGE_PROBE], capture_output=True, text=True, timeout=120)
+        assert run.poll() is None, "the run ended before the probe finished: the probe saw no lock-step"
+        assert r.returncode == 0, r.stderr
+        rest = run.communicate(timeout=300)[1]
+        assert run.returncode == 0, rest
+    finally:
+        run.kill()
+        run.wait()
+    out = ast.literal_eval(r.stdout.strip().splitlines()[-1])
+    assert {"scenario", "law", "step", "k1", "k2", "tau", "recording", "use_sim_time"} <= set(out["names"])
+    scen, law, step, k2, sim_time = out["got"]
+    assert (scen, law, step) == ("backswing", "longitudinal", 0.01) and k2 > 0
+    assert out["set_ok"] is False and "read-only" in out["reason"].lower().replace("read only", "read-only")
+    assert {"tether_bridge", "tether_controller"} <= set(out["nodes"]), out["nodes"]
+    assert "/tether/winch/joint_states" in out["topics"] and "/tether/winch/effort_command" in out["topics"]
+    assert any("matched" in m for m in out["logs"]), out["logs"]
