@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import queue
 import random
+import secrets
 import signal
 import subprocess
 import sys
@@ -78,11 +79,13 @@ def run_environment(env: dict | None = None, domain: int | None = None) -> dict:
     return env
 
 
-def write_controller_yaml(cfg: RunConfig, path) -> Path:
+def write_controller_yaml(cfg: RunConfig, path, run_token: str | None = None) -> Path:
     """A ``--params-file`` for ``tether_controller`` with the run's law, gains and l_ref
-    (:func:`cosim.config.controller_parameters`, plus ``use_sim_time``)."""
+    (:func:`cosim.config.controller_parameters`, plus ``use_sim_time`` and the run token)."""
     path = Path(path)
     params = dict(controller_parameters(cfg), use_sim_time=True)
+    if run_token:
+        params["run_token"] = run_token
     path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": params}}, sort_keys=False))
     return path
 
@@ -179,13 +182,14 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     # the bridge removes this folder once the controller has matched (both files read) and when
     # it ends, so a launcher killed by SIGKILL leaves nothing behind
     with tempfile.TemporaryDirectory(prefix="tether_run_", ignore_cleanup_errors=True) as tmp:
-        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml")
+        token = "r" + secrets.token_hex(4)[:7]  # pairs bridge and controller; a letter first: never a YAML number
+        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml", token)
         config = write_config(cfg, Path(tmp) / "run.json")
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
                    "--log-level", controller_log_level]
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
-                  "--remove-when-matched", tmp]
+                  "--remove-when-matched", tmp, "--run-token", token]
         br_cmd += (["-o", output] + (["--overwrite"] if overwrite else [])) if output is not None else ["--no-record"]
         try:
             for s in (signal.SIGINT, signal.SIGTERM):

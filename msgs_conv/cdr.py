@@ -694,3 +694,32 @@ __all__ = [
     "decode_pose_stamped", "decode_payload_pose", "decode_pose_array", "decode_beads",
     "decode_float64_multiarray", "decode_outputs",
 ]
+
+
+# ------------------------------------------------------------------ run tokens
+#: length of a run token (fixed, so tokenized messages keep the 8-byte alignment of the body)
+RUN_TOKEN_LEN = 8
+_EMPTY_FRAME = b"\x01\x00\x00\x00\x00\x00\x00\x00"  # frame_id "" (u32 1, NUL) + 3 padding bytes
+_TOKEN_FRAME_LEN = struct.pack("<I", RUN_TOKEN_LEN + 1)
+
+
+def check_run_token(token: str) -> bytes:
+    """The bytes of a run token: exactly RUN_TOKEN_LEN ASCII letters/digits (ValueError else)."""
+    if not (isinstance(token, str) and len(token) == RUN_TOKEN_LEN and token.isascii() and token.isalnum()):
+        raise ValueError(f"a run token is {RUN_TOKEN_LEN} ASCII letters or digits, not {token!r}")
+    return token.encode("ascii")
+
+
+def with_run_token(buf: bytes, token: bytes) -> bytes:
+    """A stamped message whose ``header.frame_id`` is "" (our joint states and commands) with
+    ``frame_id`` = the run token: the pairing of a bridge and its controller. The body after the
+    header moves by 8 bytes, so every 8-byte alignment is kept."""
+    return b"".join((buf[:12], _TOKEN_FRAME_LEN, token, b"\x00\x00\x00\x00", buf[20:]))
+
+
+def strip_run_token(buf, token: bytes):
+    """The message as :func:`with_run_token` got it (frame_id ""), or None unless its
+    ``frame_id`` is exactly ``token`` (a stranger's message, or another run's)."""
+    if len(buf) < 28 or buf[12:16] != _TOKEN_FRAME_LEN or buf[16:24] != token or buf[24] != 0:
+        return None
+    return b"".join((buf[:12], _EMPTY_FRAME, buf[28:]))

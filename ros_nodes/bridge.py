@@ -85,6 +85,7 @@ class BridgeOptions:
     progress: bool = False  # PROGRESS lines on stdout
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
     overwrite: bool = False  # replace an existing recording
+    run_token: str | None = None  # pairs the bridge with its controller (header.frame_id)
     remove_when_matched: str | None = None
     service_every: float = 0.05  # s of wall time between servicing the node's services during the run  # a folder (tether run's temp files) removed once matched
 
@@ -116,8 +117,11 @@ class _Signals(SignalFlag):
 class TetherBridge:
     """The bridge's ROS side: raw publishers of every topic, the command subscription."""
 
-    def __init__(self, context=None, describe: dict | None = None):
+    def __init__(self, context=None, describe: dict | None = None, token: str | None = None):
         self.T = T
+        self.token = cdr.check_run_token(token) if token else None
+        self.strangers = 0  # commands without this run's token (another run's controller, junk)
+        self.warned_stranger = False
         self._decode = cdr.decode_command
         self.node = rclpy.create_node(NODE_NAME, context=context)
         # read-only parameters that describe the run (``ros2 param get /tether_bridge law``)
@@ -163,6 +167,17 @@ class TetherBridge:
         self.sub_matched = info.current_count
 
     def _on_command(self, data: bytes) -> None:
+        if self.token is not None:
+            own = cdr.strip_run_token(data, self.token)
+            if own is None:  # not from this run's controller: never enters the loop or the recording
+                self.strangers += 1
+                if not self.warned_stranger:
+                    self.warned_stranger = True
+                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                    self.warn(f"warning: commands without this run's token on {self.T.EFFORT_COMMAND} "
+                              f"(ROS_DOMAIN_ID={domain}): another controller or run is there; ignored")
+                return
+            data = own  # the controller's answer as it encoded it (frame_id "")
         try:
             stamp, F, v_reel, release = self._decode(data)
         except ValueError as e:
@@ -230,7 +245,9 @@ class DdsTransport(Transport):
         self.signals = signals
         self.timeout, self.resend = float(opts.timeout), float(opts.resend)
         self.pub = {t: p.publish for t, p in bridge.pubs.items()}
-        self.pub_js = self.pub[T.JOINT_STATES]
+        pub_js = self.pub[T.JOINT_STATES]
+        token = bridge.token
+        self.pub_js = pub_js if token is None else (lambda data: pub_js(cdr.with_run_token(data, token)))
         self.resends = 0
         self.k = 0  # samples answered
         self.service_every = float(opts.service_every)  # s of wall time between services
@@ -305,6 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--discovery-timeout", type=float, default=30.0,
                    help="seconds to wait for the controller before step 0 (default 30)")
     p.add_argument("--progress", action="store_true", help="print 'PROGRESS k N' lines on stdout")
+    p.add_argument("--run-token", metavar="TOKEN", default=None,
+                   help="pair with the controller whose run_token parameter is TOKEN (8 letters/digits): "
+                        "joint states carry it in header.frame_id, answers without it are ignored")
     p.add_argument("--remove-when-matched", metavar="DIR", default=None,
                    help="remove DIR (tether run's temporary files) once the controller matched, and at exit")
     return p
@@ -324,13 +344,15 @@ def config_and_options(argv: list[str]):
         cfg = config_from_args(args)
     if not (args.timeout > 0 and args.discovery_timeout > 0):
         raise ValueError("--timeout and --discovery-timeout must be > 0 s")
+    if args.run_token:
+        cdr.check_run_token(args.run_token)
     out = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
     if out is not None and Path(out).exists() and not args.overwrite:
         raise ValueError(f"{out} exists; choose another -o/--output or pass --overwrite")
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress, overwrite=args.overwrite, remove_when_matched=args.remove_when_matched)
+                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, remove_when_matched=args.remove_when_matched)
 
 
 def describe(cfg, opts: BridgeOptions) -> dict:
@@ -378,8 +400,10 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             say(f"error: {e}")
             return EXIT_ERROR
         ctx = rclpy.Context()
+        # our messages go to stderr (say) and /rosout (the node's logger), not twice to stderr
+        ros_args = list(ros_args or ["tether-bridge"]) + ["--ros-args", "--disable-stdout-logs"]
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts))
+        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts), token=opts.run_token)
         N = cfg.n_steps()
         last = [0.0]
 
@@ -415,7 +439,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             return EXIT_ERROR
         rc = EXIT_CODES[res.status]
         if res.status == "ok":
-            dup = bridge.duplicates + bridge.foreign
+            dup = bridge.duplicates + bridge.foreign + bridge.strangers
             per = 1e6 / max(res.steps, 1)
             say(res.message + (f"; ignored {dup} repeated commands" if dup else "")
                 + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "

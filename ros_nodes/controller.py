@@ -76,6 +76,13 @@ class TetherController(Node):
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
             self.declare_parameter(name, default if name == "law" else float(default), _descriptor(name))
+        # run token (set by `tether run`): answer only samples whose header.frame_id carries it,
+        # and echo it in the answer's frame_id, so a bridge is driven only by its own controller
+        token = self.declare_parameter("run_token", "", ParameterDescriptor(
+            name="run_token", type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="pairs the node with one bridge: 8 letters/digits, or empty (answer every sample)")).value
+        self._token = cdr.check_run_token(token) if token else None
+        self.n_foreign = 0  # samples without this run's token: ignored
         values = {n: self.get_parameter(n).value for n in C.PARAM_NAMES}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
@@ -125,6 +132,12 @@ class TetherController(Node):
 
     # ---- the control step
     def _on_sample(self, data: bytes) -> None:
+        token = self._token
+        if token is not None:
+            data = cdr.strip_run_token(data, token)
+            if data is None:  # another run's sample, or a stranger's
+                self.n_foreign += 1
+                return
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
             cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
@@ -132,7 +145,8 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        self._pub.publish(cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release))
+        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
+        self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
 
 

@@ -86,14 +86,14 @@ def test_stray_command_publisher_is_ignored(tmp_path):
         import time
         time.sleep(1.0)  # discovered by then (localhost)
         live = tmp_path / "live.mcap"
-        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "20",
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
                             "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
         assert r.returncode == 0, r.stderr
     finally:
         junk.kill()
         junk.wait()
     off = tmp_path / "off.mcap"
-    s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "20",
+    s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "60",
                         "--no-progress", "-o", str(off)], capture_output=True, text=True, timeout=240)
     assert s.returncode == 0, s.stderr
     from msgs_conv import topics as T
@@ -102,7 +102,7 @@ def test_stray_command_publisher_is_ignored(tmp_path):
     ra, rb = read_recording(live), read_recording(off)
     for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS):  # every command and criterion, bit for bit
         ma, mb = ra.messages(topic), rb.messages(topic)
-        assert len(ma) == len(mb) == (2000 if topic == T.EFFORT_COMMAND else 2001)
+        assert len(ma) == len(mb) == (6000 if topic == T.EFFORT_COMMAND else 6001)
         assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], topic
     assert "ignored" in r.stderr  # the junk was counted
 
@@ -571,3 +571,39 @@ def test_bridge_serves_parameters_graph_and_rosout_during_the_lockstep(tmp_path)
     assert {"tether_bridge", "tether_controller"} <= set(out["nodes"]), out["nodes"]
     assert "/tether/winch/joint_states" in out["topics"] and "/tether/winch/effort_command" in out["topics"]
     assert any("matched" in m for m in out["logs"]), out["logs"]
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
+    from msgs_conv import topics as T
+    from msgs_conv.reader import read_recording
+
+    domain = os.environ["ROS_DOMAIN_ID"]
+    cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
+    base = [sys.executable, "-m", "tether_cli.main"]
+    procs = {n: subprocess.Popen(base + ["run", "backswing", "--t-end", "20", "--no-progress", "--domain", domain,
+                                         "-o", str(tmp_path / f"{n}_live.mcap"), *g],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for n, g in cases.items()}
+    errs = {}
+    try:
+        for n, p in procs.items():
+            errs[n] = p.communicate(timeout=300)[1]
+            assert p.returncode == 0, errs[n]
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()
+    for n, g in cases.items():
+        off = tmp_path / f"{n}_off.mcap"
+        s = subprocess.run(base + ["simulate", "backswing", "--t-end", "20", "--no-progress", "-o", str(off), *g],
+                           capture_output=True, text=True, timeout=300)
+        assert s.returncode == 0, s.stderr
+        live, ref = read_recording(tmp_path / f"{n}_live.mcap"), read_recording(off)
+        assert live.complete
+        for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS, T.JOINT_STATES):
+            ma, mb = live.messages(topic), ref.messages(topic)
+            assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], (n, topic)
+    # the runs overlapped (each saw the other's controller); a stranger's answers are said once
+    assert all("2 publishers" in e or "without this run's token" in e for e in errs.values()), errs
+    assert all(e.count("without this run's token") <= 1 for e in errs.values()), errs
