@@ -580,23 +580,33 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
 
     domain = os.environ["ROS_DOMAIN_ID"]
     cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
+    t_end = {"a": "100", "b": "20"}  # b runs while a steps
     base = [sys.executable, "-m", "tether_cli.main"]
-    procs = {n: subprocess.Popen(base + ["run", "backswing", "--t-end", "20", "--no-progress", "--domain", domain,
-                                         "-o", str(tmp_path / f"{n}_live.mcap"), *g],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for n, g in cases.items()}
-    errs = {}
+
+    def start(n):
+        return subprocess.Popen(base + ["run", "backswing", "--t-end", t_end[n], "--no-progress", "--domain", domain,
+                                        "-o", str(tmp_path / f"{n}_live.mcap"), *cases[n]],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    procs, errs = {"a": start("a")}, {}
     try:
+        head = ""
+        while "matched" not in (line := procs["a"].stderr.readline()):
+            assert line, "run a ended before its controller matched"
+            head += line
+        head += line
+        procs["b"] = start("b")
         for n, p in procs.items():
-            errs[n] = p.communicate(timeout=300)[1]
+            errs[n] = (head if n == "a" else "") + p.communicate(timeout=300)[1]
             assert p.returncode == 0, errs[n]
+        assert "completed" in errs["a"]
     finally:
         for p in procs.values():
             p.kill()
             p.wait()
     for n, g in cases.items():
         off = tmp_path / f"{n}_off.mcap"
-        s = subprocess.run(base + ["simulate", "backswing", "--t-end", "20", "--no-progress", "-o", str(off), *g],
+        s = subprocess.run(base + ["simulate", "backswing", "--t-end", t_end[n], "--no-progress", "-o", str(off), *g],
                            capture_output=True, text=True, timeout=300)
         assert s.returncode == 0, s.stderr
         live, ref = read_recording(tmp_path / f"{n}_live.mcap"), read_recording(off)
@@ -604,6 +614,6 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
         for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS, T.JOINT_STATES):
             ma, mb = live.messages(topic), ref.messages(topic)
             assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], (n, topic)
-    # the runs overlapped (each saw the other's controller); a stranger's answers are said once
-    assert all("2 publishers" in e or "without this run's token" in e for e in errs.values()), errs
+    # the runs overlapped: each saw the other's commands and said so once
+    assert all("without this run's token" in e for e in errs.values()), errs
     assert all(e.count("without this run's token") <= 1 for e in errs.values()), errs
