@@ -13,7 +13,8 @@ Parameters (declared with descriptors and ranges, changeable at run time, e.g. w
 ``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
 change nothing): ``law`` (longitudinal | lateral | nonlinear | passive; ``off``, also as the YAML
 boolean false, is a deprecated alias of passive), ``k1`` [N/m], ``k2``
-[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m].
+[N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m]; ``run_token``
+(read-only: set by ``tether run``, answer only samples whose ``header.frame_id`` carries it).
 A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
 ``tether_controller``). ``use_sim_time`` is true unless set otherwise.
 
