@@ -580,7 +580,7 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
 
     domain = os.environ["ROS_DOMAIN_ID"]
     cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
-    t_end = {"a": "100", "b": "20"}  # b runs while a steps
+    t_end = {"a": "300", "b": "20"}  # b runs while a steps (a: ~15 s of lock-step)
     base = [sys.executable, "-m", "tether_cli.main"]
 
     def start(n):
@@ -614,6 +614,6 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
         for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS, T.JOINT_STATES):
             ma, mb = live.messages(topic), ref.messages(topic)
             assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], (n, topic)
-    # the runs overlapped: each saw the other's commands and said so once
-    assert all("without this run's token" in e for e in errs.values()), errs
+    # b ran within a: b saw a's commands and said so once (a too, if b stepped while a did)
+    assert errs["b"].count("without this run's token") == 1, errs["b"]
     assert all(e.count("without this run's token") <= 1 for e in errs.values()), errs
