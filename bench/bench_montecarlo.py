@@ -60,9 +60,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     if args.scenario == "static_release":
-        cfg = RunConfig(scenario="static_release", t_end=12.0, law="off", overrides={"h_orbit": 250e3})
+        cfg = RunConfig(scenario="static_release", t_end=12.0, law="passive", overrides={"h_orbit": 250e3})
     else:
-        cfg = RunConfig(scenario=args.scenario, law="off")
+        cfg = RunConfig(scenario=args.scenario, law="passive")
     cfg.validate()
     out = {}
     print(f"load average at the start: {os.getloadavg()[0]:.2f}; machine bound (2 vs 1 CPU processes): "

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from fmu_tether import params as P
 from ros_nodes import deployment as D
-from ros_nodes.control import LAWS, segment_constants, validate_params
+from ros_nodes.control import LAW_ALIASES, LAWS, law_name, segment_constants, validate_params
 
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
@@ -25,12 +25,15 @@ DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 #: the longitudinal vibration the stop leaves (the initial values (0, 10) barely do)
 DEPLOYMENT_K1N, DEPLOYMENT_K2N = -0.275, 101.08
 DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
+MAX_STEP = 1.0e6  # s, largest communication step accepted
+MAX_T_END = 1.0e9  # s, largest --t-end accepted (~32 years)
 
 
 def step_ns(h: float) -> int:
     """The communication step h [s] in integer ns; ValueError unless h is a positive whole
     number of nanoseconds (stamps and FMU time are both k * step_ns(h))."""
-    h_ns = round(h * 1e9) if (isinstance(h, (int, float)) and math.isfinite(h)) else 0
+    ok = isinstance(h, (int, float)) and math.isfinite(h) and 0 < h <= MAX_STEP
+    h_ns = round(h * 1e9) if ok else 0
     if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
         raise ValueError(f"--step must be > 0 s and a whole number of nanoseconds, not {h!r}")
     return h_ns
@@ -61,6 +64,9 @@ class RunConfig:
     # release_time. The FMU's own rule is `never` in closed-loop runs (fmu_overrides).
     release_rule: str | None = None
     release_time: float | None = None
+
+    def __post_init__(self):
+        self.law = law_name(self.law)  # `off` (deprecated) is `passive`
 
     # ---- derived
     def plant_values(self) -> dict:
@@ -132,8 +138,11 @@ class RunConfig:
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {', '.join(LAWS)}, not {self.law!r}")
         step_ns(self.step)
-        if self.horizon() <= 0:
-            raise ValueError("--t-end must be > 0 s")
+        t_end = self.horizon()
+        if not (math.isfinite(t_end) and 0 < t_end <= MAX_T_END):
+            raise ValueError(f"--t-end must be a finite number of seconds in (0, {MAX_T_END:g}], not {t_end!r}")
+        if t_end < self.step * (1 - 1e-9):
+            raise ValueError(f"--t-end {t_end:g} s is shorter than one step (--step {self.step:g} s)")
         if not (self.tau > 0):
             raise ValueError(f"tau must be > 0 s, not {self.tau}")
         if not (self.f_min <= 0.0 <= self.f_max):
@@ -233,8 +242,9 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
         p.add_argument("scenario", choices=sorted(P.SCENARIOS), help="the paper's case to run")
     p.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's horizon)")
     p.add_argument("--step", type=float, default=DEFAULT_STEP, help=f"communication step [s] (default {DEFAULT_STEP})")
-    p.add_argument("--law", choices=LAWS, default=None,
-                   help="winch control law (default: deployment for scenario deployment, else longitudinal)")
+    p.add_argument("--law", choices=LAWS + tuple(LAW_ALIASES), default=None,
+                   help="winch control law (default: deployment for scenario deployment, else longitudinal; "
+                        "off = passive, deprecated)")
     d = p.add_argument_group("deployment law (--law deployment; ros_nodes/deployment.py)")
     d.add_argument("--L-target", type=float, help=f"target deployed length [m] (default {D.DEFAULTS['L_target']:g})")
     d.add_argument("--v-pay", type=float, help=f"pay-out rate [m/s] (default {D.DEFAULTS['v_pay']:g})")
@@ -266,20 +276,36 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     p.add_argument("--fmu", default=None, help="TetherPlant.fmu to use (default: built on demand for --n)")
 
 
+_TRUE, _FALSE = ("true", "1"), ("false", "0")
+
+
 def parse_overrides(items: list[str]) -> dict:
+    """``--set NAME=VALUE`` items parsed by the parameter's kind: Real a finite float, Bool
+    true/false/1/0 only, String one of its allowed choices (free text where it has none).
+    ValueError naming the parameter otherwise (unknown names are refused by the validation)."""
     out = {}
     for item in items:
         if "=" not in item:
             raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
-        k = k.strip()
+        k, v = k.strip(), v.strip()
         if k in P.BOOL_PARAMETERS:
-            out[k] = v.strip().lower() in ("1", "true", "yes", "on")
+            if v.lower() not in _TRUE + _FALSE:
+                raise ValueError(f"--set {k}: {v!r} is not a boolean (true, false, 1 or 0)")
+            out[k] = v.lower() in _TRUE
+        elif k in P.STRING_PARAMETERS:
+            choices = P.STRING_PARAMETERS[k][2]
+            if choices is not None and v not in choices:
+                raise ValueError(f"--set {k}: {v!r} is not one of {', '.join(choices)}")
+            out[k] = v
         else:
             try:
-                out[k] = float(v)
+                x = float(v)
             except ValueError:
                 raise ValueError(f"--set {k}: {v!r} is not a number") from None
+            if not math.isfinite(x):
+                raise ValueError(f"--set {k}: {v!r} is not a finite number")
+            out[k] = x
     return out
 
 
@@ -316,7 +342,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         if getattr(args, opt, None) is not None:
             dep[name] = getattr(args, opt)
     cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
-                    step=args.step, law=law, tau=args.tau, f_min=args.f_min, f_max=args.f_max,
+                    step=args.step, law=law_name(law), tau=args.tau, f_min=args.f_min, f_max=args.f_max,
                     beads_every=args.beads_every, fmu=args.fmu, deployment=dep,
                     release_rule=getattr(args, "release_rule", None), release_time=getattr(args, "release_time", None))
     c1, d1 = segment_constants(cfg.gain_values(), n)

@@ -49,9 +49,11 @@ def chord_rate(X, V, XP, VP) -> float:
     d0, d1, d2 = XP[0] - X0, XP[1] - X1, XP[2] - X2
     w0, w1, w2 = VP[0] - V0, VP[1] - V1, VP[2] - V2
     rX = math.sqrt(X0 * X0 + X1 * X1 + X2 * X2)
-    r0, r1, r2 = X0 / rX, X1 / rX, X2 / rX
     h0, h1, h2 = X1 * V2 - X2 * V1, X2 * V0 - X0 * V2, X0 * V1 - X1 * V0
     rh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    if not (rX > 0.0 and rh > 0.0):  # no orbit (e.g. an all-zero output vector): no chord frame
+        return 0.0
+    r0, r1, r2 = X0 / rX, X1 / rX, X2 / rX
     n0, n1, n2 = h0 / rh, h1 / rh, h2 / rh
     t0, t1, t2 = n1 * r2 - n2 * r1, n2 * r0 - n0 * r2, n0 * r1 - n1 * r0
     vr = V0 * r0 + V1 * r1 + V2 * r2

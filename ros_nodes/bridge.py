@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import shutil
 import signal
 import sys
 import time
@@ -38,6 +39,7 @@ from pathlib import Path
 try:
     import rclpy
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
@@ -82,6 +84,10 @@ class BridgeOptions:
     discovery_timeout: float = 30.0  # s, wait for the controller before step 0
     progress: bool = False  # PROGRESS lines on stdout
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
+    overwrite: bool = False  # replace an existing recording
+    run_token: str | None = None  # pairs the bridge with its controller (header.frame_id)
+    remove_when_matched: str | None = None
+    service_every: float = 0.05  # s of wall time between servicing the node's services during the run  # a folder (tether run's temp files) removed once matched
 
 
 def _msg_class(type_name: str):
@@ -111,10 +117,17 @@ class _Signals(SignalFlag):
 class TetherBridge:
     """The bridge's ROS side: raw publishers of every topic, the command subscription."""
 
-    def __init__(self, context=None):
+    def __init__(self, context=None, describe: dict | None = None, token: str | None = None):
         self.T = T
+        self.token = cdr.check_run_token(token) if token else None
+        self.strangers = 0  # commands without this run's token (another run's controller, junk)
+        self.warned_stranger = False
         self._decode = cdr.decode_command
-        self.node = rclpy.create_node(NODE_NAME, context=context, start_parameter_services=False)
+        self.node = rclpy.create_node(NODE_NAME, context=context)
+        # read-only parameters that describe the run (``ros2 param get /tether_bridge law``)
+        for name, value in (describe or {}).items():
+            self.node.declare_parameter(name, value, ParameterDescriptor(
+                name=name, read_only=True, description="the run's configuration (read-only)"))
         self.pub_matched = 0
         self.sub_matched = 0
         self.pubs = {}
@@ -139,7 +152,10 @@ class TetherBridge:
         self.spinner = LeanSpinner(self.node, [self.sub])
         self.want = None  # stamp [ns] of the sample waiting for its command
         self.reply = None  # (Command, bytes) of the command for `want`
-        self.duplicates = 0
+        self.duplicates = 0  # extra answers to the awaited stamp
+        self.foreign = 0  # commands stamped for no awaited sample (stale, or a stranger's): ignored
+        self.late = 0  # of these: answers to the sample before the awaited one (a second controller?)
+        self.prev = None  # stamp [ns] of the previous sample
         self.bad = 0
         self.last_bad = ""
 
@@ -151,16 +167,31 @@ class TetherBridge:
         self.sub_matched = info.current_count
 
     def _on_command(self, data: bytes) -> None:
+        if self.token is not None:
+            own = cdr.strip_run_token(data, self.token)
+            if own is None:  # not from this run's controller: never enters the loop or the recording
+                self.strangers += 1
+                if not self.warned_stranger:
+                    self.warned_stranger = True
+                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                    self.warn(f"warning: commands without this run's token on {self.T.EFFORT_COMMAND} "
+                              f"(ROS_DOMAIN_ID={domain}): another controller or run is there; ignored")
+                return
+            data = own  # the controller's answer as it encoded it (frame_id "")
         try:
             stamp, F, v_reel, release = self._decode(data)
         except ValueError as e:
             self.bad += 1
             self.last_bad = str(e)
             return
-        if stamp == self.want and self.reply is None:
+        if stamp != self.want:
+            self.foreign += 1  # a stale answer or a stranger's message: ignored, whatever the rate
+            if stamp == self.prev:
+                self.late += 1  # a (second) answer to the previous sample
+        elif self.reply is None:
             self.reply = (Command(F, v_reel, release), data)
         else:
-            self.duplicates += 1  # a stale or repeated answer: ignored
+            self.duplicates += 1  # a repeated answer to the awaited sample
 
     # ---- waiting
     def spin(self, timeout: float) -> None:
@@ -183,11 +214,19 @@ class TetherBridge:
         settle = time.monotonic() + 0.3  # let a second controller, if any, show up too
         while time.monotonic() < settle:
             self.executor.spin_once(timeout_sec=0.05)
-        if self.sub_matched > 1:
+        if self.sub_matched > 1:  # a stranger may only publish junk: the loop tells them apart
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            raise BridgeError(f"{self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}: "
-                              "another controller is running there; stop it or use another domain")
+            self.warn(f"warning: {self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}; "
+                      "commands for samples the bridge does not await are ignored")
         return time.monotonic() - t0
+
+    def warn(self, msg: str) -> None:
+        print(f"tether-bridge: {msg}", file=sys.stderr, flush=True)
+        self.node.get_logger().warning(msg)
+
+    def service(self) -> None:
+        """Serve parameter, type-description and graph requests and QoS events now (no wait)."""
+        self.executor.spin_once(timeout_sec=0.0)
 
     def close(self) -> None:
         try:
@@ -206,13 +245,17 @@ class DdsTransport(Transport):
         self.signals = signals
         self.timeout, self.resend = float(opts.timeout), float(opts.resend)
         self.pub = {t: p.publish for t, p in bridge.pubs.items()}
-        self.pub_js = self.pub[T.JOINT_STATES]
+        pub_js = self.pub[T.JOINT_STATES]
+        token = bridge.token
+        self.pub_js = pub_js if token is None else (lambda data: pub_js(cdr.with_run_token(data, token)))
         self.resends = 0
         self.k = 0  # samples answered
+        self.service_every = float(opts.service_every)  # s of wall time between services
+        self._next_service = time.monotonic() + self.service_every
 
     def answer(self, stamp: int, plant, msgs):
         bridge, pub_js = self.bridge, self.pub_js
-        bridge.want, bridge.reply = stamp, None
+        bridge.prev, bridge.want, bridge.reply = bridge.want, stamp, None
         js = None
         for topic, data in msgs:  # joint states first, the rest while the controller works
             if topic == T.JOINT_STATES:
@@ -242,11 +285,15 @@ class DdsTransport(Transport):
                 pub_js(js)
                 self.resends += 1
                 t_resend = now + self.resend
-        if bridge.duplicates > self.resends + 3:  # each re-sent sample may be answered twice, no more
+        extra = bridge.duplicates + bridge.late
+        if extra > self.resends + 3:  # each re-sent sample may be answered twice, no more
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            raise BridgeError(f"{bridge.duplicates} extra commands by step {self.k}: more than one controller is "
+            raise BridgeError(f"{extra} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         self.k += 1
+        if time.monotonic() >= self._next_service:
+            bridge.service()  # parameters, type description, QoS events: ~20 Hz of wall time
+            self._next_service = time.monotonic() + self.service_every
         return bridge.reply[0]
 
     def message(self, stamp: int, cmd) -> bytes:
@@ -275,6 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--discovery-timeout", type=float, default=30.0,
                    help="seconds to wait for the controller before step 0 (default 30)")
     p.add_argument("--progress", action="store_true", help="print 'PROGRESS k N' lines on stdout")
+    p.add_argument("--run-token", metavar="TOKEN", default=None,
+                   help="pair with the controller whose run_token parameter is TOKEN (8 letters/digits): "
+                        "joint states carry it in header.frame_id, answers without it are ignored")
+    p.add_argument("--remove-when-matched", metavar="DIR", default=None,
+                   help="remove DIR (tether run's temporary files) once the controller matched, and at exit")
     return p
 
 
@@ -292,13 +344,25 @@ def config_and_options(argv: list[str]):
         cfg = config_from_args(args)
     if not (args.timeout > 0 and args.discovery_timeout > 0):
         raise ValueError("--timeout and --discovery-timeout must be > 0 s")
+    if args.run_token:
+        cdr.check_run_token(args.run_token)
     out = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
     if out is not None and Path(out).exists() and not args.overwrite:
         raise ValueError(f"{out} exists; choose another -o/--output or pass --overwrite")
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress)
+                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, remove_when_matched=args.remove_when_matched)
+
+
+def describe(cfg, opts: BridgeOptions) -> dict:
+    """The bridge's read-only parameters: the run's scenario, step, horizon, law, gains, PT1
+    time constant, force limits, beads and recording path."""
+    d = {"scenario": cfg.scenario, "step": float(cfg.step), "t_end": float(cfg.horizon()),
+         "n_steps": int(cfg.n_steps()), "n": int(cfg.n), "law": cfg.law, "tau": float(cfg.tau),
+         "f_min": float(cfg.f_min), "f_max": float(cfg.f_max), "recording": opts.output or ""}
+    d.update({k: float(v) for k, v in cfg.gains.items()})
+    return d
 
 
 def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=sys.stdout,
@@ -314,8 +378,14 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
     steps = 0
     in_loop = False
 
+    def remove_folder() -> None:
+        if opts.remove_when_matched:
+            shutil.rmtree(opts.remove_when_matched, ignore_errors=True)
+
     def say(msg: str) -> None:
         print(f"tether-bridge: {msg}", file=err, flush=True)
+        if bridge is not None:  # and to /rosout
+            (bridge.node.get_logger().error if msg.startswith("error") else bridge.node.get_logger().info)(msg)
 
     def closing(status: str, message: str) -> None:
         if rec is not None:
@@ -325,13 +395,15 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         try:
             plant = load_plant(cfg)
             if opts.output is not None:
-                rec = Recorder(opts.output, cfg, plant, SOURCE)
+                rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite)
         except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR
         ctx = rclpy.Context()
+        # our messages go to stderr (say) and /rosout (the node's logger), not twice to stderr
+        ros_args = list(ros_args or ["tether-bridge"]) + ["--ros-args", "--disable-stdout-logs"]
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-        bridge = TetherBridge(context=ctx)
+        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts), token=opts.run_token)
         N = cfg.n_steps()
         last = [0.0]
 
@@ -346,7 +418,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
         try:
             waited = bridge.wait_for_controller(opts.discovery_timeout, signals)
-            say(f"controller matched after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
+            remove_folder()
+            say(f"controller matched on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
                 f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
             in_loop = True  # from here on the loop finishes the recording on every path
             res = run_loop(cfg, plant, DdsTransport(bridge, opts, signals), rec, progress=progress,
@@ -366,7 +439,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             return EXIT_ERROR
         rc = EXIT_CODES[res.status]
         if res.status == "ok":
-            dup = bridge.duplicates
+            dup = bridge.duplicates + bridge.foreign + bridge.strangers
             per = 1e6 / max(res.steps, 1)
             say(res.message + (f"; ignored {dup} repeated commands" if dup else "")
                 + f" in {res.wall:.2f} s wall ({res.wall * per:.0f} us/step; "
@@ -388,6 +461,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             if plant is not None:
                 plant.close()
             signals.restore()
+            remove_folder()
 
 
 def main(argv: list[str] | None = None) -> int:

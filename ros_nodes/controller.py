@@ -11,12 +11,15 @@ controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_
 
 Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
 ``ros2 param set /tether_controller k2 250.0``; invalid values are rejected with a reason and
-change nothing): ``law`` (longitudinal | lateral | nonlinear | off | deployment), ``k1`` [N/m],
+change nothing): ``law`` (longitudinal | lateral | nonlinear | passive | deployment; ``off``, also as
+the YAML boolean false, is a deprecated alias of passive), ``k1`` [N/m],
 ``k2`` [N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m],
 the deployment law's (:mod:`ros_nodes.deployment`): ``deployer`` (winch | brake), ``L_target``
 [m], ``v_pay`` [m/s], ``a_stop`` [m/s^2], ``k_L`` [1/s], ``tol_L`` [m], ``brake_F0`` [N],
 ``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays), and the release's
-``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s].
+``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s];
+``run_token`` (read-only: set by ``tether run``, answer only samples whose ``header.frame_id``
+carries it).
 
 Release: decided per sample by :class:`ros_nodes.release.ReleaseDecider` from the joints
 ``chord_pitch`` and ``spool`` (latched, joint ``release`` of the answer); by hand with
@@ -84,7 +87,7 @@ class TetherController(Node):
         if "use_sim_time" not in overrides:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         for name, p in list(overrides.items()):  # `k1: 0` in a YAML file means 0.0
-            overrides[name] = _as_double(p)
+            overrides[name] = _coerce(p)
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
             if name in D.ARRAYS:  # an empty default has no type of its own: declare the type
@@ -94,6 +97,13 @@ class TetherController(Node):
             else:
                 value = float(default)
             self.declare_parameter(name, value, _descriptor(name))
+        # run token (set by `tether run`): answer only samples whose header.frame_id carries it,
+        # and echo it in the answer's frame_id, so a bridge is driven only by its own controller
+        token = self.declare_parameter("run_token", "", ParameterDescriptor(
+            name="run_token", type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="pairs the node with one bridge: 8 letters/digits, or empty (answer every sample)")).value
+        self._token = cdr.check_run_token(token) if token else None
+        self.n_foreign = 0  # samples without this run's token: ignored
         values = {n: self._initial(n) for n in C.PARAM_NAMES}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
@@ -122,7 +132,7 @@ class TetherController(Node):
     # ---- parameters
     def _coerce_ints(self, params: list[Parameter]) -> list[Parameter]:
         """Accept `ros2 param set ... k1 5` (an integer) for the double-valued parameters."""
-        return [_as_double(p) for p in params]
+        return [_coerce(p) for p in params]
 
     def _changes(self, params: list[Parameter]) -> dict:
         return {p.name: (tuple(p.value) if p.name in D.ARRAYS else p.value)
@@ -153,6 +163,12 @@ class TetherController(Node):
 
     # ---- the control step
     def _on_sample(self, data: bytes) -> None:
+        token = self._token
+        if token is not None:
+            data = cdr.strip_run_token(data, token)
+            if data is None:  # another run's sample, or a stranger's
+                self.n_foreign += 1
+                return
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
             cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
@@ -161,12 +177,20 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        self._pub.publish(cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release))
+        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
+        self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
 
 
-def _as_double(p: Parameter) -> Parameter:
-    """An integer (array) given for a double (array) parameter, as doubles (`k1: 0` means 0.0)."""
+def _coerce(p: Parameter) -> Parameter:
+    """An integer (array) given for a double (array) parameter, as doubles (`k1: 0` means 0.0);
+    ``law`` off (a bare ``off`` is the YAML boolean false, e.g. ``ros2 param set ... law off``)
+    as the string ``passive``."""
+    if p.name == "law" and (p.type_ == Parameter.Type.STRING or (p.type_ == Parameter.Type.BOOL and p.value is False)):
+        law = C.law_name(p.value)
+        if law != p.value or p.type_ == Parameter.Type.BOOL:
+            return Parameter(p.name, Parameter.Type.STRING, law)
+        return p
     if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
         return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
     if p.name in D.ARRAYS and p.type_ == Parameter.Type.INTEGER_ARRAY:

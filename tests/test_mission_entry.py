@@ -24,7 +24,7 @@ def tether(*args, timeout=300):
 def recording(tmp_path_factory):
     """static_release from a 250 km station (perigee ~112 km: the capsule enters and lands)."""
     rec = tmp_path_factory.mktemp("mission") / "static.mcap"
-    p = tether("simulate", "static_release", "--t-end", "12", "--law", "off", "--set", "h_orbit=250e3",
+    p = tether("simulate", "static_release", "--t-end", "12", "--law", "passive", "--set", "h_orbit=250e3",
                "--set", "u0_orbit=0.5", "-o", str(rec))
     assert p.returncode == 0, p.stderr[-2000:]
     return rec

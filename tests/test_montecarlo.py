@@ -42,7 +42,7 @@ def test_down_cross_range_frame():
 
 
 def test_montecarlo_of_a_landing_static_release(tmp_path):
-    cfg = RunConfig(scenario="static_release", t_end=12.0, law="off", overrides={"h_orbit": 250e3}).validate()
+    cfg = RunConfig(scenario="static_release", t_end=12.0, law="passive", overrides={"h_orbit": 250e3}).validate()
     sig = MC.sigmas_for(cfg, {"density_scale": 0.3, "M_P": 0.0})
     assert set(sig) == {"release_time", "density_scale", "M_P"}  # no theta_0: the tether hangs
     with pytest.raises(ValueError, match="unknown dispersion"):

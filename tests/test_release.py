@@ -72,7 +72,7 @@ def test_controller_parameters_carry_the_scenarios_rule_and_the_fmu_rule_is_off(
 
 # ------------------------------------------------------------------ system runs
 def _mission(scenario, t_end, every, **kw):
-    cfg = RunConfig(scenario=scenario, t_end=t_end, law="off", **kw).validate()
+    cfg = RunConfig(scenario=scenario, t_end=t_end, law="passive", **kw).validate()
     res = simulate(cfg, sample_every=every, sampled=MISSION)
     assert res.status == "ok", res.message
     return cfg, res.samples
@@ -136,10 +136,10 @@ def test_dynamic_release_at_the_vertical_lower_than_static_and_rigid_rod():
 
 def test_controller_release_equals_the_fmus_own_rule_bit_for_bit():
     """The same dynamic release with the FMU's rule `vertical` (plant alone, F_act = 0) and with
-    the controller's rule (FMU rule off, law off: F_act = 0): same release time, same state."""
+    the controller's rule (FMU rule off, law passive: F_act = 0): same release time, same state."""
     from fmu_tether.host import PlantFMU
 
-    cfg = RunConfig(scenario="dynamic_release", t_end=880.0, law="off").validate()
+    cfg = RunConfig(scenario="dynamic_release", t_end=880.0, law="passive").validate()
     res = simulate(cfg, sample_every=88000, sampled=MISSION)
     ctl = {k: v[-1] for k, v in res.samples.items()}
     path = plants.fmu_path(cfg)
@@ -161,7 +161,7 @@ def test_chord_pitch_rate_matches_the_finite_difference_of_theta_P():
     from msgs_conv.convert import chord_rate
 
     keys = MISSION + ("vx_S", "vy_S", "vz_S")
-    cfg = RunConfig(scenario="backswing", t_end=200.0, law="off").validate()
+    cfg = RunConfig(scenario="backswing", t_end=200.0, law="passive").validate()
     res = simulate(cfg, sample_every=5, sampled=keys)
     s = res.samples
     rate = np.array([chord_rate((s["x_S"][j], s["y_S"][j], s["z_S"][j]), (s["vx_S"][j], s["vy_S"][j], s["vz_S"][j]),

@@ -47,7 +47,7 @@ rclpy.shutdown()
 def test_hand_release_by_service_during_a_live_run(tmp_path):
     rec = tmp_path / "hand.mcap"
     run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "static_release", "--t-end", "150",
-                            "--law", "off", "--release-rule", "never", "-o", str(rec), "--no-progress"],
+                            "--law", "passive", "--release-rule", "never", "-o", str(rec), "--no-progress"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         cl = subprocess.run([sys.executable, "-c", CLIENT], capture_output=True, text=True, timeout=240)

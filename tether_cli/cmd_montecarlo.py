@@ -9,6 +9,7 @@ import argparse
 import sys
 
 from cosim.config import add_run_arguments, config_from_args
+from tether_cli.outputs import check_output_dir
 
 
 def _epilog() -> str:
@@ -18,7 +19,7 @@ def _epilog() -> str:
     return ("dispersions (1-sigma defaults; --sigma NAME=VALUE overrides, 0 switches one off):\n" + rows +
             "\nEvery run: the closed loop up to the release (the controller's rule `time` at the nominal release "
             "instant + the timing error), then the entry to the ground (pymsis atmosphere, J2).\n"
-            "example: tether montecarlo dynamic_release --runs 64 --workers 2 --law off -o out/mc")
+            "example: tether montecarlo dynamic_release --runs 64 --workers 2 --law passive -o out/mc")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -63,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         if args.runs < 2:
             raise ValueError(f"--runs must be >= 2, not {args.runs}")
         entry = {"beta": args.beta, "atmosphere": args.atmosphere, "max_days": args.max_days}
+        check_output_dir(args.output, "-o folder")  # before any run (OutputError: a ValueError)
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError) as e:
         print(f"tether montecarlo: error: {e}", file=sys.stderr)

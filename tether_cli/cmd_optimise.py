@@ -16,6 +16,7 @@ from cosim.config import add_run_arguments, config_from_args
 from optimisation import optimise as O
 from optimisation.executor import make_executor, preflight
 from optimisation.results import write_outputs
+from tether_cli.outputs import OutputError, check_output_dir
 
 EPILOG = f"""criteria (time integrals over [0, t_end], computed inside the FMU):
   J_L = {O.CRITERIA['J_L']}   (default)
@@ -99,8 +100,9 @@ def run_aim(args) -> int:
                              "leaves and the longitudinal law, not the deployment law's profile; aim "
                              "dynamic_release (the swing stands for the pay-out)")
         base = config_from_args(args)
+        outdir = check_output_dir(Path(args.output or f"optimise_{args.scenario}"), "-o folder")
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
-    except (ValueError, RuntimeError, OSError) as e:
+    except (ValueError, RuntimeError, OSError) as e:  # OutputError is a ValueError
         print(f"tether optimise: {e}", file=sys.stderr)
         return 2
 
@@ -119,8 +121,6 @@ def run_aim(args) -> int:
     finally:
         ex.close()
     print(A.format_result(res))
-    outdir = Path(args.output or f"optimise_{args.scenario}")
-    outdir.mkdir(parents=True, exist_ok=True)
     (outdir / "aim.json").write_text(json.dumps(res, indent=1))
     print(f"  aim.json  {outdir / 'aim.json'}")
     return 0 if res["hit"] else 3
@@ -135,8 +135,10 @@ def run(args) -> int:
         print(f"tether optimise: {e}", file=sys.stderr)
         return 2
     outdir = Path(args.output or f"optimise_{args.scenario}")
-    if outdir.exists() and not outdir.is_dir():
-        print(f"tether optimise: {outdir} exists and is not a directory", file=sys.stderr)
+    try:
+        check_output_dir(outdir, "-o folder")
+    except OutputError as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
         return 2
     try:
         preflight(prob.base)

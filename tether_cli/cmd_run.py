@@ -12,6 +12,7 @@ import sys
 
 from cosim.config import add_run_arguments, config_from_args
 from cosim.live import run_live
+from tether_cli.outputs import check_output_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,6 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds the bridge waits for each command before it gives up (default 5)")
     p.add_argument("--discovery-timeout", type=float, default=30.0,
                    help="seconds to wait for the controller to appear (default 30)")
+    p.add_argument("--domain", type=int, default=None, metavar="N",
+                   help="ROS_DOMAIN_ID of the two nodes (default: $ROS_DOMAIN_ID, else a free one, printed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--controller-log-level", default="warn", choices=["debug", "info", "warn", "error"],
                    help="log level of the controller process (default warn)")
@@ -36,9 +39,11 @@ def run(args: argparse.Namespace) -> int:
         if not (args.timeout > 0 and args.discovery_timeout > 0):
             raise ValueError("--timeout and --discovery-timeout must be > 0 s")
         output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
+        if output is not None:
+            check_output_file(output, args.overwrite, "recording")
         res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
                        progress=not args.no_progress, overwrite=args.overwrite,
-                       controller_log_level=args.controller_log_level)
+                       controller_log_level=args.controller_log_level, domain=args.domain)
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
         return 1
