@@ -449,7 +449,9 @@ try:
 except RecordingError as e:
     print("REFUSED", str(e))
 print("WALL", time.perf_counter() - t0)
-print("RSS", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+# the peak RSS of this process image (VmHWM, kB): ru_maxrss would also count the forked
+# test process's pages from before the exec
+print("RSS", next(int(l.split()[1]) for l in open("/proc/self/status") if l.startswith("VmHWM:")))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -200,8 +200,9 @@ def test_gains_yaml_structure():
     p = d["tether_controller"]["ros__parameters"]
     assert p["law"] == "longitudinal" and p["k1"] == cfg.gains["k1"] and p["k2"] == cfg.gains["k2"]
     assert p["l_ref"] == cfg.reference_length() and p["tau"] == 1.0
-    assert set(p) == {"law", "k1", "k2", "k3", "k4", "ks", "l_ref", "tau", "f_min", "f_max"}
-    assert all(isinstance(p[k], float) for k in p if k != "law")
+    assert set(p) == {"law", "k1", "k2", "k3", "k4", "ks", "l_ref", "tau", "f_min", "f_max", "release_rule", "release_time"}
+    assert all(isinstance(p[k], float) for k in p if k not in ("law", "release_rule"))
+    assert p["release_rule"] == "never"
 
 
 def test_sweep_axes():
