@@ -123,9 +123,10 @@ def _add_torque(R, a, iA, p, F, tau):
 
 @nb.njit(**_JIT)
 def segment_force(l, ldot, l0, EA, D, F_add, slack):
-    """Force carried by a segment of length l [m], rate ldot [m/s]: tension positive [N]."""
+    """Force carried by a segment of length l [m], rate ldot [m/s]: tension positive [N].
+    With ``slack``: ``max(0, EA (l - l0)/l0 + D ldot/l0 + F_add)`` while l > l0, else 0."""
     f = EA * (l - l0) / l0 + D * ldot / l0 + F_add
-    if slack > 0.5 and f < 0.0:
+    if slack > 0.5 and (l <= l0 or f < 0.0):  # a slack segment carries nothing, a taut one only pulls
         f = 0.0
     return f
 
@@ -176,11 +177,42 @@ def _momentum_flux(y, n, Q0, m_b, mu, dy, gS):
     return P_mass
 
 
+#: modes of :func:`deriv_mode`
+MODE_BILATERAL, MODE_STATE, MODE_FROZEN, MODE_PSI = 0, 1, 2, 3
+#: segment regimes (slack on): slack (l <= l0, carries nothing), pulling (l > l0, T = f > 0),
+#: taut but unloading faster than it can pull (l > l0, f <= 0: carries nothing, keeps W_T)
+REG_SLACK, REG_PULL, REG_UNLOAD = 0, 1, 2
+
+
 @nb.njit(**_JIT)
 def deriv(t, y, p, u, n, dy, work):
     """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
-    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads. A pure function of (t, y, p, u): an
-    integrator with event location can call it as it likes. ``work``: scratch, len >= 64.
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads; ``work``: scratch, len >= 64. Every
+    segment's regime follows from the state (:func:`deriv_mode`, MODE_STATE); the integrator
+    freezes the regimes inside a step and locates their switches (:func:`rk4_step_events`)."""
+    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
+    deriv_mode(t, y, p, u, n, dy, work, mode, work[64:64], work[64:64], work[64:64])
+
+
+@nb.njit(**_JIT)
+def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
+    """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads, with the segments' regimes chosen by
+    ``mode``. ``work``: scratch, len >= 64.
+
+    Tension law (slack on): segment j carries ``T_j = max(0, f_j)`` while ``l_j > l0`` and
+    nothing while ``l_j <= l0``, ``f_j = c (l_j - l0) + d ldot_rel (+ F_act for j = 0, winch)``.
+    So T jumps from 0 to ``d*ldot`` when a slack segment is stretched through l0 (it does not
+    pull before it is taut) and has a kink where f_j crosses 0. Three smooth regimes
+    (REG_SLACK, REG_PULL, REG_UNLOAD) and their event function psi_j (>= 0 inside the regime,
+    strain units): SLACK ``-(l - l0)/l0``, PULL ``min((l - l0)/l0, f/EA)``, UNLOAD
+    ``min((l - l0)/l0, -f/EA)``.
+
+    Modes: MODE_BILATERAL (slack off: springs also push), MODE_STATE (regimes from the state;
+    written to ``reg_out``, their psi to ``psi_out`` if these have room), MODE_FROZEN (regimes
+    read from ``reg_in``, the force law continued smoothly across psi = 0), MODE_PSI (only the
+    regimes of the state into ``reg_out`` and psi of the regimes ``reg_in`` into ``psi_out``;
+    dy is not written).
 
     Variable length (Kim & Vadali 1995 style): the deployed length L is a state; n beads,
     segment unstretched length l0 = L/(n+1), bead mass rho_T*L/n. Paid-out tether leaves the
@@ -218,9 +250,11 @@ def deriv(t, y, p, u, n, dy, work):
     _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
+    inv_EA = 1.0 / EA
     # velocities -> position rates
-    for k in range(3 * nb_):
-        dy[k] = y[iv + k]
+    if mode != MODE_PSI:
+        for k in range(3 * nb_):
+            dy[k] = y[iv + k]
 
     # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
     # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
@@ -257,11 +291,31 @@ def deriv(t, y, p, u, n, dy, work):
         f = f_el + d_seg * (ldot - l * l0rate)
         if j == 0:
             f += F_par
-        if slack > 0.5:
-            if f < 0.0:
+        r = REG_PULL
+        if mode != MODE_BILATERAL:
+            if mode == MODE_FROZEN:
+                r = int(reg_in[j])
+            else:
+                r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+                if j < reg_out.shape[0]:
+                    reg_out[j] = r
+                    rp = r if mode == MODE_STATE else int(reg_in[j])
+                    g = f_el * inv_EA
+                    if rp == REG_SLACK:
+                        psi_out[j] = -g
+                    elif rp == REG_PULL:
+                        psi_out[j] = min(g, f * inv_EA)
+                    else:
+                        psi_out[j] = min(g, -f * inv_EA)
+                if mode == MODE_PSI:
+                    ax, ay, az = bx, by, bz
+                    avx, avy, avz = bvx, bvy, bvz
+                    continue
+            if r == REG_SLACK:
                 f = 0.0
-            if f_el < 0.0:
                 f_el = 0.0
+            elif r == REG_UNLOAD:
+                f = 0.0
         if released and j == n:  # the capsule's segment is cut
             f = 0.0
             f_el = 0.0
@@ -272,7 +326,7 @@ def deriv(t, y, p, u, n, dy, work):
         # power bookkeeping: total = elastic (conservative) + actuator + rest
         p_tot = -f * ldot
         p_act = 0.0
-        if j == 0 and (slack <= 0.5 or f > 0.0):  # a slack segment carries no F_act
+        if j == 0 and r == REG_PULL:  # a slack or unloading segment carries no F_act
             p_act = -F_par * ldot
         P_act += p_act
         P_rest += p_tot + f_el * ldot - p_act
@@ -294,6 +348,8 @@ def deriv(t, y, p, u, n, dy, work):
         pfx, pfy, pfz = fx, fy, fz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
+    if mode == MODE_PSI:
+        return
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
@@ -364,27 +420,188 @@ def _normalise_quaternions(y, n):
 
 @nb.njit(**_JIT)
 def rk4_step(t, y, p, u, n, dt, buf):
-    """One classical RK4 step of length dt [s] from time t, in place. Returns False if the
-    state became non-finite."""
+    """One classical RK4 step of length dt [s] from time t, in place, the segments' regimes
+    taken from the state at every stage (no event location; :func:`rk4_advance` uses
+    :func:`rk4_step_events` with slack on). Returns False if the state became non-finite."""
+    N = y.shape[0]
+    y0 = buf[ROW_Y0]
+    for i in range(N):
+        y0[i] = y[i]
+    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
+    e = buf[ROW_PSI][0:0]
+    deriv_mode(t, y0, p, u, n, buf[0], buf[5], mode, e, e, e)
+    return _rk4_stages(t, y0, y, p, u, n, dt, buf, mode)
+
+
+@nb.njit(**_JIT)
+def _rk4_stages(t, y0, y, p, u, n, dt, buf, mode):
+    """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) already in buf[0]; the regimes of
+    MODE_FROZEN from buf[ROW_REG]. False if y became non-finite."""
     N = y.shape[0]
     k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
     work = buf[5]
-    deriv(t, y, p, u, n, k1, work)
+    reg = buf[ROW_REG]
+    e = reg[0:0]
     for i in range(N):
-        yt[i] = y[i] + 0.5 * dt * k1[i]
-    deriv(t + 0.5 * dt, yt, p, u, n, k2, work)
+        yt[i] = y0[i] + 0.5 * dt * k1[i]
+    deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg, e, e)
     for i in range(N):
-        yt[i] = y[i] + 0.5 * dt * k2[i]
-    deriv(t + 0.5 * dt, yt, p, u, n, k3, work)
+        yt[i] = y0[i] + 0.5 * dt * k2[i]
+    deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg, e, e)
     for i in range(N):
-        yt[i] = y[i] + dt * k3[i]
-    deriv(t + dt, yt, p, u, n, k4, work)
+        yt[i] = y0[i] + dt * k3[i]
+    deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg, e, e)
     ok = True
     for i in range(N):
-        y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         if not math.isfinite(y[i]):
             ok = False
     return ok
+
+
+#: rows of the scratch buffer (:func:`make_buffers`): 0-3 RK4 stages, 4 stage state, 5 work,
+#: then the event location's: regimes frozen in the step, psi at its start, the step's start
+#: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
+#: counters (events located, Illinois iterations, switches past EV_MAX_EVENTS not located)
+ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
+N_BUF_ROWS = 14
+#: event location: psi tolerance (strain: 2e-11 of l0, 2e-8 m on a 1 km segment: l is a difference
+#: of ECI positions ~7e6 m, so psi carries ~1e-12 of rounding), bracket
+#: width relative to the step, iterations per event, events per step
+EV_PSI_TOL, EV_T_TOL, EV_MAX_IT, EV_MAX_EVENTS = 2e-11, 1e-12, 60, 64
+
+
+@nb.njit(**_JIT)
+def _post_step(y, p, n, brake, L_max):
+    """After an accepted step: the brake spool's stick and stop, unit quaternions."""
+    if brake:
+        idep = L.off_dep(n)
+        if y[idep + 1] < 0.0:  # stick: the brake holds, the spool never turns backwards
+            y[idep + 1] = 0.0
+        if y[idep] >= L_max:  # the spool is empty: it stops
+            y[idep] = L_max
+            y[idep + 1] = 0.0
+    _normalise_quaternions(y, n)
+
+
+@nb.njit(**_JIT)
+def _psi_min(psi, n_seg):
+    m = 1.0e300
+    for j in range(n_seg):
+        if psi[j] < m:
+            m = psi[j]
+    return m
+
+
+@nb.njit(**_JIT)
+def _regimes_changed(reg, regc, n_seg):
+    for j in range(n_seg):
+        if reg[j] != regc[j]:
+            return True
+    return False
+
+
+@nb.njit(**_JIT)
+def rk4_step_events(t, y, p, u, n, dt, buf, have_k1, want_k1, brake, L_max):
+    """One RK4 step of dt [s] from time t, in place, with the segments' regime switches
+    located (slack on). Inside a step every segment keeps the regime of the step's start
+    (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order); after the step the
+    regimes of the end state are compared with the frozen ones (one comparison per segment).
+    On a change the step is redone from its start up to the earliest switch, located on
+    Psi(tau) = min_j psi_j(y(tau)) (the frozen regimes' event functions along the re-stepped
+    RK4 solution) by the Illinois method to EV_PSI_TOL; the step ends just past it (Psi < 0:
+    the switched segment is strictly in its new regime) and the rest of dt continues from
+    there with the new regimes. Then :func:`_post_step`.
+
+    ``have_k1``: buf[0] holds k1 of y with the regimes in buf[ROW_REG] (from the previous
+    step's end). ``want_k1``: leave k1 of the end state there for the next step (its
+    evaluation is the check). Returns 0 on failure (non-finite state), 1 on success, 2 on
+    success with k1 of the end state in buf[0]."""
+    N = y.shape[0]
+    k1, work = buf[0], buf[5]
+    reg, psi, y0 = buf[ROW_REG], buf[ROW_PSI], buf[ROW_Y0]
+    regc, psic, k1n, dummy = buf[ROW_REGC], buf[ROW_PSIC], buf[ROW_K1N], buf[ROW_DUMMY]
+    n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
+    stats = buf[ROW_STATS]  # counters: events located, Illinois iterations, events not located
+    rem = dt
+    events = 0
+    while True:
+        if not have_k1:
+            deriv_mode(t, y, p, u, n, k1, work, MODE_STATE, reg, reg, psi)
+        for i in range(N):
+            y0[i] = y[i]
+        if not _rk4_stages(t, y0, y, p, u, n, rem, buf, MODE_FROZEN):
+            return 0
+        _post_step(y, p, n, brake, L_max)
+        if want_k1:
+            deriv_mode(t + rem, y, p, u, n, k1n, work, MODE_STATE, reg, regc, psic)
+        else:
+            deriv_mode(t + rem, y, p, u, n, dummy, work, MODE_PSI, reg, regc, dummy)
+        changed = _regimes_changed(reg, regc, n_seg)
+        if changed and events >= EV_MAX_EVENTS:
+            changed = False
+            stats[2] += 1.0
+        if changed:
+            # psi of the frozen regimes at the end state
+            deriv_mode(t + rem, y, p, u, n, dummy, work, MODE_PSI, reg, regc, psic)
+            fb = _psi_min(psic, n_seg)
+            changed = fb < 0.0
+        if not changed:
+            if want_k1:
+                for i in range(N):
+                    k1[i] = k1n[i]
+                for j in range(n + 1):
+                    reg[j] = regc[j]
+                    psi[j] = psic[j]
+                return 2
+            return 1
+        events += 1
+        stats[0] += 1.0
+        # Illinois on Psi over (0, rem): Psi(0) >= 0 (the start's regimes), Psi(rem) = fb < 0
+        a, fa = 0.0, max(_psi_min(psi, n_seg), 0.0)
+        b, fb_true = rem, fb
+        side = 0
+        at_b = True  # y holds the re-stepped state at tau = b
+        for _it in range(EV_MAX_IT):
+            c = b - fb * (b - a) / (fb - fa)
+            if not (a < c < b):
+                c = 0.5 * (a + b)
+            if not _rk4_stages(t, y0, y, p, u, n, c, buf, MODE_FROZEN):
+                return 0
+            _post_step(y, p, n, brake, L_max)
+            deriv_mode(t + c, y, p, u, n, dummy, work, MODE_PSI, reg, regc, psic)
+            fc = _psi_min(psic, n_seg)
+            stats[1] += 1.0
+            if fc < 0.0:
+                b, fb, fb_true = c, fc, fc
+                at_b = True
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+            else:
+                a, fa = c, fc
+                at_b = False
+                if side == 1:
+                    fb *= 0.5
+                side = 1
+            if -fb_true <= EV_PSI_TOL or b - a <= EV_T_TOL * dt:
+                break
+        if -fb_true > stats[3]:
+            stats[3] = -fb_true
+        if (b - a) / dt > stats[4]:
+            stats[4] = (b - a) / dt
+        if not at_b:
+            if not _rk4_stages(t, y0, y, p, u, n, b, buf, MODE_FROZEN):
+                return 0
+            _post_step(y, p, n, brake, L_max)
+        t += b
+        rem -= b
+        have_k1 = False
+        if rem <= EV_T_TOL * dt:
+            if want_k1:
+                deriv_mode(t, y, p, u, n, k1, work, MODE_STATE, reg, reg, psi)
+                return 2
+            return 1
 
 
 @nb.njit(**_JIT)
@@ -409,17 +626,22 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
     Brake (deployer 1): the spool rate is a state; it sticks at 0 (never reels in) and stops
     at L_max (located to first order in the sub-step).
 
-    ``buf``: scratch of shape (6, len(y)) plus work, see :func:`make_buffers`. Returns 0 on
+    Slack on: the segments' regime switches (slack / pulling / unloading) are located inside
+    the sub-steps (:func:`rk4_step_events`), so RK4 keeps its order through slack episodes.
+
+    ``buf``: scratch of shape (N_BUF_ROWS, len(y)), see :func:`make_buffers`. Returns 0 on
     success, 1 if the state became non-finite (y is then undefined: keep a copy to roll back).
     """
     idep = L.off_dep(n)
     brake = p[L.P_DEPLOYER] > 0.5
     L_max, L_min = p[L.P_LMAX], p[L.P_LMIN]
+    events = p[L.P_SLACK] > 0.5
     if not brake:
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
     t = t0
-    for _ in range(nsub):
+    have_k1 = False
+    for s in range(nsub):
         Ldot = y[idep + 1]
         rem = dt
         if not brake and Ldot != 0.0:
@@ -427,23 +649,29 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
             t_hit = (lim - y[idep]) / Ldot
             if t_hit < dt:
                 if t_hit > 0.0:
-                    if not rk4_step(t, y, p, u, n, t_hit, buf):
-                        return 1
-                    _normalise_quaternions(y, n)
+                    if events:
+                        if rk4_step_events(t, y, p, u, n, t_hit, buf, have_k1, False, brake, L_max) == 0:
+                            return 1
+                    else:
+                        if not rk4_step(t, y, p, u, n, t_hit, buf):
+                            return 1
+                        _normalise_quaternions(y, n)
                     t += t_hit
                     rem = dt - t_hit
                 y[idep] = lim
                 y[idep + 1] = 0.0
+                have_k1 = False
+        if events:
+            st = rk4_step_events(t, y, p, u, n, rem, buf, have_k1, s < nsub - 1, brake, L_max)
+            if st == 0:
+                return 1
+            have_k1 = st == 2
+            t += rem
+            continue
         if not rk4_step(t, y, p, u, n, rem, buf):
             return 1
         t += rem
-        if brake:
-            if y[idep + 1] < 0.0:  # stick: the brake holds, the spool never turns backwards
-                y[idep + 1] = 0.0
-            if y[idep] >= L_max:  # the spool is empty: it stops
-                y[idep] = L_max
-                y[idep + 1] = 0.0
-        _normalise_quaternions(y, n)
+        _post_step(y, p, n, brake, L_max)
     return 0
 
 
@@ -467,9 +695,10 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0):
 
 
 def make_buffers(n: int) -> np.ndarray:
-    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work; each row at
-    least 128 long, so row 5 also serves :func:`compute_outputs_work`)."""
-    return np.zeros((6, max(L.state_size(n), 128)))
+    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work, rows 6-12: event
+    location, see ROW_REG ...; each row at least 128 long, so row 5 also serves
+    :func:`compute_outputs_work`)."""
+    return np.zeros((N_BUF_ROWS, max(L.state_size(n), 128)))
 
 
 @nb.njit(**_JIT)
