@@ -13,6 +13,11 @@
     (``TetherModel.advance`` + sensor outputs, no FMI), slave Python (the pythonfmu slave object
     driven directly, no FMI), FMI calls (the rest).
 
+(ratio) same-run slowdown of the kernel with slack-event location against the kernel before
+    it (:mod:`fmu_tether.kernel_legacy`), on the non-slack cases: the stationkeeping loop of (1)
+    (n = 50, 1 s steps, one orbit) and the backswing loop of (2) (n = 20, 0.01 s steps, 80 000
+    steps), bare ``rk4_advance`` loops, interleaved repeats. Target: ratio <= 1.10.
+
 JIT compile is excluded from the timings (a warm-up run first) and reported separately: the
 first load of a freshly built FMU in a fresh process (empty numba cache) against a load from
 the cache. Figures go to docs/fmu.md.
@@ -167,6 +172,43 @@ def case2(repeat: int) -> None:
     print(f"  800 s simulated in {t_fmu:.3f} s: {800.0 / t_fmu:.0f}x real time")
 
 
+# ------------------------------------------------------------------------------- ratio
+def kernel_ratio(repeat: int) -> None:
+    """Same-run ratio: rk4_advance (event location) / rk4_advance_legacy, non-slack cases."""
+    from fmu_tether import kernel_legacy as leg
+
+    cases = (("stationkeeping", 50, 1.0, None), ("backswing", 20, 0.01, 80_000))
+    for sc, n, h, steps in cases:
+        values = P.resolve(sc, None, n)
+        if steps is None:
+            steps = int(P.orbital_period(values, n) / h)
+        m = TetherModel(values, n)
+        nsub = m.substeps(h)
+        y0 = m.y.copy()
+        results = {}
+
+        def loop(adv):
+            def run():
+                y = y0.copy()
+                buf = dyn.make_buffers(n)
+                u = np.zeros(L.N_INPUT)
+                for k in range(steps):
+                    adv(y, m.p, u, n, h, nsub, buf, k * h)
+                results[adv.__name__] = y
+            return run
+        new, old = loop(dyn.rk4_advance), loop(leg.rk4_advance_legacy)
+        new(), old()  # warm-up
+        t_new, t_old = [], []
+        for _ in range(repeat):  # interleaved: both see the same machine load
+            t_old.append(best_of(old, 1))
+            t_new.append(best_of(new, 1))
+        a, b = results["rk4_advance"], results["rk4_advance_legacy"]
+        dev = float(np.max(np.abs(a - b)))
+        print(f"ratio: {sc}, n = {n}, {steps} steps of {h} s ({nsub} RK4 sub-steps each): legacy "
+              f"{min(t_old):.3f} s, event location {min(t_new):.3f} s, ratio {min(t_new) / min(t_old):.3f} "
+              f"(target <= 1.10); max |y_new - y_legacy| at the end {dev:.3g}")
+
+
 # ------------------------------------------------------------------------------- compile
 def compile_times() -> None:
     """First load (empty numba cache, fresh process) vs a load from the cache."""
@@ -185,7 +227,7 @@ def compile_times() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--case", choices=("1", "2", "compile", "all"), default="all")
+    ap.add_argument("--case", choices=("1", "2", "ratio", "compile", "all"), default="all")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (default 3)")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                     help="time measure: process CPU time (default; robust when the machine is shared) or wall")
@@ -198,6 +240,8 @@ def main(argv=None) -> int:
         case1(args.repeat)
     if args.case in ("2", "all"):
         case2(args.repeat)
+    if args.case in ("ratio", "all"):
+        kernel_ratio(args.repeat)
     if args.case in ("compile", "all"):
         compile_times()
     return 0

@@ -178,7 +178,7 @@ def _momentum_flux(y, n, Q0, m_b, mu, dy, gS):
 
 
 #: modes of :func:`deriv_mode`
-MODE_BILATERAL, MODE_STATE, MODE_FROZEN, MODE_PSI = 0, 1, 2, 3
+MODE_BILATERAL, MODE_STATE, MODE_FROZEN = 0, 1, 2
 #: segment regimes (slack on): slack (l <= l0, carries nothing), pulling (l > l0, T = f > 0),
 #: taut but unloading faster than it can pull (l > l0, f <= 0: carries nothing, keeps W_T)
 REG_SLACK, REG_PULL, REG_UNLOAD = 0, 1, 2
@@ -208,11 +208,11 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     strain units): SLACK ``-(l - l0)/l0``, PULL ``min((l - l0)/l0, f/EA)``, UNLOAD
     ``min((l - l0)/l0, -f/EA)``.
 
-    Modes: MODE_BILATERAL (slack off: springs also push), MODE_STATE (regimes from the state;
-    written to ``reg_out``, their psi to ``psi_out`` if these have room), MODE_FROZEN (regimes
-    read from ``reg_in``, the force law continued smoothly across psi = 0), MODE_PSI (only the
-    regimes of the state into ``reg_out`` and psi of the regimes ``reg_in`` into ``psi_out``;
-    dy is not written).
+    Modes: MODE_BILATERAL (slack off: springs also push; with every segment pulling it is also
+    the frozen law), MODE_STATE (regimes from the state, written to ``reg_out`` if it has room;
+    returns 1.0 if every uncut segment pulls), MODE_FROZEN (regimes read from ``reg_in``, the
+    force law continued smoothly across psi = 0). The regimes alone and the event functions:
+    :func:`segment_regimes`. ``psi_out``: unused (kept for the call signature).
 
     Variable length (Kim & Vadali 1995 style): the deployed length L is a state; n beads,
     segment unstretched length l0 = L/(n+1), bead mass rho_T*L/n. Paid-out tether leaves the
@@ -250,11 +250,10 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
-    inv_EA = 1.0 / EA
+    all_pull = True  # MODE_STATE: every (uncut) segment pulling
     # velocities -> position rates
-    if mode != MODE_PSI:
-        for k in range(3 * nb_):
-            dy[k] = y[iv + k]
+    for k in range(3 * nb_):
+        dy[k] = y[iv + k]
 
     # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
     # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
@@ -297,20 +296,10 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
                 r = int(reg_in[j])
             else:
                 r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+                if r != REG_PULL and j < n_seg:
+                    all_pull = False
                 if j < reg_out.shape[0]:
                     reg_out[j] = r
-                    rp = r if mode == MODE_STATE else int(reg_in[j])
-                    g = f_el * inv_EA
-                    if rp == REG_SLACK:
-                        psi_out[j] = -g
-                    elif rp == REG_PULL:
-                        psi_out[j] = min(g, f * inv_EA)
-                    else:
-                        psi_out[j] = min(g, -f * inv_EA)
-                if mode == MODE_PSI:
-                    ax, ay, az = bx, by, bz
-                    avx, avy, avz = bvx, bvy, bvz
-                    continue
             if r == REG_SLACK:
                 f = 0.0
                 f_el = 0.0
@@ -348,8 +337,183 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
         pfx, pfy, pfz = fx, fy, fz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
-    if mode == MODE_PSI:
-        return
+    F_P[0] -= pfx
+    F_P[1] -= pfy
+    F_P[2] -= pfz
+    gS = work[48:51]  # momentum flux into the station (reel-in)
+    gS[0] = gS[1] = gS[2] = 0.0
+    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
+    if moving:
+        P_mass = _momentum_flux(y, n, rho * Ldot, m_b, mu, dy, gS)
+
+    # rigid bodies
+    M_P = p[L.P_MP]
+    _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
+    _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
+    _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
+    _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
+    bS, bP = iv, iv + 3 * (n + 1)
+    for k in range(3):
+        dy[bS + k] = (F_S[k] + G_S[k] + gS[k]) / M_S
+        dy[bP + k] = (F_P[k] + G_P[k]) / M_P
+    _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
+    _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)
+
+    # deployment: winch (dL/dt held at the commanded rate, see rk4_advance) or brake spool
+    dy[idep] = Ldot
+    dy[idep + 1] = 0.0
+    if brake:
+        # spool of effective mass m_spool: m_spool d2L/dt2 = T_exit - F_brake while slipping;
+        # it sticks (rate 0) while T_exit <= F_brake and never turns backwards
+        F_b = F_act if F_act > 0.0 else 0.0
+        a = (T_exit - F_b) / p[L.P_MSPOOL]
+        if Ldot <= 0.0 and a < 0.0:
+            a = 0.0
+        if Ld >= p[L.P_LMAX] and a > 0.0:
+            a = 0.0
+        dy[idep + 1] = a
+    for k in range(L.N_DSC):
+        dy[idsc + k] = 0.0
+
+    # integrals: criteria and energy bookkeeping
+    Om = p[L.P_OMEGA]
+    ixP = 3 * (n + 1)
+    XP0, XP1 = y[ixP], y[ixP + 1]
+    VP0, VP1, VP2 = y[iv + ixP], y[iv + ixP + 1], y[iv + ixP + 2]
+    # v_P - Omega e_Z x X_P
+    rv0 = VP0 + Om * XP1
+    rv1 = VP1 - Om * XP0
+    E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
+    W_T = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
+    dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
+    dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
+    d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
+    ddot = (dd0 * dv0 + dd1 * dv1 + dd2 * dv2) / d
+    dy[ii + L.INT_J_E] = E_kin_rel + W_T
+    dy[ii + L.INT_J_L] = 0.5 * M_P * ddot * ddot + W_T
+    dy[ii + L.INT_W_ACT] = P_act
+    dy[ii + L.INT_W_DISS] = -P_rest
+    dy[ii + L.INT_W_REEL] = P_l0
+    dy[ii + L.INT_E_PAID] = P_mass
+    return 1.0 if all_pull else 0.0
+
+
+@nb.njit(**_JIT)
+def _normalise_quaternions(y, n):
+    for iq in (L.off_q_s(n), L.off_q_p(n)):
+        s = math.sqrt(y[iq] ** 2 + y[iq + 1] ** 2 + y[iq + 2] ** 2 + y[iq + 3] ** 2)
+        for k in range(4):
+            y[iq + k] /= s
+
+
+@nb.njit(**_JIT)
+def _deriv_taut(t, y, p, u, n, dy, work, rec):
+    """:func:`deriv_mode` with every segment pulling (REG_PULL, or the bilateral law of
+    slack off): the arithmetic of the kernel before event location, without the regime
+    branches (the taut tether's fast path). If ``rec`` has room (2 (n + 1)), the raw
+    ``c (l - l0)`` and ``f`` of every segment go into rec[2 j], rec[2 j + 1] (the check of
+    :func:`_taut_step_certain`)."""
+    nb_ = n + 2
+    iv = L.off_v(n)
+    iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
+    idep, idsc = L.off_dep(n), L.off_dsc(n)
+    mu = p[L.P_MU]
+    F_act = u[L.U_F_ACT]
+    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[idsc + L.DSC_RELEASED] > 0.5
+    l0dot = Ldot / (n + 1)
+    moving = Ldot != 0.0  # pay-out / reel-in terms (skipped at fixed length: the paper's case)
+    inv_l0 = 1.0 / l0
+    l0rate = l0dot * inv_l0
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S = work[18:21], work[21:24]
+    att_P, vatt_P = work[24:27], work[27:30]
+    F_S, F_P = work[30:33], work[33:36]  # tether force at the attachment points (N frame)
+    tau_S, tau_P = work[36:39], work[39:42]
+    G_S, G_P = work[42:45], work[45:48]  # gravity forces on the rigid bodies
+    for k in range(30, 48):
+        work[k] = 0.0
+    _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+
+    # velocities -> position rates
+    for k in range(3 * nb_):
+        dy[k] = y[iv + k]
+
+    # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
+    # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
+    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity
+    # + the momentum flux of the tether passing through it.
+    c_seg = EA / l0
+    d_seg = D / l0
+    inv_mb = 1.0 / m_b
+    rho = p[L.P_RHO]
+    P_act = 0.0
+    P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
+    P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
+    stretch = 0.0
+    T_exit = 0.0
+    ax, ay, az = att_S[0], att_S[1], att_S[2]
+    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+    pfx, pfy, pfz = 0.0, 0.0, 0.0
+    n_rec = rec.shape[0] // 2
+    n_seg = n if released else n + 1
+    F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
+    for j in range(n + 1):
+        if j == n:
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
+        else:
+            b = 3 * (j + 1)
+            bx, by, bz = y[b], y[b + 1], y[b + 2]
+            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        inv_l = 1.0 / l
+        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
+        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * (ldot - l * l0rate)
+        if j == 0:
+            f += F_par
+        if j < n_rec:
+            rec[2 * j] = f_el
+            rec[2 * j + 1] = f
+        if released and j == n:  # the capsule's segment is cut
+            f = 0.0
+            f_el = 0.0
+        else:
+            stretch += l - l0
+        if j == 0:
+            T_exit = f
+        # power bookkeeping: total = elastic (conservative) + actuator + rest
+        p_tot = -f * ldot
+        p_act = 0.0
+        if j == 0:
+            p_act = -F_par * ldot
+        P_act += p_act
+        P_rest += p_tot + f_el * ldot - p_act
+        if moving:
+            P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
+        fx, fy, fz = f * ex, f * ey, f * ez
+        if j == 0:
+            F_S[0] += fx
+            F_S[1] += fy
+            F_S[2] += fz
+        else:
+            b = 3 * j  # bead j: this segment pulls it forward, the previous one back
+            x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+            r2 = x0 * x0 + x1 * x1 + x2 * x2
+            k = -mu / (r2 * math.sqrt(r2))
+            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
+            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
+            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
+        pfx, pfy, pfz = fx, fy, fz
+        ax, ay, az = bx, by, bz
+        avx, avy, avz = bvx, bvy, bvz
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
@@ -411,11 +575,62 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
 
 
 @nb.njit(**_JIT)
-def _normalise_quaternions(y, n):
-    for iq in (L.off_q_s(n), L.off_q_p(n)):
-        s = math.sqrt(y[iq] ** 2 + y[iq + 1] ** 2 + y[iq + 2] ** 2 + y[iq + 3] ** 2)
-        for k in range(4):
-            y[iq + k] /= s
+def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
+    """The segments' regimes of state y (REG_SLACK, REG_PULL, REG_UNLOAD, as in
+    :func:`deriv_mode`) into ``reg_out``; if ``psi_out`` has room, the event functions psi_j of
+    the regimes ``reg_in`` (>= 0 while segment j is in regime reg_in[j]; strain units) into it.
+    Returns 1.0 if an uncut segment's regime differs from ``reg_in``, else 0.0. The geometry of
+    :func:`deriv_mode` without the forces: the cheap check after a step."""
+    iv = L.off_v(n)
+    EA, D = p[L.P_EA], p[L.P_D]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5
+    n_seg = n if released else n + 1
+    l0rate = Ldot / (n + 1) / l0
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S = work[18:21], work[21:24]
+    att_P, vatt_P = work[24:27], work[27:30]
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+    c_seg, d_seg, inv_EA = EA / l0, D / l0, 1.0 / EA
+    F_par = 0.0 if brake else u[L.U_F_ACT]
+    want_psi = psi_out.shape[0] > n
+    changed = False
+    ax, ay, az = att_S[0], att_S[1], att_S[2]
+    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+    for j in range(n_seg):
+        if j == n:
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
+        else:
+            b = 3 * (j + 1)
+            bx, by, bz = y[b], y[b + 1], y[b + 2]
+            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        ldot = (dx * (bvx - avx) + dyy * (bvy - avy) + dz * (bvz - avz)) / l
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * (ldot - l * l0rate)
+        if j == 0:
+            f += F_par
+        r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+        reg_out[j] = r
+        rp = int(reg_in[j])
+        if r != rp:
+            changed = True
+        if want_psi:
+            g = f_el * inv_EA
+            if rp == REG_SLACK:
+                psi_out[j] = -g
+            elif rp == REG_PULL:
+                psi_out[j] = min(g, f * inv_EA)
+            else:
+                psi_out[j] = min(g, -f * inv_EA)
+        ax, ay, az = bx, by, bz
+        avx, avy, avz = bvx, bvy, bvz
+    return 1.0 if changed else 0.0
 
 
 @nb.njit(**_JIT)
@@ -427,30 +642,44 @@ def rk4_step(t, y, p, u, n, dt, buf):
     y0 = buf[ROW_Y0]
     for i in range(N):
         y0[i] = y[i]
-    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
     e = buf[ROW_PSI][0:0]
-    deriv_mode(t, y0, p, u, n, buf[0], buf[5], mode, e, e, e)
-    return _rk4_stages(t, y0, y, p, u, n, dt, buf, mode)
+    if p[L.P_SLACK] > 0.5:
+        deriv_mode(t, y0, p, u, n, buf[0], buf[5], MODE_STATE, e, e, e)
+        return _rk4_stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_STATE)
+    _deriv_taut(t, y0, p, u, n, buf[0], buf[5], e)
+    return _rk4_stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_BILATERAL)
 
 
 @nb.njit(**_JIT)
-def _rk4_stages(t, y0, y, p, u, n, dt, buf, mode):
-    """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) already in buf[0]; the regimes of
-    MODE_FROZEN from buf[ROW_REG]. False if y became non-finite."""
+def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode):
+    """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) given; the regimes of
+    MODE_FROZEN from buf[ROW_REG]; MODE_BILATERAL runs :func:`_deriv_taut` and records the
+    segment forces of the last stage (state buf[4]) in buf[ROW_REC]. False if y became
+    non-finite."""
     N = y.shape[0]
-    k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
+    k2, k3, k4, yt = buf[1], buf[2], buf[3], buf[4]
     work = buf[5]
     reg = buf[ROW_REG]
     e = reg[0:0]
+    taut = mode == MODE_BILATERAL
     for i in range(N):
         yt[i] = y0[i] + 0.5 * dt * k1[i]
-    deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg, e, e)
+    if taut:
+        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k2, work, e)
+    else:
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg, e, e)
     for i in range(N):
         yt[i] = y0[i] + 0.5 * dt * k2[i]
-    deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg, e, e)
+    if taut:
+        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k3, work, e)
+    else:
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg, e, e)
     for i in range(N):
         yt[i] = y0[i] + dt * k3[i]
-    deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg, e, e)
+    if taut:
+        _deriv_taut(t + dt, yt, p, u, n, k4, work, buf[ROW_REC])
+    else:
+        deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg, e, e)
     ok = True
     for i in range(N):
         y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -462,9 +691,11 @@ def _rk4_stages(t, y0, y, p, u, n, dt, buf, mode):
 #: rows of the scratch buffer (:func:`make_buffers`): 0-3 RK4 stages, 4 stage state, 5 work,
 #: then the event location's: regimes frozen in the step, psi at its start, the step's start
 #: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
-#: counters (events located, Illinois iterations, switches past EV_MAX_EVENTS not located)
+#: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
+#: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept)
 ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
-N_BUF_ROWS = 14
+ROW_REC = 14  # the last stage's segment forces (fast path), 2 (n + 1) long
+N_BUF_ROWS = 15
 #: event location: psi tolerance (strain: 2e-11 of l0, 2e-8 m on a 1 km segment: l is a difference
 #: of ECI positions ~7e6 m, so psi carries ~1e-12 of rounding), bracket
 #: width relative to the step, iterations per event, events per step
@@ -502,63 +733,168 @@ def _regimes_changed(reg, regc, n_seg):
 
 
 @nb.njit(**_JIT)
-def rk4_step_events(t, y, p, u, n, dt, buf, have_k1, want_k1, brake, L_max):
+def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
+    """True if no segment can have left REG_PULL at the end state y of a fast-path step (fixed
+    length only): bounds of the change of every segment's ``c (l - l0)`` and ``f`` from the
+    last stage state yt (forces in ``rec``) to y, by the triangle inequality on the bodies'
+    position and velocity differences (max norms times sqrt 3; rigid-body attachment points
+    with a bound on the rotation's change), against their values at yt. False: run the exact
+    check (:func:`segment_regimes`)."""
+    idep = L.off_dep(n)
+    if y[idep + 1] != 0.0 or yt[idep + 1] != 0.0 or y[idep] != yt[idep]:
+        return False
+    iv = L.off_v(n)
+    l0 = y[idep] / (n + 1)
+    c_seg, d_seg = p[L.P_EA] / l0, p[L.P_D] / l0
+    S3 = 1.7320508075688772
+    half_l0, four_inv_l0 = 0.5 * l0, 4.0 / l0
+    dxA, dvA = 0.0, 0.0
+    for j in range(n_seg):
+        ib = j + 1
+        dxB, dvB = 0.0, 0.0
+        for k in range(3):
+            a = abs(y[3 * ib + k] - yt[3 * ib + k])
+            if a > dxB:
+                dxB = a
+            a = abs(y[iv + 3 * ib + k] - yt[iv + 3 * ib + k])
+            if a > dvB:
+                dvB = a
+        if j == 0 or j == n:  # rigid-body attachment: add the rotation's share
+            if j == 0:
+                ib_, iq, iw, ia = 0, L.off_q_s(n), L.off_w_s(n), L.P_AS
+            else:
+                ib_, iq, iw, ia = n + 1, L.off_q_p(n), L.off_w_p(n), L.P_AP
+            a1 = abs(p[ia]) + abs(p[ia + 1]) + abs(p[ia + 2])
+            if a1 > 0.0:
+                dq = 0.0
+                dw = 0.0
+                w1 = 0.0
+                for k in range(4):
+                    dq += abs(y[iq + k] - yt[iq + k])
+                for k in range(3):
+                    dw += abs(y[iw + k] - yt[iw + k])
+                    w1 += abs(y[iw + k])
+                rx = 8.0 * dq * a1
+                rv = 8.0 * dq * w1 * a1 + 2.0 * dw * a1
+            else:
+                rx, rv = 0.0, 0.0
+            if j == 0:
+                dx0, dv0 = 0.0, 0.0
+                for k in range(3):
+                    a = abs(y[k] - yt[k])
+                    if a > dx0:
+                        dx0 = a
+                    a = abs(y[iv + k] - yt[iv + k])
+                    if a > dv0:
+                        dv0 = a
+                dxA, dvA = dx0 + rx, dv0 + rv
+            else:
+                dxB, dvB = dxB + rx, dvB + rv
+        DX = S3 * (dxA + dxB)
+        DV = S3 * (dvA + dvB)
+        f_el4, f4 = rec[2 * j], rec[2 * j + 1]
+        # f_el4 > c DX > 0 gives l4 > l0; DX <= l0/2 then bounds 1/(l4 - DX) by 2/l0
+        if f_el4 - c_seg * DX <= 0.0 or DX > half_l0:
+            return False
+        # relative velocity at y (1-norm, CMs plus |w| |a| of an attachment):
+        # |d ldot| <= |d e| |v_rel| + |d v_rel|, |d e| <= 2 DX / l
+        b, a_ = 3 * (j + 1), 3 * j
+        vr = abs(y[iv + b] - y[iv + a_]) + abs(y[iv + b + 1] - y[iv + a_ + 1]) + abs(y[iv + b + 2] - y[iv + a_ + 2])
+        if j == 0:
+            iw = L.off_w_s(n)
+            vr += (abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])) * (abs(p[L.P_AS]) + abs(p[L.P_AS + 1]) + abs(p[L.P_AS + 2]))
+        if j == n:
+            iw = L.off_w_p(n)
+            vr += (abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])) * (abs(p[L.P_AP]) + abs(p[L.P_AP + 1]) + abs(p[L.P_AP + 2]))
+        dldot = four_inv_l0 * DX * vr + DV
+        if f4 - c_seg * DX - d_seg * dldot <= 0.0:
+            return False
+        dxA, dvA = dxB, dvB
+    return True
+
+
+@nb.njit(**_JIT)
+def _deriv_state(t, y, p, u, n, dy, work, reg, rec, n_seg):
+    """dy at y with the regimes of the state (MODE_STATE), written to ``reg``; returns 1.0 if
+    every uncut segment pulls. Tries the taut fast path first (:func:`_deriv_taut`, segment
+    forces recorded in ``rec``) and falls back to :func:`deriv_mode` if a segment does not pull."""
+    _deriv_taut(t, y, p, u, n, dy, work, rec)
+    for j in range(n_seg):
+        if rec[2 * j] <= 0.0 or rec[2 * j + 1] <= 0.0:
+            return deriv_mode(t, y, p, u, n, dy, work, MODE_STATE, rec[0:0], reg, rec[0:0])
+    for j in range(n + 1):
+        reg[j] = REG_PULL
+    return 1.0
+
+
+@nb.njit(**_JIT)
+def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
     """One RK4 step of dt [s] from time t, in place, with the segments' regime switches
     located (slack on). Inside a step every segment keeps the regime of the step's start
-    (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order); after the step the
+    (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order; with every segment
+    pulling that is MODE_BILATERAL, the arithmetic of the taut tether); after the step the
     regimes of the end state are compared with the frozen ones (one comparison per segment).
     On a change the step is redone from its start up to the earliest switch, located on
     Psi(tau) = min_j psi_j(y(tau)) (the frozen regimes' event functions along the re-stepped
     RK4 solution) by the Illinois method to EV_PSI_TOL; the step ends just past it (Psi < 0:
     the switched segment is strictly in its new regime) and the rest of dt continues from
-    there with the new regimes. Then :func:`_post_step`.
+    there with the new regimes. Accepted pieces end with :func:`_post_step`.
 
-    ``have_k1``: buf[0] holds k1 of y with the regimes in buf[ROW_REG] (from the previous
-    step's end). ``want_k1``: leave k1 of the end state there for the next step (its
-    evaluation is the check). Returns 0 on failure (non-finite state), 1 on success, 2 on
-    success with k1 of the end state in buf[0]."""
+    ``k1_row`` >= 0: buf[k1_row] holds k1 of y, its regimes in buf[ROW_REG] and the all-pulling
+    flag in buf[ROW_STATS, 8] (from the previous step's end); -1: none. ``want_k1``: leave k1
+    of the end state for the next step (its evaluation is the check). Returns (status, row):
+    status 0 on failure (non-finite state), 1 on success; row: the buffer row holding k1 of
+    the end state, or -1."""
     N = y.shape[0]
-    k1, work = buf[0], buf[5]
-    reg, psi, y0 = buf[ROW_REG], buf[ROW_PSI], buf[ROW_Y0]
-    regc, psic, k1n, dummy = buf[ROW_REGC], buf[ROW_PSIC], buf[ROW_K1N], buf[ROW_DUMMY]
+    work = buf[5]
+    reg, y0 = buf[ROW_REG], buf[ROW_Y0]
+    regc, psic, dummy = buf[ROW_REGC], buf[ROW_PSIC], buf[ROW_DUMMY]
+    e = reg[0:0]
     n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
     stats = buf[ROW_STATS]  # counters: events located, Illinois iterations, events not located
     rem = dt
     events = 0
     while True:
-        if not have_k1:
-            deriv_mode(t, y, p, u, n, k1, work, MODE_STATE, reg, reg, psi)
+        if k1_row < 0:
+            k1_row = 0
+            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+        k1 = buf[k1_row]
+        smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
         for i in range(N):
             y0[i] = y[i]
-        if not _rk4_stages(t, y0, y, p, u, n, rem, buf, MODE_FROZEN):
-            return 0
+        if not _rk4_stages(t, y0, y, p, u, n, rem, buf, k1, smode):
+            return 0, -1
         _post_step(y, p, n, brake, L_max)
         if want_k1:
-            deriv_mode(t + rem, y, p, u, n, k1n, work, MODE_STATE, reg, regc, psic)
+            row_n = ROW_K1N if k1_row == 0 else 0
+            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], n_seg)
+            changed = _regimes_changed(reg, regc, n_seg)
+        elif smode == MODE_BILATERAL and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
+            changed = False
         else:
-            deriv_mode(t + rem, y, p, u, n, dummy, work, MODE_PSI, reg, regc, dummy)
-        changed = _regimes_changed(reg, regc, n_seg)
+            stats[5] += 1.0
+            changed = segment_regimes(y, p, u, n, work, reg, regc, e) > 0.5
         if changed and events >= EV_MAX_EVENTS:
             changed = False
             stats[2] += 1.0
+        fb = 0.0
         if changed:
             # psi of the frozen regimes at the end state
-            deriv_mode(t + rem, y, p, u, n, dummy, work, MODE_PSI, reg, regc, psic)
+            segment_regimes(y, p, u, n, work, reg, regc, psic)
             fb = _psi_min(psic, n_seg)
             changed = fb < 0.0
         if not changed:
             if want_k1:
-                for i in range(N):
-                    k1[i] = k1n[i]
                 for j in range(n + 1):
                     reg[j] = regc[j]
-                    psi[j] = psic[j]
-                return 2
-            return 1
+                stats[8] = pull_n
+                return 1, row_n
+            return 1, -1
         events += 1
         stats[0] += 1.0
         # Illinois on Psi over (0, rem): Psi(0) >= 0 (the start's regimes), Psi(rem) = fb < 0
-        a, fa = 0.0, max(_psi_min(psi, n_seg), 0.0)
+        segment_regimes(y0, p, u, n, work, reg, regc, psic)
+        a, fa = 0.0, max(_psi_min(psic, n_seg), 0.0)
         b, fb_true = rem, fb
         side = 0
         at_b = True  # y holds the re-stepped state at tau = b
@@ -566,10 +902,10 @@ def rk4_step_events(t, y, p, u, n, dt, buf, have_k1, want_k1, brake, L_max):
             c = b - fb * (b - a) / (fb - fa)
             if not (a < c < b):
                 c = 0.5 * (a + b)
-            if not _rk4_stages(t, y0, y, p, u, n, c, buf, MODE_FROZEN):
-                return 0
+            if not _rk4_stages(t, y0, y, p, u, n, c, buf, k1, smode):
+                return 0, -1
             _post_step(y, p, n, brake, L_max)
-            deriv_mode(t + c, y, p, u, n, dummy, work, MODE_PSI, reg, regc, psic)
+            segment_regimes(y, p, u, n, work, reg, regc, psic)
             fc = _psi_min(psic, n_seg)
             stats[1] += 1.0
             if fc < 0.0:
@@ -588,20 +924,19 @@ def rk4_step_events(t, y, p, u, n, dt, buf, have_k1, want_k1, brake, L_max):
                 break
         if -fb_true > stats[3]:
             stats[3] = -fb_true
-        if (b - a) / dt > stats[4]:
-            stats[4] = (b - a) / dt
         if not at_b:
-            if not _rk4_stages(t, y0, y, p, u, n, b, buf, MODE_FROZEN):
-                return 0
+            if not _rk4_stages(t, y0, y, p, u, n, b, buf, k1, smode):
+                return 0, -1
             _post_step(y, p, n, brake, L_max)
+        y[L.off_dsc(n) + L.DSC_SNAPPED] = 1.0
         t += b
         rem -= b
-        have_k1 = False
+        k1_row = -1
         if rem <= EV_T_TOL * dt:
             if want_k1:
-                deriv_mode(t, y, p, u, n, k1, work, MODE_STATE, reg, reg, psi)
-                return 2
-            return 1
+                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+                return 1, 0
+            return 1, -1
 
 
 @nb.njit(**_JIT)
@@ -640,7 +975,7 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
     t = t0
-    have_k1 = False
+    k1_row = -1
     for s in range(nsub):
         Ldot = y[idep + 1]
         rem = dt
@@ -650,7 +985,8 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
             if t_hit < dt:
                 if t_hit > 0.0:
                     if events:
-                        if rk4_step_events(t, y, p, u, n, t_hit, buf, have_k1, False, brake, L_max) == 0:
+                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, False, brake, L_max)
+                        if st == 0:
                             return 1
                     else:
                         if not rk4_step(t, y, p, u, n, t_hit, buf):
@@ -660,12 +996,11 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
                     rem = dt - t_hit
                 y[idep] = lim
                 y[idep + 1] = 0.0
-                have_k1 = False
+                k1_row = -1
         if events:
-            st = rk4_step_events(t, y, p, u, n, rem, buf, have_k1, s < nsub - 1, brake, L_max)
+            st, k1_row = rk4_step_events(t, y, p, u, n, rem, buf, k1_row, s < nsub - 1, brake, L_max)
             if st == 0:
                 return 1
-            have_k1 = st == 2
             t += rem
             continue
         if not rk4_step(t, y, p, u, n, rem, buf):
@@ -984,16 +1319,34 @@ def highest_rate(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
 RK4_STEP_FACTOR = 1.0
 #: for a real (overdamped) eigenvalue: RK4 is stable up to |lambda h| = 2.785 on the real axis
 RK4_STEP_FACTOR_REAL = 2.0
+#: after slack snaps: RK4's numerical damping ratio of the shortest wave at most this fraction
+#: of the physical one, and at most RK4_ZETA_FLOOR when the tether is (nearly) undamped
+RK4_ZETA_FRACTION, RK4_ZETA_FLOOR = 0.01, 2.0e-6
 
 
-def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
+def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None, snapped: bool = False) -> float:
     """Internal step [s] chosen from the highest model rate at deployed length L_dep [m]
     (default: the initial L_T); used when ``max_step`` is 0. An overdamped shortest wave (short
     tethers: the damping rate 4 D/(l0 m) grows as 1/L^2) has a real eigenvalue, for which RK4
-    allows a larger step than for an oscillatory one."""
+    allows a larger step than for an oscillatory one.
+
+    ``snapped`` (a slack/taut switch has happened: state ``DSC_SNAPPED``): slack snaps pump
+    energy into the shortest waves, which a taut tether leaves empty, and RK4 damps an
+    oscillation of frequency w by the damping ratio zeta_num = (w h)^5/144 per unit time
+    (|R(i w h)| = 1 - (w h)^6/144 + ...). Then w h is also bounded so that zeta_num <=
+    max(RK4_ZETA_FRACTION * zeta, RK4_ZETA_FLOOR) (zeta: the physical damping ratio of that
+    wave): the presets' damped tethers (zeta ~ 0.8) keep w h = 1, an undamped one (D_T = 0)
+    gets w h ~ 0.2."""
     L_dep = p[L.P_LT] if L_dep is None else L_dep
     m = p[L.P_RHO] * L_dep / n
     l0 = L_dep / (n + 1)
     k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
-    factor = RK4_STEP_FACTOR_REAL if b * b - 4.0 * k >= 0.0 else RK4_STEP_FACTOR
+    if b * b - 4.0 * k >= 0.0:
+        factor = RK4_STEP_FACTOR_REAL
+    else:
+        factor = RK4_STEP_FACTOR
+        if snapped:
+            zeta = 0.5 * b / math.sqrt(k)
+            z = max(RK4_ZETA_FRACTION * zeta, RK4_ZETA_FLOOR)
+            factor = min(factor, (144.0 * z) ** 0.2)
     return factor / highest_rate(p, n, L_dep)

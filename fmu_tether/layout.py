@@ -16,8 +16,10 @@ slice                 content
 ``INT`` (6)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J],
                       W_reel [J] (work of the tether on the spool: elastic energy given up by pay-out),
                       E_paid [J] (mechanical energy change by the paid-out tether's mass transport)
-``DSC`` (2)           discrete states (zero derivative, changed only at events): released (0/1),
-                      t_release [s] (-1 before the release)
+``DSC`` (3)           discrete states (zero derivative, changed only at events): released (0/1),
+                      t_release [s] (-1 before the release), snapped (0/1: a segment's
+                      slack/taut switch has been located; the automatic step then also
+                      bounds RK4's numerical damping, see ``dynamics.auto_max_step``)
 ====================  =========================================================
 
 All offsets are plain integer functions of n so numba kernels and Python share them.
@@ -31,8 +33,8 @@ N_INT = 6
 INT_J_E, INT_J_L, INT_W_ACT, INT_W_DISS, INT_W_REEL, INT_E_PAID = 0, 1, 2, 3, 4, 5
 N_DEP = 2
 DEP_L, DEP_LDOT = 0, 1
-N_DSC = 2
-DSC_RELEASED, DSC_T_RELEASE = 0, 1
+N_DSC = 3
+DSC_RELEASED, DSC_T_RELEASE, DSC_SNAPPED = 0, 1, 2
 
 
 @nb.njit(cache=True, inline="always")

@@ -78,6 +78,7 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
     y[L.off_dep(n) + L.DEP_LDOT] = max(values["v_eject"], 0.0) if values["deployer"] == "brake" else 0.0
     y[L.off_dsc(n) + L.DSC_RELEASED] = 0.0
     y[L.off_dsc(n) + L.DSC_T_RELEASE] = -1.0
+    y[L.off_dsc(n) + L.DSC_SNAPPED] = 0.0
     return y
 
 
@@ -126,8 +127,9 @@ class TetherModel:
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
-        self._auto_key = None  # shortest length L_lo of the last automatic step choice
+        self._auto_key = None  # (shortest length L_lo, snapped) of the last automatic step choice
         self._i_L = L.off_dep(n) + L.DEP_L
+        self._i_snap = L.off_dsc(n) + L.DSC_SNAPPED
         self._brake = self.values["deployer"] == "brake"
         self._L_max, self._L_min = float(self.p[L.P_LMAX]), float(self.p[L.P_LMIN])
         self._v = 0.0  # v_reel [m/s]
@@ -211,9 +213,11 @@ class TetherModel:
             if (v > 0.0 and Ld >= self._L_max) or (v < 0.0 and Ld <= self._L_min):
                 v = 0.0
             L_lo = max(min(Ld, Ld + v * h), self._L_min)
-        if L_lo != self._auto_key:
-            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo)
-            self._auto_key = L_lo
+        snapped = bool(self.y[self._i_snap] > 0.5)
+        key = (L_lo, snapped)
+        if key != self._auto_key:
+            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
+            self._auto_key = key
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
                 v_reel: float | None = None, release: bool | None = None) -> bool:
@@ -284,7 +288,8 @@ class TetherModel:
         return True
 
     def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
-        if (self._v != 0.0 or self._brake or self._auto_key is None) and self.values["max_step"] <= 0.0:
+        if (self._v != 0.0 or self._brake or self._auto_key is None
+                or (self.y[self._i_snap] > 0.5) != self._auto_key[1]) and self.values["max_step"] <= 0.0:
             self._update_step(h)
         h_last, nsub = self._h_nsub
         if h != h_last:
