@@ -410,9 +410,9 @@ def _normalise_quaternions(y, n):
 def _deriv_taut(t, y, p, u, n, dy, work, rec):
     """:func:`deriv_mode` with every segment pulling (REG_PULL, or the bilateral law of
     slack off): the arithmetic of the kernel before event location, without the regime
-    branches (the taut tether's fast path). If ``rec`` has room (2 (n + 1)), the raw
-    ``c (l - l0)`` and ``f`` of every segment go into rec[2 j], rec[2 j + 1] (the check of
-    :func:`_taut_step_certain`)."""
+    branches (the taut tether's fast path). If ``rec`` has room (3), the smallest raw
+    ``c (l - l0)`` and ``f`` over the uncut segments and the largest relative velocity 1-norm
+    of their ends go into rec[0:3] (for :func:`_deriv_state` and :func:`_taut_step_certain`)."""
     nb_ = n + 2
     iv = L.off_v(n)
     iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
@@ -459,7 +459,8 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
-    n_rec = rec.shape[0] // 2
+    do_rec = rec.shape[0] >= 3
+    min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
     n_seg = n if released else n + 1
     F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
     for j in range(n + 1):
@@ -479,9 +480,14 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
         f = f_el + d_seg * (ldot - l * l0rate)
         if j == 0:
             f += F_par
-        if j < n_rec:
-            rec[2 * j] = f_el
-            rec[2 * j + 1] = f
+        if do_rec and j < n_seg:
+            if f_el < min_fel:
+                min_fel = f_el
+            if f < min_f:
+                min_f = f
+            vr = abs(bvx - avx) + abs(bvy - avy) + abs(bvz - avz)
+            if vr > max_vr:
+                max_vr = vr
         if released and j == n:  # the capsule's segment is cut
             f = 0.0
             f_el = 0.0
@@ -514,6 +520,8 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
         pfx, pfy, pfz = fx, fy, fz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
+    if do_rec:
+        rec[0], rec[1], rec[2] = min_fel, min_f, max_vr
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
@@ -694,7 +702,7 @@ def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode):
 #: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
 #: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept)
 ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
-ROW_REC = 14  # the last stage's segment forces (fast path), 2 (n + 1) long
+ROW_REC = 14  # the fast path's smallest segment forces and largest relative velocity
 N_BUF_ROWS = 15
 #: event location: psi tolerance (strain: 2e-11 of l0, 2e-8 m on a 1 km segment: l is a difference
 #: of ECI positions ~7e6 m, so psi carries ~1e-12 of rounding), bracket
@@ -735,82 +743,42 @@ def _regimes_changed(reg, regc, n_seg):
 @nb.njit(**_JIT)
 def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
     """True if no segment can have left REG_PULL at the end state y of a fast-path step (fixed
-    length only): bounds of the change of every segment's ``c (l - l0)`` and ``f`` from the
-    last stage state yt (forces in ``rec``) to y, by the triangle inequality on the bodies'
-    position and velocity differences (max norms times sqrt 3; rigid-body attachment points
-    with a bound on the rotation's change), against their values at yt. False: run the exact
+    length only): a bound of the change of every segment's ``c (l - l0)`` and ``f`` from the
+    last stage state yt to y (triangle inequality: |d(x_B - x_A)| <= 2 sqrt(3) max|dx| plus the
+    attachments' rotation, |d ldot| <= |d e| |v_rel| + |d v_rel| with |d e| <= 2 |d(x_B - x_A)|/l)
+    against their smallest values at yt (``rec``, :func:`_deriv_taut`). False: run the exact
     check (:func:`segment_regimes`)."""
     idep = L.off_dep(n)
     if y[idep + 1] != 0.0 or yt[idep + 1] != 0.0 or y[idep] != yt[idep]:
         return False
     iv = L.off_v(n)
+    dx, dv = 0.0, 0.0
+    for i in range(iv):
+        a = abs(y[i] - yt[i])
+        if a > dx:
+            dx = a
+    for i in range(iv, 2 * iv):
+        a = abs(y[i] - yt[i])
+        if a > dv:
+            dv = a
+    rot_x, rot_v = 0.0, 0.0
+    for iq, iw, ia in ((L.off_q_s(n), L.off_w_s(n), L.P_AS), (L.off_q_p(n), L.off_w_p(n), L.P_AP)):
+        a1 = abs(p[ia]) + abs(p[ia + 1]) + abs(p[ia + 2])
+        if a1 > 0.0:
+            dq = abs(y[iq] - yt[iq]) + abs(y[iq + 1] - yt[iq + 1]) + abs(y[iq + 2] - yt[iq + 2]) + abs(y[iq + 3] - yt[iq + 3])
+            dw = abs(y[iw] - yt[iw]) + abs(y[iw + 1] - yt[iw + 1]) + abs(y[iw + 2] - yt[iw + 2])
+            w1 = abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])
+            rot_x += 8.0 * dq * a1
+            rot_v += 8.0 * dq * w1 * a1 + 2.0 * dw * a1
+    S3x2 = 3.4641016151377544
+    DX = S3x2 * dx + rot_x
+    DV = S3x2 * dv + rot_v
     l0 = y[idep] / (n + 1)
     c_seg, d_seg = p[L.P_EA] / l0, p[L.P_D] / l0
-    S3 = 1.7320508075688772
-    half_l0, four_inv_l0 = 0.5 * l0, 4.0 / l0
-    dxA, dvA = 0.0, 0.0
-    for j in range(n_seg):
-        ib = j + 1
-        dxB, dvB = 0.0, 0.0
-        for k in range(3):
-            a = abs(y[3 * ib + k] - yt[3 * ib + k])
-            if a > dxB:
-                dxB = a
-            a = abs(y[iv + 3 * ib + k] - yt[iv + 3 * ib + k])
-            if a > dvB:
-                dvB = a
-        if j == 0 or j == n:  # rigid-body attachment: add the rotation's share
-            if j == 0:
-                ib_, iq, iw, ia = 0, L.off_q_s(n), L.off_w_s(n), L.P_AS
-            else:
-                ib_, iq, iw, ia = n + 1, L.off_q_p(n), L.off_w_p(n), L.P_AP
-            a1 = abs(p[ia]) + abs(p[ia + 1]) + abs(p[ia + 2])
-            if a1 > 0.0:
-                dq = 0.0
-                dw = 0.0
-                w1 = 0.0
-                for k in range(4):
-                    dq += abs(y[iq + k] - yt[iq + k])
-                for k in range(3):
-                    dw += abs(y[iw + k] - yt[iw + k])
-                    w1 += abs(y[iw + k])
-                rx = 8.0 * dq * a1
-                rv = 8.0 * dq * w1 * a1 + 2.0 * dw * a1
-            else:
-                rx, rv = 0.0, 0.0
-            if j == 0:
-                dx0, dv0 = 0.0, 0.0
-                for k in range(3):
-                    a = abs(y[k] - yt[k])
-                    if a > dx0:
-                        dx0 = a
-                    a = abs(y[iv + k] - yt[iv + k])
-                    if a > dv0:
-                        dv0 = a
-                dxA, dvA = dx0 + rx, dv0 + rv
-            else:
-                dxB, dvB = dxB + rx, dvB + rv
-        DX = S3 * (dxA + dxB)
-        DV = S3 * (dvA + dvB)
-        f_el4, f4 = rec[2 * j], rec[2 * j + 1]
-        # f_el4 > c DX > 0 gives l4 > l0; DX <= l0/2 then bounds 1/(l4 - DX) by 2/l0
-        if f_el4 - c_seg * DX <= 0.0 or DX > half_l0:
-            return False
-        # relative velocity at y (1-norm, CMs plus |w| |a| of an attachment):
-        # |d ldot| <= |d e| |v_rel| + |d v_rel|, |d e| <= 2 DX / l
-        b, a_ = 3 * (j + 1), 3 * j
-        vr = abs(y[iv + b] - y[iv + a_]) + abs(y[iv + b + 1] - y[iv + a_ + 1]) + abs(y[iv + b + 2] - y[iv + a_ + 2])
-        if j == 0:
-            iw = L.off_w_s(n)
-            vr += (abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])) * (abs(p[L.P_AS]) + abs(p[L.P_AS + 1]) + abs(p[L.P_AS + 2]))
-        if j == n:
-            iw = L.off_w_p(n)
-            vr += (abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])) * (abs(p[L.P_AP]) + abs(p[L.P_AP + 1]) + abs(p[L.P_AP + 2]))
-        dldot = four_inv_l0 * DX * vr + DV
-        if f4 - c_seg * DX - d_seg * dldot <= 0.0:
-            return False
-        dxA, dvA = dxB, dvB
-    return True
+    if DX > 0.5 * l0 or rec[0] - c_seg * DX <= 0.0:
+        return False
+    dldot = 4.0 / l0 * DX * rec[2] + DV
+    return rec[1] - c_seg * DX - d_seg * dldot > 0.0
 
 
 @nb.njit(**_JIT)
@@ -819,9 +787,8 @@ def _deriv_state(t, y, p, u, n, dy, work, reg, rec, n_seg):
     every uncut segment pulls. Tries the taut fast path first (:func:`_deriv_taut`, segment
     forces recorded in ``rec``) and falls back to :func:`deriv_mode` if a segment does not pull."""
     _deriv_taut(t, y, p, u, n, dy, work, rec)
-    for j in range(n_seg):
-        if rec[2 * j] <= 0.0 or rec[2 * j + 1] <= 0.0:
-            return deriv_mode(t, y, p, u, n, dy, work, MODE_STATE, rec[0:0], reg, rec[0:0])
+    if rec[0] <= 0.0 or rec[1] <= 0.0:
+        return deriv_mode(t, y, p, u, n, dy, work, MODE_STATE, rec[0:0], reg, rec[0:0])
     for j in range(n + 1):
         reg[j] = REG_PULL
     return 1.0
