@@ -653,9 +653,9 @@ def rk4_step(t, y, p, u, n, dt, buf):
     e = buf[ROW_PSI][0:0]
     if p[L.P_SLACK] > 0.5:
         deriv_mode(t, y0, p, u, n, buf[0], buf[5], MODE_STATE, e, e, e)
-        return _rk4_stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_STATE)
+        return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_STATE)
     _deriv_taut(t, y0, p, u, n, buf[0], buf[5], e)
-    return _rk4_stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_BILATERAL)
+    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_BILATERAL)
 
 
 @nb.njit(**_JIT)
@@ -696,11 +696,99 @@ def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode):
     return ok
 
 
+#: damping of the Chebyshev method (Sommeijer, Shampine & Verwer 1998: eps = 2/13)
+RKC_EPS = 2.0 / 13.0
+
+
+@nb.njit(**_JIT)
+def rkc_beta(s):
+    """Real stability boundary of the s-stage damped RKC2 method: (1 + w0)/w1."""
+    w0 = 1.0 + RKC_EPS / (s * s)
+    Tm2, Tm1 = 1.0, w0
+    dTm2, dTm1 = 0.0, 1.0
+    ddTm2, ddTm1 = 0.0, 0.0
+    for _j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    return (1.0 + w0) * ddTm1 / dTm1
+
+
+@nb.njit(**_JIT)
+def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
+    """y = y0 advanced by one step of dt [s] of the s-stage (s >= 2) damped second-order
+    Runge-Kutta-Chebyshev method (RKC2, Sommeijer, Shampine & Verwer 1998, eps = 2/13), k1 =
+    f(y0) given: stable on the negative real axis up to :func:`rkc_beta` (~0.65 s^2) with s
+    derivative evaluations, for the overdamped bead chain of a short tether. Regimes as in
+    :func:`_rk4_stages`. False if y became non-finite."""
+    N = y.shape[0]
+    work = buf[5]
+    reg = buf[ROW_REG]
+    e = reg[0:0]
+    w0 = 1.0 + RKC_EPS / (s * s)
+    # w1 = T_s'(w0)/T_s''(w0)
+    Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
+    for _j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    w1 = dTm1 / ddTm1
+    # b_j = T_j''/T_j'^2 (j >= 2), b_0 = b_1 = b_2; a_j = 1 - b_j T_j
+    T2, dT2, ddT2 = 2.0 * w0 * w0 - 1.0, 4.0 * w0, 4.0
+    b2 = ddT2 / (dT2 * dT2)
+    bm2, bm1 = b2, b2  # b_{j-2}, b_{j-1}
+    am1 = 1.0 - b2 * w0  # a_1
+    Ya, Yb, Yc, F = buf[1], buf[2], buf[4], buf[3]
+    for i in range(N):
+        Ya[i] = y0[i]
+        Yb[i] = y0[i] + b2 * w1 * dt * k1[i]
+    taut = mode == MODE_BILATERAL
+    Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
+    for j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        bj = ddT / (dT * dT) if j > 2 else b2
+        mu = 2.0 * bj * w0 / bm1
+        nu = -bj / bm2
+        mut = 2.0 * bj * w1 / bm1
+        gat = -am1 * mut
+        if taut:
+            _deriv_taut(t, Yb, p, u, n, F, work, e)
+        else:
+            deriv_mode(t, Yb, p, u, n, F, work, mode, reg, e, e)
+        for i in range(N):  # increments form: a state with zero rate stays exactly constant
+            y0i = y0[i]
+            Yc[i] = y0i + (mu * (Yb[i] - y0i) + nu * (Ya[i] - y0i) + mut * dt * F[i] + gat * dt * k1[i])
+        Ya, Yb, Yc = Yb, Yc, Ya
+        bm2, bm1 = bm1, bj
+        am1 = 1.0 - bj * T
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    ok = True
+    for i in range(N):
+        y[i] = Yb[i]
+        if not math.isfinite(y[i]):
+            ok = False
+    return ok
+
+
+@nb.njit(**_JIT)
+def _stages(t, y0, y, p, u, n, dt, buf, k1, mode):
+    """One step of the method chosen for this call: RK4, or RKC2 with buf[ROW_STATS, 9] stages."""
+    s = int(buf[ROW_STATS, 9])
+    if s >= 2:
+        return _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s)
+    return _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode)
+
+
 #: rows of the scratch buffer (:func:`make_buffers`): 0-3 RK4 stages, 4 stage state, 5 work,
 #: then the event location's: regimes frozen in the step, psi at its start, the step's start
 #: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
 #: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
-#: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept)
+#: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept;
+#: 9: an input: stages of the RKC2 method for the call, 0 for RK4, see :func:`_stages`)
 ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
 ROW_REC = 14  # the fast path's smallest segment forces and largest relative velocity
 N_BUF_ROWS = 15
@@ -795,7 +883,7 @@ def _deriv_state(t, y, p, u, n, dy, work, reg, rec, n_seg):
 
 
 @nb.njit(**_JIT)
-def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
     """One RK4 step of dt [s] from time t, in place, with the segments' regime switches
     located (slack on). Inside a step every segment keeps the regime of the step's start
     (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order; with every segment
@@ -827,16 +915,18 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
             stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
         k1 = buf[k1_row]
         smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
+        if smode == MODE_FROZEN and stats[9] >= 2.0:  # RKC only while every segment pulls
+            return 1, k1_row, rem
         for i in range(N):
             y0[i] = y[i]
-        if not _rk4_stages(t, y0, y, p, u, n, rem, buf, k1, smode):
-            return 0, -1
+        if not _stages(t, y0, y, p, u, n, rem, buf, k1, smode):
+            return 0, -1, 0.0
         _post_step(y, p, n, brake, L_max)
         if want_k1:
             row_n = ROW_K1N if k1_row == 0 else 0
             pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], n_seg)
             changed = _regimes_changed(reg, regc, n_seg)
-        elif smode == MODE_BILATERAL and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
+        elif smode == MODE_BILATERAL and stats[9] < 2.0 and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
             changed = False
         else:
             stats[5] += 1.0
@@ -855,8 +945,8 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
                 for j in range(n + 1):
                     reg[j] = regc[j]
                 stats[8] = pull_n
-                return 1, row_n
-            return 1, -1
+                return 1, row_n, 0.0
+            return 1, -1, 0.0
         events += 1
         stats[0] += 1.0
         # Illinois on Psi over (0, rem): Psi(0) >= 0 (the start's regimes), Psi(rem) = fb < 0
@@ -869,8 +959,8 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
             c = b - fb * (b - a) / (fb - fa)
             if not (a < c < b):
                 c = 0.5 * (a + b)
-            if not _rk4_stages(t, y0, y, p, u, n, c, buf, k1, smode):
-                return 0, -1
+            if not _stages(t, y0, y, p, u, n, c, buf, k1, smode):
+                return 0, -1, 0.0
             _post_step(y, p, n, brake, L_max)
             segment_regimes(y, p, u, n, work, reg, regc, psic)
             fc = _psi_min(psic, n_seg)
@@ -892,8 +982,8 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         if -fb_true > stats[3]:
             stats[3] = -fb_true
         if not at_b:
-            if not _rk4_stages(t, y0, y, p, u, n, b, buf, k1, smode):
-                return 0, -1
+            if not _stages(t, y0, y, p, u, n, b, buf, k1, smode):
+                return 0, -1, 0.0
             _post_step(y, p, n, brake, L_max)
         y[L.off_dsc(n) + L.DSC_SNAPPED] = 1.0
         t += b
@@ -902,8 +992,38 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         if rem <= EV_T_TOL * dt:
             if want_k1:
                 stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
-                return 1, 0
-            return 1, -1
+                return 1, 0, 0.0
+            return 1, -1, 0.0
+
+
+@nb.njit(**_JIT)
+def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+    """One step of dt [s] with the slack switches located (:func:`_step_events_core`, whose
+    docstring has the details). With RKC2 chosen for the call (buf[ROW_STATS, 9] >= 2) the
+    stabilised step runs only while every segment pulls; from a state where one does not (or
+    after a switch inside the step) the rest of dt is done in RK4 pieces at RK4's stability
+    limit. Returns (status, row): status 0 on failure (non-finite state), 1 on success; row:
+    the buffer row holding k1 of the end state, or -1."""
+    stats = buf[ROW_STATS]
+    st, k1_row, rem = _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max)
+    if st == 0 or rem <= 0.0:
+        return st, k1_row
+    s = stats[9]
+    m = int(math.ceil(rkc_beta(int(s)) / (RKC_SAFETY * 2.0) * rem / dt))
+    if m < 1:
+        m = 1
+    stats[9] = 0.0
+    h = rem / m
+    t1 = t + (dt - rem)
+    for i in range(m):
+        st, k1_row, _r = _step_events_core(t1 + i * h, y, p, u, n, h, buf, k1_row,
+                                           want_k1 or i < m - 1, brake, L_max)
+        if st == 0:
+            break
+    stats[9] = s
+    if st == 0:
+        return 0, -1
+    return 1, k1_row if want_k1 else -1
 
 
 @nb.njit(**_JIT)
@@ -1280,6 +1400,36 @@ def highest_rate(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
     if disc < 0.0:
         return math.sqrt(k)
     return 0.5 * (b + math.sqrt(disc))
+
+
+def overdamped(p: np.ndarray, n: int, L_dep: float) -> bool:
+    """True if the shortest wave of the bead chain at deployed length L_dep [m] is overdamped
+    (real eigenvalues: the damping rate 4 D/(l0 m) dominates, short tethers)."""
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
+    return b * b - 4.0 * k >= 0.0
+
+
+#: stabilised steps (RKC2) for overdamped short tethers: used when the RK4 step would be below
+#: h / RKC_MIN_GAIN; the RKC step is at most RKC_MAX_STEP [s] (accuracy of the slow motion and
+#: the weakly damped transverse waves), its stage count s the smallest with
+#: rkc_beta(s) >= RKC_SAFETY * dt * |lambda_max|
+RKC_MIN_GAIN, RKC_MAX_STEP, RKC_SAFETY = 4.0, 0.01, 1.25
+
+
+def rkc_choice(p: np.ndarray, n: int, L_dep: float, h: float) -> tuple[float, int]:
+    """(internal step [s], RKC2 stages) for a communication step h [s] at deployed length L_dep
+    [m]; stages 0: RK4 at :func:`auto_max_step`."""
+    ms = auto_max_step(p, n, L_dep)
+    if not overdamped(p, n, L_dep) or h <= RKC_MIN_GAIN * ms:
+        return ms, 0
+    dt = h / math.ceil(h / RKC_MAX_STEP - 1e-9)
+    need = RKC_SAFETY * dt * highest_rate(p, n, L_dep)
+    s = 2
+    while rkc_beta(s) < need:
+        s += 1
+    return dt, s
 
 
 #: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.

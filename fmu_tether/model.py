@@ -126,6 +126,9 @@ class TetherModel:
         self.l_S_eq = float(self.eq.seg_len[0])
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
+        self.buf = dyn.make_buffers(n)
+        #: stabilised (RKC2) steps for overdamped short tethers (automatic step only)
+        self.stabilised = True
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
         self._auto_key = None  # (shortest length L_lo, snapped) of the last automatic step choice
         self._i_L = L.off_dep(n) + L.DEP_L
@@ -135,7 +138,6 @@ class TetherModel:
         self._v = 0.0  # v_reel [m/s]
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
-        self.buf = dyn.make_buffers(n)
         self.out = np.zeros(L.n_outputs(n))
         self.u = np.zeros(L.N_INPUT)  # kernel inputs: F_act [N], v_reel [m/s]
         self.F_act = 0.0
@@ -196,6 +198,7 @@ class TetherModel:
     @max_step.setter
     def max_step(self, value: float) -> None:
         self._max_step = float(value)
+        self.buf[dyn.ROW_STATS, 9] = 0  # RK4 unless the automatic choice says otherwise
         self._h_nsub = (None, 1)
         self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
 
@@ -214,9 +217,13 @@ class TetherModel:
                 v = 0.0
             L_lo = max(min(Ld, Ld + v * h), self._L_min)
         snapped = bool(self.y[self._i_snap] > 0.5)
-        key = (L_lo, snapped)
+        key = (L_lo, snapped, h)
         if key != self._auto_key:
-            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
+            ms, s = dyn.rkc_choice(self.p, self.n, L_lo, h) if self.stabilised else (0.0, 0)
+            if s == 0:
+                ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
+            self.max_step = ms
+            self.buf[dyn.ROW_STATS, 9] = s
             self._auto_key = key
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
@@ -289,7 +296,8 @@ class TetherModel:
 
     def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
         if (self._v != 0.0 or self._brake or self._auto_key is None
-                or (self.y[self._i_snap] > 0.5) != self._auto_key[1]) and self.values["max_step"] <= 0.0:
+                or (self.y[self._i_snap] > 0.5) != self._auto_key[1]
+                or h != self._auto_key[2]) and self.values["max_step"] <= 0.0:
             self._update_step(h)
         h_last, nsub = self._h_nsub
         if h != h_last:
