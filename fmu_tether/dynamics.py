@@ -1415,7 +1415,7 @@ def overdamped(p: np.ndarray, n: int, L_dep: float) -> bool:
 #: h / RKC_MIN_GAIN; the RKC step is at most RKC_MAX_STEP [s] (accuracy of the slow motion and
 #: the weakly damped transverse waves), its stage count s the smallest with
 #: rkc_beta(s) >= RKC_SAFETY * dt * |lambda_max|
-RKC_MIN_GAIN, RKC_MAX_STEP, RKC_SAFETY = 4.0, 0.01, 1.25
+RKC_MIN_GAIN, RKC_MAX_STEP, RKC_SAFETY = 4.0, 0.005, 1.25
 
 
 def rkc_choice(p: np.ndarray, n: int, L_dep: float, h: float) -> tuple[float, int]:

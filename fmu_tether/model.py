@@ -219,7 +219,10 @@ class TetherModel:
         snapped = bool(self.y[self._i_snap] > 0.5)
         key = (L_lo, snapped, h)
         if key != self._auto_key:
-            ms, s = dyn.rkc_choice(self.p, self.n, L_lo, h) if self.stabilised else (0.0, 0)
+            # stabilised steps while paying out or at fixed length; reeling in (slack, chattering
+            # switches) keeps RK4, see docs/model.md
+            stab = self.stabilised and (self._brake or self._v >= 0.0)
+            ms, s = dyn.rkc_choice(self.p, self.n, L_lo, h) if stab else (0.0, 0)
             if s == 0:
                 ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
             self.max_step = ms
