@@ -788,7 +788,8 @@ def _stages(t, y0, y, p, u, n, dt, buf, k1, mode):
 #: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
 #: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
 #: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept;
-#: 9: an input: stages of the RKC2 method for the call, 0 for RK4, see :func:`_stages`)
+#: 9: an input: stages of the RKC2 method for the call, 0 for RK4, see :func:`_stages`;
+#: 10: an input: 1 = no event location (a step beyond RK4's stability limit))
 ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
 ROW_REC = 14  # the fast path's smallest segment forces and largest relative velocity
 N_BUF_ROWS = 15
@@ -1057,7 +1058,7 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
     idep = L.off_dep(n)
     brake = p[L.P_DEPLOYER] > 0.5
     L_max, L_min = p[L.P_LMAX], p[L.P_LMIN]
-    events = p[L.P_SLACK] > 0.5
+    events = p[L.P_SLACK] > 0.5 and buf[ROW_STATS, 10] < 0.5
     if not brake:
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
@@ -1432,6 +1433,9 @@ def rkc_choice(p: np.ndarray, n: int, L_dep: float, h: float) -> tuple[float, in
     return dt, s
 
 
+#: RK4's stability boundary on the axes (2.785 real, 2.828 imaginary): beyond it (a user
+#: max_step) the slack switches are not located (buf[ROW_STATS, 10], set by the model)
+RK4_STABILITY_LIMIT = 2.8
 #: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.
 RK4_STEP_FACTOR = 1.0
 #: for a real (overdamped) eigenvalue: RK4 is stable up to |lambda h| = 2.785 on the real axis

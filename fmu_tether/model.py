@@ -199,6 +199,12 @@ class TetherModel:
     def max_step(self, value: float) -> None:
         self._max_step = float(value)
         self.buf[dyn.ROW_STATS, 9] = 0  # RK4 unless the automatic choice says otherwise
+        # beyond RK4's stability limit (a user max_step) slack switches are not located: an
+        # unstable run must still diverge (and be discarded), not be kept finite by the
+        # switches that cut its steps into pieces
+        L_dep = self.y[self._i_L] if hasattr(self, "y") else self.p[L.P_LT]
+        unstable = self._max_step * dyn.highest_rate(self.p, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
+        self.buf[dyn.ROW_STATS, 10] = 1.0 if unstable else 0.0
         self._h_nsub = (None, 1)
         self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
 
@@ -227,6 +233,8 @@ class TetherModel:
                 ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
             self.max_step = ms
             self.buf[dyn.ROW_STATS, 9] = s
+            if s >= 2:  # the stabilised method is stable at this step
+                self.buf[dyn.ROW_STATS, 10] = 0.0
             self._auto_key = key
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,

@@ -153,10 +153,8 @@ def test_state_with_nan_is_refused_by_the_fmu(fmu20):
 
 
 def test_divergence_is_a_discard_without_nan(fmu20):
-    # max_step far above the stability limit (about 0.05 s here). Slack off: with slack on the
-    # located slack switches cut the unstable steps into pieces and the tether, mostly slack,
-    # stays finite (bounded garbage, no divergence: issue 10)
-    with PlantFMU(fmu20, "backswing", {"max_step": 5.0, "slack": False}) as plant:
+    # max_step far above the stability limit (about 0.05 s here)
+    with PlantFMU(fmu20, "backswing", {"max_step": 5.0}) as plant:
         ok, k = True, 0
         while ok and k < 200:
             before = plant.outputs()
@@ -166,10 +164,10 @@ def test_divergence_is_a_discard_without_nan(fmu20):
         assert not ok, "the unstable integration never diverged"
         assert plant.time == t
         after = plant.outputs()
-        # state not committed; the last committed state is huge but finite (only the payload's
-        # osculating-orbit elements of such a state are NaN)
-        orbit = [L.O[k] for k in ("perigee_alt_P", "apogee_alt_P", "ecc_P")]
-        assert np.all(np.isfinite(np.delete(after, orbit))) and np.array_equal(before, after, equal_nan=True)
+        # state not committed; the last committed state is huge but finite: only the outputs
+        # that square it (energies) or the payload's osculating orbit may overflow there
+        big = [L.O[k] for k in ("E_kin_rel", "E_mech", "perigee_alt_P", "apogee_alt_P", "ecc_P")]
+        assert np.all(np.isfinite(np.delete(after, big))) and np.array_equal(before, after, equal_nan=True)
         assert any(s == 2 and "diverged" in m for s, m in plant.messages)
     with PlantFMU(fmu20) as plant:
         before = plant.outputs()
