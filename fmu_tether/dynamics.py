@@ -123,9 +123,10 @@ def _add_torque(R, a, iA, p, F, tau):
 
 @nb.njit(**_JIT)
 def segment_force(l, ldot, l0, EA, D, F_add, slack):
-    """Force carried by a segment of length l [m], rate ldot [m/s]: tension positive [N]."""
+    """Force carried by a segment of length l [m], rate ldot [m/s]: tension positive [N].
+    With ``slack``: ``max(0, EA (l - l0)/l0 + D ldot/l0 + F_add)`` while l > l0, else 0."""
     f = EA * (l - l0) / l0 + D * ldot / l0 + F_add
-    if slack > 0.5 and f < 0.0:
+    if slack > 0.5 and (l <= l0 or f < 0.0):  # a slack segment carries nothing, a taut one only pulls
         f = 0.0
     return f
 
@@ -176,11 +177,42 @@ def _momentum_flux(y, n, Q0, m_b, mu, dy, gS):
     return P_mass
 
 
+#: modes of :func:`deriv_mode`
+MODE_BILATERAL, MODE_STATE, MODE_FROZEN = 0, 1, 2
+#: segment regimes (slack on): slack (l <= l0, carries nothing), pulling (l > l0, T = f > 0),
+#: taut but unloading faster than it can pull (l > l0, f <= 0: carries nothing, keeps W_T)
+REG_SLACK, REG_PULL, REG_UNLOAD = 0, 1, 2
+
+
 @nb.njit(**_JIT)
 def deriv(t, y, p, u, n, dy, work):
     """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
-    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads. A pure function of (t, y, p, u): an
-    integrator with event location can call it as it likes. ``work``: scratch, len >= 64.
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads; ``work``: scratch, len >= 64. Every
+    segment's regime follows from the state (:func:`deriv_mode`, MODE_STATE); the integrator
+    freezes the regimes inside a step and locates their switches (:func:`rk4_step_events`)."""
+    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
+    deriv_mode(t, y, p, u, n, dy, work, mode, work[64:64], work[64:64], work[64:64])
+
+
+@nb.njit(**_JIT)
+def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
+    """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads, with the segments' regimes chosen by
+    ``mode``. ``work``: scratch, len >= 64.
+
+    Tension law (slack on): segment j carries ``T_j = max(0, f_j)`` while ``l_j > l0`` and
+    nothing while ``l_j <= l0``, ``f_j = c (l_j - l0) + d ldot_rel (+ F_act for j = 0, winch)``.
+    So T jumps from 0 to ``d*ldot`` when a slack segment is stretched through l0 (it does not
+    pull before it is taut) and has a kink where f_j crosses 0. Three smooth regimes
+    (REG_SLACK, REG_PULL, REG_UNLOAD) and their event function psi_j (>= 0 inside the regime,
+    strain units): SLACK ``-(l - l0)/l0``, PULL ``min((l - l0)/l0, f/EA)``, UNLOAD
+    ``min((l - l0)/l0, -f/EA)``.
+
+    Modes: MODE_BILATERAL (slack off: springs also push; with every segment pulling it is also
+    the frozen law), MODE_STATE (regimes from the state, written to ``reg_out`` if it has room;
+    returns 1.0 if every uncut segment pulls), MODE_FROZEN (regimes read from ``reg_in``, the
+    force law continued smoothly across psi = 0). The regimes alone and the event functions:
+    :func:`segment_regimes`. ``psi_out``: unused (kept for the call signature).
 
     Variable length (Kim & Vadali 1995 style): the deployed length L is a state; n beads,
     segment unstretched length l0 = L/(n+1), bead mass rho_T*L/n. Paid-out tether leaves the
@@ -218,6 +250,7 @@ def deriv(t, y, p, u, n, dy, work):
     _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
+    all_pull = True  # MODE_STATE: every (uncut) segment pulling
     # velocities -> position rates
     for k in range(3 * nb_):
         dy[k] = y[iv + k]
@@ -257,11 +290,21 @@ def deriv(t, y, p, u, n, dy, work):
         f = f_el + d_seg * (ldot - l * l0rate)
         if j == 0:
             f += F_par
-        if slack > 0.5:
-            if f < 0.0:
+        r = REG_PULL
+        if mode != MODE_BILATERAL:
+            if mode == MODE_FROZEN:
+                r = int(reg_in[j])
+            else:
+                r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+                if r != REG_PULL and j < n_seg:
+                    all_pull = False
+                if j < reg_out.shape[0]:
+                    reg_out[j] = r
+            if r == REG_SLACK:
                 f = 0.0
-            if f_el < 0.0:
                 f_el = 0.0
+            elif r == REG_UNLOAD:
+                f = 0.0
         if released and j == n:  # the capsule's segment is cut
             f = 0.0
             f_el = 0.0
@@ -272,7 +315,7 @@ def deriv(t, y, p, u, n, dy, work):
         # power bookkeeping: total = elastic (conservative) + actuator + rest
         p_tot = -f * ldot
         p_act = 0.0
-        if j == 0 and (slack <= 0.5 or f > 0.0):  # a slack segment carries no F_act
+        if j == 0 and r == REG_PULL:  # a slack or unloading segment carries no F_act
             p_act = -F_par * ldot
         P_act += p_act
         P_rest += p_tot + f_el * ldot - p_act
@@ -352,6 +395,7 @@ def deriv(t, y, p, u, n, dy, work):
     dy[ii + L.INT_W_DISS] = -P_rest
     dy[ii + L.INT_W_REEL] = P_l0
     dy[ii + L.INT_E_PAID] = P_mass
+    return 1.0 if all_pull else 0.0
 
 
 @nb.njit(**_JIT)
@@ -363,28 +407,624 @@ def _normalise_quaternions(y, n):
 
 
 @nb.njit(**_JIT)
+def _deriv_taut(t, y, p, u, n, dy, work, rec):
+    """:func:`deriv_mode` with every segment pulling (REG_PULL, or the bilateral law of
+    slack off): the arithmetic of the kernel before event location, without the regime
+    branches (the taut tether's fast path). If ``rec`` has room (3), the smallest raw
+    ``c (l - l0)`` and ``f`` over the uncut segments and the largest relative velocity 1-norm
+    of their ends go into rec[0:3] (for :func:`_deriv_state` and :func:`_taut_step_certain`)."""
+    nb_ = n + 2
+    iv = L.off_v(n)
+    iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
+    idep, idsc = L.off_dep(n), L.off_dsc(n)
+    mu = p[L.P_MU]
+    F_act = u[L.U_F_ACT]
+    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[idsc + L.DSC_RELEASED] > 0.5
+    l0dot = Ldot / (n + 1)
+    moving = Ldot != 0.0  # pay-out / reel-in terms (skipped at fixed length: the paper's case)
+    inv_l0 = 1.0 / l0
+    l0rate = l0dot * inv_l0
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S = work[18:21], work[21:24]
+    att_P, vatt_P = work[24:27], work[27:30]
+    F_S, F_P = work[30:33], work[33:36]  # tether force at the attachment points (N frame)
+    tau_S, tau_P = work[36:39], work[39:42]
+    G_S, G_P = work[42:45], work[45:48]  # gravity forces on the rigid bodies
+    for k in range(30, 48):
+        work[k] = 0.0
+    _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+
+    # velocities -> position rates
+    for k in range(3 * nb_):
+        dy[k] = y[iv + k]
+
+    # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
+    # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
+    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity
+    # + the momentum flux of the tether passing through it.
+    c_seg = EA / l0
+    d_seg = D / l0
+    inv_mb = 1.0 / m_b
+    rho = p[L.P_RHO]
+    P_act = 0.0
+    P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
+    P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
+    stretch = 0.0
+    T_exit = 0.0
+    ax, ay, az = att_S[0], att_S[1], att_S[2]
+    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+    pfx, pfy, pfz = 0.0, 0.0, 0.0
+    do_rec = rec.shape[0] >= 3
+    min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
+    n_seg = n if released else n + 1
+    F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
+    for j in range(n + 1):
+        if j == n:
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
+        else:
+            b = 3 * (j + 1)
+            bx, by, bz = y[b], y[b + 1], y[b + 2]
+            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        inv_l = 1.0 / l
+        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
+        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * (ldot - l * l0rate)
+        if j == 0:
+            f += F_par
+        if do_rec and j < n_seg:
+            if f_el < min_fel:
+                min_fel = f_el
+            if f < min_f:
+                min_f = f
+            vr = abs(bvx - avx) + abs(bvy - avy) + abs(bvz - avz)
+            if vr > max_vr:
+                max_vr = vr
+        if released and j == n:  # the capsule's segment is cut
+            f = 0.0
+            f_el = 0.0
+        else:
+            stretch += l - l0
+        if j == 0:
+            T_exit = f
+        # power bookkeeping: total = elastic (conservative) + actuator + rest
+        p_tot = -f * ldot
+        p_act = 0.0
+        if j == 0:
+            p_act = -F_par * ldot
+        P_act += p_act
+        P_rest += p_tot + f_el * ldot - p_act
+        if moving:
+            P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
+        fx, fy, fz = f * ex, f * ey, f * ez
+        if j == 0:
+            F_S[0] += fx
+            F_S[1] += fy
+            F_S[2] += fz
+        else:
+            b = 3 * j  # bead j: this segment pulls it forward, the previous one back
+            x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+            r2 = x0 * x0 + x1 * x1 + x2 * x2
+            k = -mu / (r2 * math.sqrt(r2))
+            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
+            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
+            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
+        pfx, pfy, pfz = fx, fy, fz
+        ax, ay, az = bx, by, bz
+        avx, avy, avz = bvx, bvy, bvz
+    if do_rec:
+        rec[0], rec[1], rec[2] = min_fel, min_f, max_vr
+    F_P[0] -= pfx
+    F_P[1] -= pfy
+    F_P[2] -= pfz
+    gS = work[48:51]  # momentum flux into the station (reel-in)
+    gS[0] = gS[1] = gS[2] = 0.0
+    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
+    if moving:
+        P_mass = _momentum_flux(y, n, rho * Ldot, m_b, mu, dy, gS)
+
+    # rigid bodies
+    M_P = p[L.P_MP]
+    _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
+    _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
+    _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
+    _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
+    bS, bP = iv, iv + 3 * (n + 1)
+    for k in range(3):
+        dy[bS + k] = (F_S[k] + G_S[k] + gS[k]) / M_S
+        dy[bP + k] = (F_P[k] + G_P[k]) / M_P
+    _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
+    _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)
+
+    # deployment: winch (dL/dt held at the commanded rate, see rk4_advance) or brake spool
+    dy[idep] = Ldot
+    dy[idep + 1] = 0.0
+    if brake:
+        # spool of effective mass m_spool: m_spool d2L/dt2 = T_exit - F_brake while slipping;
+        # it sticks (rate 0) while T_exit <= F_brake and never turns backwards
+        F_b = F_act if F_act > 0.0 else 0.0
+        a = (T_exit - F_b) / p[L.P_MSPOOL]
+        if Ldot <= 0.0 and a < 0.0:
+            a = 0.0
+        if Ld >= p[L.P_LMAX] and a > 0.0:
+            a = 0.0
+        dy[idep + 1] = a
+    for k in range(L.N_DSC):
+        dy[idsc + k] = 0.0
+
+    # integrals: criteria and energy bookkeeping
+    Om = p[L.P_OMEGA]
+    ixP = 3 * (n + 1)
+    XP0, XP1 = y[ixP], y[ixP + 1]
+    VP0, VP1, VP2 = y[iv + ixP], y[iv + ixP + 1], y[iv + ixP + 2]
+    # v_P - Omega e_Z x X_P
+    rv0 = VP0 + Om * XP1
+    rv1 = VP1 - Om * XP0
+    E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
+    W_T = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
+    dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
+    dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
+    d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
+    ddot = (dd0 * dv0 + dd1 * dv1 + dd2 * dv2) / d
+    dy[ii + L.INT_J_E] = E_kin_rel + W_T
+    dy[ii + L.INT_J_L] = 0.5 * M_P * ddot * ddot + W_T
+    dy[ii + L.INT_W_ACT] = P_act
+    dy[ii + L.INT_W_DISS] = -P_rest
+    dy[ii + L.INT_W_REEL] = P_l0
+    dy[ii + L.INT_E_PAID] = P_mass
+
+
+@nb.njit(**_JIT)
+def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
+    """The segments' regimes of state y (REG_SLACK, REG_PULL, REG_UNLOAD, as in
+    :func:`deriv_mode`) into ``reg_out``; if ``psi_out`` has room, the event functions psi_j of
+    the regimes ``reg_in`` (>= 0 while segment j is in regime reg_in[j]; strain units) into it.
+    Returns 1.0 if an uncut segment's regime differs from ``reg_in``, else 0.0. The geometry of
+    :func:`deriv_mode` without the forces: the cheap check after a step."""
+    iv = L.off_v(n)
+    EA, D = p[L.P_EA], p[L.P_D]
+    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
+    brake = p[L.P_DEPLOYER] > 0.5
+    released = y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5
+    n_seg = n if released else n + 1
+    l0rate = Ldot / (n + 1) / l0
+    R_S = work[0:9].reshape(3, 3)
+    R_P = work[9:18].reshape(3, 3)
+    att_S, vatt_S = work[18:21], work[21:24]
+    att_P, vatt_P = work[24:27], work[27:30]
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
+    c_seg, d_seg, inv_EA = EA / l0, D / l0, 1.0 / EA
+    F_par = 0.0 if brake else u[L.U_F_ACT]
+    want_psi = psi_out.shape[0] > n
+    changed = False
+    ax, ay, az = att_S[0], att_S[1], att_S[2]
+    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
+    for j in range(n_seg):
+        if j == n:
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
+        else:
+            b = 3 * (j + 1)
+            bx, by, bz = y[b], y[b + 1], y[b + 2]
+            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+        dx, dyy, dz = bx - ax, by - ay, bz - az
+        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+        ldot = (dx * (bvx - avx) + dyy * (bvy - avy) + dz * (bvz - avz)) / l
+        f_el = c_seg * (l - l0)
+        f = f_el + d_seg * (ldot - l * l0rate)
+        if j == 0:
+            f += F_par
+        r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+        reg_out[j] = r
+        rp = int(reg_in[j])
+        if r != rp:
+            changed = True
+        if want_psi:
+            g = f_el * inv_EA
+            if rp == REG_SLACK:
+                psi_out[j] = -g
+            elif rp == REG_PULL:
+                psi_out[j] = min(g, f * inv_EA)
+            else:
+                psi_out[j] = min(g, -f * inv_EA)
+        ax, ay, az = bx, by, bz
+        avx, avy, avz = bvx, bvy, bvz
+    return 1.0 if changed else 0.0
+
+
+@nb.njit(**_JIT)
 def rk4_step(t, y, p, u, n, dt, buf):
-    """One classical RK4 step of length dt [s] from time t, in place. Returns False if the
-    state became non-finite."""
+    """One classical RK4 step of length dt [s] from time t, in place, the segments' regimes
+    taken from the state at every stage (no event location; :func:`rk4_advance` uses
+    :func:`rk4_step_events` with slack on). Returns False if the state became non-finite."""
     N = y.shape[0]
-    k1, k2, k3, k4, yt = buf[0], buf[1], buf[2], buf[3], buf[4]
+    y0 = buf[ROW_Y0]
+    for i in range(N):
+        y0[i] = y[i]
+    e = buf[ROW_PSI][0:0]
+    if p[L.P_SLACK] > 0.5:
+        deriv_mode(t, y0, p, u, n, buf[0], buf[5], MODE_STATE, e, e, e)
+        return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_STATE)
+    _deriv_taut(t, y0, p, u, n, buf[0], buf[5], e)
+    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_BILATERAL)
+
+
+@nb.njit(**_JIT)
+def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode):
+    """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) given; the regimes of
+    MODE_FROZEN from buf[ROW_REG]; MODE_BILATERAL runs :func:`_deriv_taut` and records the
+    segment forces of the last stage (state buf[4]) in buf[ROW_REC]. False if y became
+    non-finite."""
+    N = y.shape[0]
+    k2, k3, k4, yt = buf[1], buf[2], buf[3], buf[4]
     work = buf[5]
-    deriv(t, y, p, u, n, k1, work)
+    reg = buf[ROW_REG]
+    e = reg[0:0]
+    taut = mode == MODE_BILATERAL
     for i in range(N):
-        yt[i] = y[i] + 0.5 * dt * k1[i]
-    deriv(t + 0.5 * dt, yt, p, u, n, k2, work)
+        yt[i] = y0[i] + 0.5 * dt * k1[i]
+    if taut:
+        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k2, work, e)
+    else:
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg, e, e)
     for i in range(N):
-        yt[i] = y[i] + 0.5 * dt * k2[i]
-    deriv(t + 0.5 * dt, yt, p, u, n, k3, work)
+        yt[i] = y0[i] + 0.5 * dt * k2[i]
+    if taut:
+        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k3, work, e)
+    else:
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg, e, e)
     for i in range(N):
-        yt[i] = y[i] + dt * k3[i]
-    deriv(t + dt, yt, p, u, n, k4, work)
+        yt[i] = y0[i] + dt * k3[i]
+    if taut:
+        _deriv_taut(t + dt, yt, p, u, n, k4, work, buf[ROW_REC])
+    else:
+        deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg, e, e)
     ok = True
     for i in range(N):
-        y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         if not math.isfinite(y[i]):
             ok = False
     return ok
+
+
+#: damping of the Chebyshev method (Sommeijer, Shampine & Verwer 1998: eps = 2/13)
+RKC_EPS = 2.0 / 13.0
+
+
+@nb.njit(**_JIT)
+def rkc_beta(s):
+    """Real stability boundary of the s-stage damped RKC2 method: (1 + w0)/w1."""
+    w0 = 1.0 + RKC_EPS / (s * s)
+    Tm2, Tm1 = 1.0, w0
+    dTm2, dTm1 = 0.0, 1.0
+    ddTm2, ddTm1 = 0.0, 0.0
+    for _j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    return (1.0 + w0) * ddTm1 / dTm1
+
+
+@nb.njit(**_JIT)
+def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
+    """y = y0 advanced by one step of dt [s] of the s-stage (s >= 2) damped second-order
+    Runge-Kutta-Chebyshev method (RKC2, Sommeijer, Shampine & Verwer 1998, eps = 2/13), k1 =
+    f(y0) given: stable on the negative real axis up to :func:`rkc_beta` (~0.65 s^2) with s
+    derivative evaluations, for the overdamped bead chain of a short tether. Regimes as in
+    :func:`_rk4_stages`. False if y became non-finite."""
+    N = y.shape[0]
+    work = buf[5]
+    reg = buf[ROW_REG]
+    e = reg[0:0]
+    w0 = 1.0 + RKC_EPS / (s * s)
+    # w1 = T_s'(w0)/T_s''(w0)
+    Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
+    for _j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    w1 = dTm1 / ddTm1
+    # b_j = T_j''/T_j'^2 (j >= 2), b_0 = b_1 = b_2; a_j = 1 - b_j T_j
+    T2, dT2, ddT2 = 2.0 * w0 * w0 - 1.0, 4.0 * w0, 4.0
+    b2 = ddT2 / (dT2 * dT2)
+    bm2, bm1 = b2, b2  # b_{j-2}, b_{j-1}
+    am1 = 1.0 - b2 * w0  # a_1
+    Ya, Yb, Yc, F = buf[1], buf[2], buf[4], buf[3]
+    for i in range(N):
+        Ya[i] = y0[i]
+        Yb[i] = y0[i] + b2 * w1 * dt * k1[i]
+    taut = mode == MODE_BILATERAL
+    Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
+    for j in range(2, s + 1):
+        T = 2.0 * w0 * Tm1 - Tm2
+        dT = 2.0 * Tm1 + 2.0 * w0 * dTm1 - dTm2
+        ddT = 4.0 * dTm1 + 2.0 * w0 * ddTm1 - ddTm2
+        bj = ddT / (dT * dT) if j > 2 else b2
+        mu = 2.0 * bj * w0 / bm1
+        nu = -bj / bm2
+        mut = 2.0 * bj * w1 / bm1
+        gat = -am1 * mut
+        if taut:
+            _deriv_taut(t, Yb, p, u, n, F, work, e)
+        else:
+            deriv_mode(t, Yb, p, u, n, F, work, mode, reg, e, e)
+        for i in range(N):  # increments form: a state with zero rate stays exactly constant
+            y0i = y0[i]
+            Yc[i] = y0i + (mu * (Yb[i] - y0i) + nu * (Ya[i] - y0i) + mut * dt * F[i] + gat * dt * k1[i])
+        Ya, Yb, Yc = Yb, Yc, Ya
+        bm2, bm1 = bm1, bj
+        am1 = 1.0 - bj * T
+        Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = Tm1, T, dTm1, dT, ddTm1, ddT
+    ok = True
+    for i in range(N):
+        y[i] = Yb[i]
+        if not math.isfinite(y[i]):
+            ok = False
+    return ok
+
+
+@nb.njit(**_JIT)
+def _stages(t, y0, y, p, u, n, dt, buf, k1, mode):
+    """One step of the method chosen for this call: RK4, or RKC2 with buf[ROW_STATS, 9] stages."""
+    s = int(buf[ROW_STATS, 9])
+    if s >= 2:
+        return _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s)
+    return _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode)
+
+
+#: rows of the scratch buffer (:func:`make_buffers`): 0-3 RK4 stages, 4 stage state, 5 work,
+#: then the event location's: regimes frozen in the step, psi at its start, the step's start
+#: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
+#: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
+#: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept;
+#: 9: an input: stages of the RKC2 method for the call, 0 for RK4, see :func:`_stages`;
+#: 10: an input: 1 = no event location (a step beyond RK4's stability limit))
+ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
+ROW_REC = 14  # the fast path's smallest segment forces and largest relative velocity
+N_BUF_ROWS = 15
+#: event location: psi tolerance (strain: 2e-11 of l0, 2e-8 m on a 1 km segment: l is a difference
+#: of ECI positions ~7e6 m, so psi carries ~1e-12 of rounding), bracket
+#: width relative to the step, iterations per event, events per step
+EV_PSI_TOL, EV_T_TOL, EV_MAX_IT, EV_MAX_EVENTS = 2e-11, 1e-12, 60, 64
+
+
+@nb.njit(**_JIT)
+def _post_step(y, p, n, brake, L_max):
+    """After an accepted step: the brake spool's stick and stop, unit quaternions."""
+    if brake:
+        idep = L.off_dep(n)
+        if y[idep + 1] < 0.0:  # stick: the brake holds, the spool never turns backwards
+            y[idep + 1] = 0.0
+        if y[idep] >= L_max:  # the spool is empty: it stops
+            y[idep] = L_max
+            y[idep + 1] = 0.0
+    _normalise_quaternions(y, n)
+
+
+@nb.njit(**_JIT)
+def _psi_min(psi, n_seg):
+    m = 1.0e300
+    for j in range(n_seg):
+        if psi[j] < m:
+            m = psi[j]
+    return m
+
+
+@nb.njit(**_JIT)
+def _regimes_changed(reg, regc, n_seg):
+    for j in range(n_seg):
+        if reg[j] != regc[j]:
+            return True
+    return False
+
+
+@nb.njit(**_JIT)
+def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
+    """True if no segment can have left REG_PULL at the end state y of a fast-path step (fixed
+    length only): a bound of the change of every segment's ``c (l - l0)`` and ``f`` from the
+    last stage state yt to y (triangle inequality: |d(x_B - x_A)| <= 2 sqrt(3) max|dx| plus the
+    attachments' rotation, |d ldot| <= |d e| |v_rel| + |d v_rel| with |d e| <= 2 |d(x_B - x_A)|/l)
+    against their smallest values at yt (``rec``, :func:`_deriv_taut`). False: run the exact
+    check (:func:`segment_regimes`)."""
+    idep = L.off_dep(n)
+    if y[idep + 1] != 0.0 or yt[idep + 1] != 0.0 or y[idep] != yt[idep]:
+        return False
+    iv = L.off_v(n)
+    dx, dv = 0.0, 0.0
+    for i in range(iv):
+        a = abs(y[i] - yt[i])
+        if a > dx:
+            dx = a
+    for i in range(iv, 2 * iv):
+        a = abs(y[i] - yt[i])
+        if a > dv:
+            dv = a
+    rot_x, rot_v = 0.0, 0.0
+    for iq, iw, ia in ((L.off_q_s(n), L.off_w_s(n), L.P_AS), (L.off_q_p(n), L.off_w_p(n), L.P_AP)):
+        a1 = abs(p[ia]) + abs(p[ia + 1]) + abs(p[ia + 2])
+        if a1 > 0.0:
+            dq = abs(y[iq] - yt[iq]) + abs(y[iq + 1] - yt[iq + 1]) + abs(y[iq + 2] - yt[iq + 2]) + abs(y[iq + 3] - yt[iq + 3])
+            dw = abs(y[iw] - yt[iw]) + abs(y[iw + 1] - yt[iw + 1]) + abs(y[iw + 2] - yt[iw + 2])
+            w1 = abs(y[iw]) + abs(y[iw + 1]) + abs(y[iw + 2])
+            rot_x += 8.0 * dq * a1
+            rot_v += 8.0 * dq * w1 * a1 + 2.0 * dw * a1
+    S3x2 = 3.4641016151377544
+    DX = S3x2 * dx + rot_x
+    DV = S3x2 * dv + rot_v
+    l0 = y[idep] / (n + 1)
+    c_seg, d_seg = p[L.P_EA] / l0, p[L.P_D] / l0
+    if DX > 0.5 * l0 or rec[0] - c_seg * DX <= 0.0:
+        return False
+    dldot = 4.0 / l0 * DX * rec[2] + DV
+    return rec[1] - c_seg * DX - d_seg * dldot > 0.0
+
+
+@nb.njit(**_JIT)
+def _deriv_state(t, y, p, u, n, dy, work, reg, rec, n_seg):
+    """dy at y with the regimes of the state (MODE_STATE), written to ``reg``; returns 1.0 if
+    every uncut segment pulls. Tries the taut fast path first (:func:`_deriv_taut`, segment
+    forces recorded in ``rec``) and falls back to :func:`deriv_mode` if a segment does not pull."""
+    _deriv_taut(t, y, p, u, n, dy, work, rec)
+    if rec[0] <= 0.0 or rec[1] <= 0.0:
+        return deriv_mode(t, y, p, u, n, dy, work, MODE_STATE, rec[0:0], reg, rec[0:0])
+    for j in range(n + 1):
+        reg[j] = REG_PULL
+    return 1.0
+
+
+@nb.njit(**_JIT)
+def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+    """One RK4 step of dt [s] from time t, in place, with the segments' regime switches
+    located (slack on). Inside a step every segment keeps the regime of the step's start
+    (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order; with every segment
+    pulling that is MODE_BILATERAL, the arithmetic of the taut tether); after the step the
+    regimes of the end state are compared with the frozen ones (one comparison per segment).
+    On a change the step is redone from its start up to the earliest switch, located on
+    Psi(tau) = min_j psi_j(y(tau)) (the frozen regimes' event functions along the re-stepped
+    RK4 solution) by the Illinois method to EV_PSI_TOL; the step ends just past it (Psi < 0:
+    the switched segment is strictly in its new regime) and the rest of dt continues from
+    there with the new regimes. Accepted pieces end with :func:`_post_step`.
+
+    ``k1_row`` >= 0: buf[k1_row] holds k1 of y, its regimes in buf[ROW_REG] and the all-pulling
+    flag in buf[ROW_STATS, 8] (from the previous step's end); -1: none. ``want_k1``: leave k1
+    of the end state for the next step (its evaluation is the check). Returns (status, row):
+    status 0 on failure (non-finite state), 1 on success; row: the buffer row holding k1 of
+    the end state, or -1."""
+    N = y.shape[0]
+    work = buf[5]
+    reg, y0 = buf[ROW_REG], buf[ROW_Y0]
+    regc, psic, dummy = buf[ROW_REGC], buf[ROW_PSIC], buf[ROW_DUMMY]
+    e = reg[0:0]
+    n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
+    stats = buf[ROW_STATS]  # counters: events located, Illinois iterations, events not located
+    rem = dt
+    events = 0
+    while True:
+        if k1_row < 0:
+            k1_row = 0
+            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+        k1 = buf[k1_row]
+        smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
+        if smode == MODE_FROZEN and stats[9] >= 2.0:  # RKC only while every segment pulls
+            return 1, k1_row, rem
+        for i in range(N):
+            y0[i] = y[i]
+        if not _stages(t, y0, y, p, u, n, rem, buf, k1, smode):
+            return 0, -1, 0.0
+        _post_step(y, p, n, brake, L_max)
+        if want_k1:
+            row_n = ROW_K1N if k1_row == 0 else 0
+            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], n_seg)
+            changed = _regimes_changed(reg, regc, n_seg)
+        elif smode == MODE_BILATERAL and stats[9] < 2.0 and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
+            changed = False
+        else:
+            stats[5] += 1.0
+            changed = segment_regimes(y, p, u, n, work, reg, regc, e) > 0.5
+        if changed and events >= EV_MAX_EVENTS:
+            changed = False
+            stats[2] += 1.0
+        fb = 0.0
+        if changed:
+            # psi of the frozen regimes at the end state
+            segment_regimes(y, p, u, n, work, reg, regc, psic)
+            fb = _psi_min(psic, n_seg)
+            changed = fb < 0.0
+        if not changed:
+            if want_k1:
+                for j in range(n + 1):
+                    reg[j] = regc[j]
+                stats[8] = pull_n
+                return 1, row_n, 0.0
+            return 1, -1, 0.0
+        events += 1
+        stats[0] += 1.0
+        # Illinois on Psi over (0, rem): Psi(0) >= 0 (the start's regimes), Psi(rem) = fb < 0
+        segment_regimes(y0, p, u, n, work, reg, regc, psic)
+        a, fa = 0.0, max(_psi_min(psic, n_seg), 0.0)
+        b, fb_true = rem, fb
+        side = 0
+        at_b = True  # y holds the re-stepped state at tau = b
+        for _it in range(EV_MAX_IT):
+            c = b - fb * (b - a) / (fb - fa)
+            if not (a < c < b):
+                c = 0.5 * (a + b)
+            if not _stages(t, y0, y, p, u, n, c, buf, k1, smode):
+                return 0, -1, 0.0
+            _post_step(y, p, n, brake, L_max)
+            segment_regimes(y, p, u, n, work, reg, regc, psic)
+            fc = _psi_min(psic, n_seg)
+            stats[1] += 1.0
+            if fc < 0.0:
+                b, fb, fb_true = c, fc, fc
+                at_b = True
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+            else:
+                a, fa = c, fc
+                at_b = False
+                if side == 1:
+                    fb *= 0.5
+                side = 1
+            if -fb_true <= EV_PSI_TOL or b - a <= EV_T_TOL * dt:
+                break
+        if -fb_true > stats[3]:
+            stats[3] = -fb_true
+        if not at_b:
+            if not _stages(t, y0, y, p, u, n, b, buf, k1, smode):
+                return 0, -1, 0.0
+            _post_step(y, p, n, brake, L_max)
+        y[L.off_dsc(n) + L.DSC_SNAPPED] = 1.0
+        t += b
+        rem -= b
+        k1_row = -1
+        if rem <= EV_T_TOL * dt:
+            if want_k1:
+                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+                return 1, 0, 0.0
+            return 1, -1, 0.0
+
+
+@nb.njit(**_JIT)
+def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+    """One step of dt [s] with the slack switches located (:func:`_step_events_core`, whose
+    docstring has the details). With RKC2 chosen for the call (buf[ROW_STATS, 9] >= 2) the
+    stabilised step runs only while every segment pulls; from a state where one does not (or
+    after a switch inside the step) the rest of dt is done in RK4 pieces at RK4's stability
+    limit. Returns (status, row): status 0 on failure (non-finite state), 1 on success; row:
+    the buffer row holding k1 of the end state, or -1."""
+    stats = buf[ROW_STATS]
+    st, k1_row, rem = _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max)
+    if st == 0 or rem <= 0.0:
+        return st, k1_row
+    s = stats[9]
+    m = int(math.ceil(rkc_beta(int(s)) / (RKC_SAFETY * 2.0) * rem / dt))
+    if m < 1:
+        m = 1
+    stats[9] = 0.0
+    h = rem / m
+    t1 = t + (dt - rem)
+    for i in range(m):
+        st, k1_row, _r = _step_events_core(t1 + i * h, y, p, u, n, h, buf, k1_row,
+                                           want_k1 or i < m - 1, brake, L_max)
+        if st == 0:
+            break
+    stats[9] = s
+    if st == 0:
+        return 0, -1
+    return 1, k1_row if want_k1 else -1
 
 
 @nb.njit(**_JIT)
@@ -409,17 +1049,22 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
     Brake (deployer 1): the spool rate is a state; it sticks at 0 (never reels in) and stops
     at L_max (located to first order in the sub-step).
 
-    ``buf``: scratch of shape (6, len(y)) plus work, see :func:`make_buffers`. Returns 0 on
+    Slack on: the segments' regime switches (slack / pulling / unloading) are located inside
+    the sub-steps (:func:`rk4_step_events`), so RK4 keeps its order through slack episodes.
+
+    ``buf``: scratch of shape (N_BUF_ROWS, len(y)), see :func:`make_buffers`. Returns 0 on
     success, 1 if the state became non-finite (y is then undefined: keep a copy to roll back).
     """
     idep = L.off_dep(n)
     brake = p[L.P_DEPLOYER] > 0.5
     L_max, L_min = p[L.P_LMAX], p[L.P_LMIN]
+    events = p[L.P_SLACK] > 0.5 and buf[ROW_STATS, 10] < 0.5
     if not brake:
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
     t = t0
-    for _ in range(nsub):
+    k1_row = -1
+    for s in range(nsub):
         Ldot = y[idep + 1]
         rem = dt
         if not brake and Ldot != 0.0:
@@ -427,23 +1072,29 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
             t_hit = (lim - y[idep]) / Ldot
             if t_hit < dt:
                 if t_hit > 0.0:
-                    if not rk4_step(t, y, p, u, n, t_hit, buf):
-                        return 1
-                    _normalise_quaternions(y, n)
+                    if events:
+                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, False, brake, L_max)
+                        if st == 0:
+                            return 1
+                    else:
+                        if not rk4_step(t, y, p, u, n, t_hit, buf):
+                            return 1
+                        _normalise_quaternions(y, n)
                     t += t_hit
                     rem = dt - t_hit
                 y[idep] = lim
                 y[idep + 1] = 0.0
+                k1_row = -1
+        if events:
+            st, k1_row = rk4_step_events(t, y, p, u, n, rem, buf, k1_row, s < nsub - 1, brake, L_max)
+            if st == 0:
+                return 1
+            t += rem
+            continue
         if not rk4_step(t, y, p, u, n, rem, buf):
             return 1
         t += rem
-        if brake:
-            if y[idep + 1] < 0.0:  # stick: the brake holds, the spool never turns backwards
-                y[idep + 1] = 0.0
-            if y[idep] >= L_max:  # the spool is empty: it stops
-                y[idep] = L_max
-                y[idep + 1] = 0.0
-        _normalise_quaternions(y, n)
+        _post_step(y, p, n, brake, L_max)
     return 0
 
 
@@ -467,9 +1118,10 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0):
 
 
 def make_buffers(n: int) -> np.ndarray:
-    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work; each row at
-    least 128 long, so row 5 also serves :func:`compute_outputs_work`)."""
-    return np.zeros((6, max(L.state_size(n), 128)))
+    """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work, rows 6-12: event
+    location, see ROW_REG ...; each row at least 128 long, so row 5 also serves
+    :func:`compute_outputs_work`)."""
+    return np.zeros((N_BUF_ROWS, max(L.state_size(n), 128)))
 
 
 @nb.njit(**_JIT)
@@ -751,20 +1403,71 @@ def highest_rate(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
     return 0.5 * (b + math.sqrt(disc))
 
 
+def overdamped(p: np.ndarray, n: int, L_dep: float) -> bool:
+    """True if the shortest wave of the bead chain at deployed length L_dep [m] is overdamped
+    (real eigenvalues: the damping rate 4 D/(l0 m) dominates, short tethers)."""
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
+    return b * b - 4.0 * k >= 0.0
+
+
+#: stabilised steps (RKC2) for overdamped short tethers: used when the RK4 step would be below
+#: h / RKC_MIN_GAIN; the RKC step is at most RKC_MAX_STEP [s] (accuracy of the slow motion and
+#: the weakly damped transverse waves), its stage count s the smallest with
+#: rkc_beta(s) >= RKC_SAFETY * dt * |lambda_max|
+RKC_MIN_GAIN, RKC_MAX_STEP, RKC_SAFETY = 4.0, 0.005, 1.25
+
+
+def rkc_choice(p: np.ndarray, n: int, L_dep: float, h: float) -> tuple[float, int]:
+    """(internal step [s], RKC2 stages) for a communication step h [s] at deployed length L_dep
+    [m]; stages 0: RK4 at :func:`auto_max_step`."""
+    ms = auto_max_step(p, n, L_dep)
+    if not overdamped(p, n, L_dep) or h <= RKC_MIN_GAIN * ms:
+        return ms, 0
+    dt = h / math.ceil(h / RKC_MAX_STEP - 1e-9)
+    need = RKC_SAFETY * dt * highest_rate(p, n, L_dep)
+    s = 2
+    while rkc_beta(s) < need:
+        s += 1
+    return dt, s
+
+
+#: RK4's stability boundary on the axes (2.785 real, 2.828 imaginary): beyond it (a user
+#: max_step) the slack switches are not located (buf[ROW_STATS, 10], set by the model)
+RK4_STABILITY_LIMIT = 2.8
 #: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.
 RK4_STEP_FACTOR = 1.0
 #: for a real (overdamped) eigenvalue: RK4 is stable up to |lambda h| = 2.785 on the real axis
 RK4_STEP_FACTOR_REAL = 2.0
+#: after slack snaps: RK4's numerical damping ratio of the shortest wave at most this fraction
+#: of the physical one, and at most RK4_ZETA_FLOOR when the tether is (nearly) undamped
+RK4_ZETA_FRACTION, RK4_ZETA_FLOOR = 0.01, 2.0e-6
 
 
-def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
+def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None, snapped: bool = False) -> float:
     """Internal step [s] chosen from the highest model rate at deployed length L_dep [m]
     (default: the initial L_T); used when ``max_step`` is 0. An overdamped shortest wave (short
     tethers: the damping rate 4 D/(l0 m) grows as 1/L^2) has a real eigenvalue, for which RK4
-    allows a larger step than for an oscillatory one."""
+    allows a larger step than for an oscillatory one.
+
+    ``snapped`` (a slack/taut switch has happened: state ``DSC_SNAPPED``): slack snaps pump
+    energy into the shortest waves, which a taut tether leaves empty, and RK4 damps an
+    oscillation of frequency w by the damping ratio zeta_num = (w h)^5/144 per unit time
+    (|R(i w h)| = 1 - (w h)^6/144 + ...). Then w h is also bounded so that zeta_num <=
+    max(RK4_ZETA_FRACTION * zeta, RK4_ZETA_FLOOR) (zeta: the physical damping ratio of that
+    wave): the presets' damped tethers (zeta ~ 0.8) keep w h = 1, an undamped one (D_T = 0)
+    gets w h ~ 0.2."""
     L_dep = p[L.P_LT] if L_dep is None else L_dep
     m = p[L.P_RHO] * L_dep / n
     l0 = L_dep / (n + 1)
     k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
-    factor = RK4_STEP_FACTOR_REAL if b * b - 4.0 * k >= 0.0 else RK4_STEP_FACTOR
+    if b * b - 4.0 * k >= 0.0:
+        factor = RK4_STEP_FACTOR_REAL
+    else:
+        factor = RK4_STEP_FACTOR
+        if snapped:
+            zeta = 0.5 * b / math.sqrt(k)
+            z = max(RK4_ZETA_FRACTION * zeta, RK4_ZETA_FLOOR)
+            factor = min(factor, (144.0 * z) ** 0.2)
     return factor / highest_rate(p, n, L_dep)

@@ -78,6 +78,7 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
     y[L.off_dep(n) + L.DEP_LDOT] = max(values["v_eject"], 0.0) if values["deployer"] == "brake" else 0.0
     y[L.off_dsc(n) + L.DSC_RELEASED] = 0.0
     y[L.off_dsc(n) + L.DSC_T_RELEASE] = -1.0
+    y[L.off_dsc(n) + L.DSC_SNAPPED] = 0.0
     return y
 
 
@@ -125,15 +126,18 @@ class TetherModel:
         self.l_S_eq = float(self.eq.seg_len[0])
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
+        self.buf = dyn.make_buffers(n)
+        #: stabilised (RKC2) steps for overdamped short tethers (automatic step only)
+        self.stabilised = True
         self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
-        self._auto_key = None  # shortest length L_lo of the last automatic step choice
+        self._auto_key = None  # (shortest length L_lo, snapped) of the last automatic step choice
         self._i_L = L.off_dep(n) + L.DEP_L
+        self._i_snap = L.off_dsc(n) + L.DSC_SNAPPED
         self._brake = self.values["deployer"] == "brake"
         self._L_max, self._L_min = float(self.p[L.P_LMAX]), float(self.p[L.P_LMIN])
         self._v = 0.0  # v_reel [m/s]
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
-        self.buf = dyn.make_buffers(n)
         self.out = np.zeros(L.n_outputs(n))
         self.u = np.zeros(L.N_INPUT)  # kernel inputs: F_act [N], v_reel [m/s]
         self.F_act = 0.0
@@ -194,6 +198,13 @@ class TetherModel:
     @max_step.setter
     def max_step(self, value: float) -> None:
         self._max_step = float(value)
+        self.buf[dyn.ROW_STATS, 9] = 0  # RK4 unless the automatic choice says otherwise
+        # beyond RK4's stability limit (a user max_step) slack switches are not located: an
+        # unstable run must still diverge (and be discarded), not be kept finite by the
+        # switches that cut its steps into pieces
+        L_dep = self.y[self._i_L] if hasattr(self, "y") else self.p[L.P_LT]
+        unstable = self._max_step * dyn.highest_rate(self.p, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
+        self.buf[dyn.ROW_STATS, 10] = 1.0 if unstable else 0.0
         self._h_nsub = (None, 1)
         self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
 
@@ -211,9 +222,20 @@ class TetherModel:
             if (v > 0.0 and Ld >= self._L_max) or (v < 0.0 and Ld <= self._L_min):
                 v = 0.0
             L_lo = max(min(Ld, Ld + v * h), self._L_min)
-        if L_lo != self._auto_key:
-            self.max_step = dyn.auto_max_step(self.p, self.n, L_lo)
-            self._auto_key = L_lo
+        snapped = bool(self.y[self._i_snap] > 0.5)
+        key = (L_lo, snapped, h)
+        if key != self._auto_key:
+            # stabilised steps while paying out or at fixed length; reeling in (slack, chattering
+            # switches) keeps RK4, see docs/model.md
+            stab = self.stabilised and (self._brake or self._v >= 0.0)
+            ms, s = dyn.rkc_choice(self.p, self.n, L_lo, h) if stab else (0.0, 0)
+            if s == 0:
+                ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
+            self.max_step = ms
+            self.buf[dyn.ROW_STATS, 9] = s
+            if s >= 2:  # the stabilised method is stable at this step
+                self.buf[dyn.ROW_STATS, 10] = 0.0
+            self._auto_key = key
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
                 v_reel: float | None = None, release: bool | None = None) -> bool:
@@ -284,7 +306,9 @@ class TetherModel:
         return True
 
     def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
-        if (self._v != 0.0 or self._brake or self._auto_key is None) and self.values["max_step"] <= 0.0:
+        if (self._v != 0.0 or self._brake or self._auto_key is None
+                or (self.y[self._i_snap] > 0.5) != self._auto_key[1]
+                or h != self._auto_key[2]) and self.values["max_step"] <= 0.0:
             self._update_step(h)
         h_last, nsub = self._h_nsub
         if h != h_last:
