@@ -15,12 +15,14 @@ Criteria (time integrals over [0, t_end], computed inside the FMU):
 ``W_T = 0.5*(EA_T/L_T)*dl_P^2`` [J] with ``dl_P`` the total tether stretch [m].
 
 Gradients: finite differences on the fixed-step closed loop, the perturbed runs of one gradient
-evaluated together through the executor (in parallel). The default forward step is 1e-3 in the
-scaled variables (dk1n = 5e-4, dk2n = 0.1): measured on backswing (800 s, 0.01 s), the
-run-to-run "noise" of the criterion as a function of the gains (round-off amplified over 80 000
-steps, slack and saturation switching) is about 1e-9 of J, so the noise error of the difference
-quotient is ~1e-6 of the gradient while the truncation error is ~0.1 %; steps below 1e-5 are
-visibly noisy. ``fd="central"`` halves nothing in time but removes the truncation error.
+evaluated together through the executor (in parallel). The default forward step is 1e-2 in the
+scaled variables (dk1n = 5e-3, dk2n = 1). Why that large: since the plant locates its slack/taut
+switches inside the integration steps (issue 10), the criterion as a function of the gains is
+rough at about 4e-7 of J (measured on backswing, 50 s: a switch appearing in or leaving a step
+changes the truncation error), up from 1e-9 with fixed sub-steps through the kink. At (k1n, k2n)
+= (-0.3, 60), where the k2 slope is small, forward and central differences then agree to 1.9 % of
+the gradient's norm with a 1e-2 step, against 6.8 % with the old 1e-3 step; at (0, 10) both agree
+to 0.1 %. ``fd="central"`` removes the truncation error.
 
 A diverged candidate (the plant's step failed, e.g. an unstable sampled loop) never stops the
 optimisation: its scaled criterion is ``DIVERGED_F * (2 - t_div/t_end)`` — a large finite value
@@ -51,7 +53,7 @@ CRITERIA = {
 DEFAULT_START = (DEFAULT_K1N, DEFAULT_K2N)
 DEFAULT_BOUNDS = ((-0.5, 10.0), (0.0, 1000.0))
 DEFAULT_SCALE = (0.5, 100.0)
-DEFAULT_FD_STEP = 1.0e-3
+DEFAULT_FD_STEP = 1.0e-2
 DIVERGED_F = 100.0
 PAPER_OPTIMUM = (-0.275, 101.08)
 MARGIN = 0.10

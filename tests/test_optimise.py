@@ -68,7 +68,9 @@ def test_optimiser_moves_converges_and_reports(opt):
     assert 0.0 < r["ratio"] < 0.999 and r["J_opt"] == pytest.approx(r["ratio"] * r["J_start"], rel=1e-12)
     hist = opt["hist"]["history"]
     assert len(hist) >= 3 and hist[0]["k1n"] == 0.0 and hist[0]["k2n"] == 10.0
-    assert min(h["f"] for h in hist) == pytest.approx(r["ratio"], rel=1e-12)
+    # the result is the best point seen: no iterate is better (SLSQP's final point may be
+    # evaluated after its last callback, so it need not be in the history)
+    assert r["ratio"] <= min(h["f"] for h in hist) * (1 + 1e-12)
     # progress lines and the printed summary: ratio and margin
     assert opt["stdout"].count("iter ") >= len(hist) - 1 and "|grad|" in opt["stdout"]
     assert "ratio optimised/initial" in opt["stdout"] and "margin" in opt["stdout"]
@@ -128,9 +130,11 @@ def test_slsqp_gradient_agrees_with_central_differences(base, local2):
     for k in [(0.0, 10.0), (-0.3, 60.0)]:
         x = prob.to_x(k)
         _, g_fwd = obj.grad_cases(x)  # what SLSQP gets
-        _, g_ctr = obj.grad_cases(x, step=2e-3, fd="central")
-        assert np.all(np.abs(g_fwd[0] - g_ctr[0]) <= 0.01 * np.abs(g_ctr[0])), (k, g_fwd, g_ctr)
-        assert np.all(np.abs(g_ctr[0]) > 1e-4)  # a real slope, not noise
+        _, g_ctr = obj.grad_cases(x, step=1e-2, fd="central")
+        # within 3 % of the gradient's norm: the criterion is rough at ~4e-7 of J since the plant
+        # locates its slack switches (optimisation.optimise docstring)
+        assert np.linalg.norm(g_fwd[0] - g_ctr[0]) <= 0.03 * np.linalg.norm(g_ctr[0]), (k, g_fwd, g_ctr)
+        assert np.linalg.norm(g_ctr[0]) > 1e-3  # a real slope, not noise
 
 
 def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):

@@ -71,7 +71,9 @@ def serial():
 
 def test_slsqp_finds_the_minimum_of_a_smooth_objective(serial):
     lines = []
-    r = O.optimise(O.Problem(BASE), serial, evaluate=smooth, log=lines.append)
+    # the synthetic objectives here are smooth: the fine step 1e-3 (the default 1e-2 is for the
+    # plant criterion, which is rough at ~4e-7 of J, optimisation.optimise docstring)
+    r = O.optimise(O.Problem(BASE, fd_step=1e-3), serial, evaluate=smooth, log=lines.append)
     assert r.success
     assert abs(r.k1n - K_MIN[0]) < 2e-3 and abs(r.k2n - K_MIN[1]) < 0.5
     J0 = 1000.0 * (1.0 + 0.3 ** 2 + 0.7 ** 2)
@@ -88,7 +90,7 @@ def test_slsqp_finds_the_minimum_of_a_smooth_objective(serial):
 
 
 def test_criterion_choice_is_used(serial):
-    r = O.optimise(O.Problem(BASE, criterion="J_E"), serial, evaluate=smooth, progress=False)
+    r = O.optimise(O.Problem(BASE, criterion="J_E", fd_step=1e-3), serial, evaluate=smooth, progress=False)
     assert r.criterion == "J_E" and r.J_start == pytest.approx(2000.0 * (1 + 0.09 + 0.49))
 
 
@@ -109,7 +111,7 @@ def test_a_diverging_start_is_a_clear_error(serial):
 
 
 def test_forward_difference_gradient_and_bounds(serial):
-    p = O.Problem(BASE)
+    p = O.Problem(BASE, fd_step=1e-3)
     obj = O.Objective(p, serial, evaluate=smooth)
     obj.start()
     J0 = obj.J0[0]
@@ -129,7 +131,7 @@ def test_robust_minimises_the_worst_case():
     base = RunConfig(scenario="backswing", t_end=10.0)
     cases = [O.Case("light", {"M_P": 0.8 * 170}), O.Case("nominal"), O.Case("heavy", {"M_P": 1.2 * 170})]
     with make_executor(workers=2) as ex:  # the perturbed runs go through a real process pool
-        r = O.optimise(O.Problem(base, cases=cases), ex, evaluate=per_mass, progress=False)
+        r = O.optimise(O.Problem(base, cases=cases, fd_step=1e-3), ex, evaluate=per_mass, progress=False)
     assert r.robust and len(r.case_ratios) == 3
     # brute force: the worst case of J_i/J_i(start) on a fine grid
     J0 = [1000.0 * (1 + 0.04 + ((10.0 - 60.0 * m) / 50.0) ** 2) for m in (0.8, 1.0, 1.2)]

@@ -193,6 +193,17 @@ def test_paper_gains_stable_on_backswing(tmp_path):
     assert np.ptp(l_S[-2000:]) < np.ptp(l_S[:2000])
 
 
+def _written(rec) -> int:
+    """Bytes written so far by a running recording: it grows as REC.mcap.partial (staged) and
+    becomes REC.mcap when closed."""
+    for p in (rec.with_name(rec.name + ".partial"), rec):
+        try:
+            return p.stat().st_size
+        except FileNotFoundError:
+            pass
+    return 0
+
+
 def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
     rec = tmp_path / "killed.mcap"
     # 3000 s = 300 000 steps, so the kill always lands mid-run, however fast the machine
@@ -208,7 +219,7 @@ def test_controller_death_ends_run_with_error_and_finished_recording(tmp_path):
             ctl = next((k for k in kids if "ros_nodes.controller" in cmdline(k)), None)
             time.sleep(0.1)
         assert ctl is not None, "controller process not found"
-        while time.monotonic() - t0 < 60 and not (rec.exists() and rec.stat().st_size > 200_000):
+        while time.monotonic() - t0 < 60 and _written(rec) <= 200_000:
             time.sleep(0.1)  # the run is under way
         t_kill = time.monotonic()
         os.kill(ctl, signal.SIGKILL)
@@ -237,7 +248,7 @@ def test_sigint_exits_130_without_stray_processes(tmp_path):
     kids = []
     try:
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 60 and not (rec.exists() and rec.stat().st_size > 100_000):
+        while time.monotonic() - t0 < 60 and _written(rec) <= 100_000:
             kids = children_of(p.pid) or kids
             time.sleep(0.1)
         kids = children_of(p.pid) or kids
