@@ -51,7 +51,7 @@ def test_backswing_initial_vs_optimised(summaries):
     assert o["J_L"] < 0.95 * i["J_L"]  # the optimised gains damp the longitudinal vibration
     assert o["W_T"]["rate"] > i["W_T"]["rate"] and o["W_T"]["peak"] < i["W_T"]["peak"]
     for s in (i, o):
-        assert s["J_E_rel_diff"] < 1e-3 and s["t_end"] == pytest.approx(799.9)
+        assert s["J_E_rel_diff"] < 1e-3 and s["t_end"] == 800.0  # the recording ends with the state at t_N
 
 
 def test_cli_table_json_and_figures(tmp_path, capsys):

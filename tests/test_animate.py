@@ -89,7 +89,7 @@ def test_drawn_tether_and_axis_match_the_recording():
         d = np.array([u1 - u0, r1 - r0]) / scene.axis_len
         np.testing.assert_allclose(d, [a[0], a[2]], atol=1e-6)
         assert len(trace.get_data()[0]) == 0  # no release in this recording
-    assert "station-capsule distance" in scene.text.get_text()
+    assert "deployed length   20.000 km" in scene.text.get_text()  # the recording has L_dep
 
 
 def _release_recording(path, n=3, K=60, h=0.1, k_rel=30):

@@ -247,14 +247,14 @@ def test_cli_state_json_plots_and_errors(tmp_path, capsys):
 
 
 def test_cli_on_a_recording_without_the_release(capsys):
-    """A reference recording of the plant before the release outputs: read by the real reader, then
-    a one-line error naming what is missing."""
+    """A reference back-swing recording (no release): read by the real reader, then a one-line
+    error saying why there is no entry."""
     from pathlib import Path
 
     rec = Path(__file__).resolve().parents[1] / "recordings" / "backswing_initial.mcap"
     assert cmd_entry.main([str(rec)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "lack x_P" in err
+    assert err.count("\n") == 0 and "never released" in err  # a back-swing recording without a release
 
 
 def test_lifetime_estimate_circular_quadrature_and_full_propagation():

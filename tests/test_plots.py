@@ -81,7 +81,7 @@ def test_overlay_figure(runs, tmp_path):
     assert np.array_equal(R["$W_T$ initial"].get_ydata(), a.outputs["W_T"])
     assert np.array_equal(R["$W_T$ optimised"].get_ydata(), b.outputs["W_T"])
     x = L["$r_P$ initial"].get_xdata()
-    assert x.min() >= 799.9 - 200.0 - 1e-9 and x.max() == pytest.approx(799.9)
+    assert x.min() >= 800.0 - 200.0 - 1e-9 and x.max() == pytest.approx(800.0)
     lf = L["low-frequency optimised"].get_ydata()
     raw = L["$r_P$ optimised"].get_ydata()
     assert np.max(np.abs(lf - raw)) < 0.05  # km: the low-frequency part follows the swing
@@ -102,5 +102,5 @@ def test_plot_run_picks_figures_by_scenario(runs, tmp_path):
     # the 800 s back-swing (0.14 orbits) is drawn over seconds; its zero out-of-plane motion stays flat
     fig = plots.plot_swing(runs["backswing_initial"])
     assert fig.axes[-1].get_xlabel() == "time $t$ [s]"
-    assert fig.axes[0].get_lines()[0].get_xdata()[-1] == pytest.approx(799.9)
+    assert fig.axes[0].get_lines()[0].get_xdata()[-1] == pytest.approx(800.0)
     assert fig.axes[2].get_ylim() == (-1e-3, 1e-3)
