@@ -20,6 +20,12 @@ name               1-sigma    meaning
                               the deployment's pay-out)
 ``v_eject``        0.1 m/s    capsule ejection speed (``deployment``; the pay-out after it is the
                               controller's deployment law)
+``v_pay``          0.02       relative pay-out rate error of law ``deployment`` (stages profile):
+                              ``v_pay * (1 + N(0, s))``, at least 0.05 v_pay (not clipped at
+                              v_eject: a pay-out faster than the capsule recedes slackens the
+                              tether, which the plant models)
+``brake_F0``       5 N        nominal brake friction of law ``deployment`` with deployer ``brake``
+                              (clipped at 0)
 =================  =========  ============================================================
 
 Outputs (:func:`write_outputs`): ``runs.csv`` and ``montecarlo.json`` (every run, the nominal,
@@ -49,6 +55,8 @@ DISPERSIONS: dict[str, tuple[float, str, str]] = {
     "M_P": (2.0, "kg", "capsule mass (beta scales with it)"),
     "theta_0": (0.01, "rad", "initial in-plane swing (scenarios with theta_0 > 0)"),
     "v_eject": (0.1, "m/s", "capsule ejection speed (deployment)"),
+    "v_pay": (0.02, "1", "relative pay-out rate error of law deployment (factor 1 + N(0, s))"),
+    "brake_F0": (5.0, "N", "brake friction of law deployment, deployer brake (>= 0)"),
 }
 DENSITY_MIN = 0.2
 
@@ -61,6 +69,10 @@ def applicable(cfg: RunConfig) -> list[str]:
         out.append("theta_0")
     if v.get("v_eject", 0.0) > 0.0:
         out.append("v_eject")
+    if cfg.law == "deployment":
+        out.append("v_pay")
+        if cfg.deployment_params()["deployer"] == "brake":
+            out.append("brake_F0")
     return out
 
 
@@ -95,10 +107,17 @@ def dispersed(cfg: RunConfig, t_nom: float, dev: dict, entry: dict) -> tuple[Run
     for k in ("M_P", "theta_0", "v_eject"):
         if k in dev:
             ov[k] = v[k] + dev[k]
+    dep = dict(cfg.deployment)
+    if cfg.law == "deployment" and ("v_pay" in dev or "brake_F0" in dev):
+        d = cfg.deployment_params()
+        if "v_pay" in dev:
+            dep["v_pay"] = float(max(d["v_pay"] * (1.0 + dev["v_pay"]), 0.05 * d["v_pay"]))
+        if "brake_F0" in dev:
+            dep["brake_F0"] = float(max(0.0, d["brake_F0"] + dev["brake_F0"]))
     t_rel = max(0.0, t_nom + dev.get("release_time", 0.0))
     t_rel = round(t_rel / cfg.step) * cfg.step  # a communication point
     t_end = max(cfg.horizon(), t_rel + 10 * cfg.step)
-    c = replace(cfg, overrides=ov, release_rule="time", release_time=t_rel, t_end=t_end)
+    c = replace(cfg, overrides=ov, deployment=dep, release_rule="time", release_time=t_rel, t_end=t_end)
     e = dict(entry)
     e["density_scale"] = max(DENSITY_MIN, entry.get("density_scale", 1.0) * (1.0 + dev.get("density_scale", 0.0)))
     return c.validate(), e

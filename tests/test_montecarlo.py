@@ -85,3 +85,33 @@ def test_aim_rejects_bad_targets_clearly():
         A.Aim(RunConfig(scenario="dynamic_release"), 500e3, ex)
     with pytest.raises(ValueError, match="does not release at the vertical"):
         A.Aim(RunConfig(scenario="static_release"), 100e3, ex)
+
+
+def test_pay_out_rate_dispersion_applies_to_deployment_and_changes_the_config():
+    """v_pay (relative) applies to law deployment only and lands in RunConfig.deployment (floored
+    at 5 %); brake_F0 only with the brake deployer (no mission flown)."""
+    dyn = RunConfig(scenario="dynamic_release").validate()
+    assert "v_pay" not in MC.applicable(dyn) and "brake_F0" not in MC.applicable(dyn)
+    with pytest.raises(ValueError, match="does not apply"):
+        MC.sigmas_for(dyn, {"v_pay": 0.05})
+    cfg = RunConfig(scenario="deployment", law="deployment", deployment={"L_target": 3.0e3}).validate()
+    names = MC.applicable(cfg)
+    assert "v_pay" in names and "v_eject" in names and "brake_F0" not in names
+    sig = MC.sigmas_for(cfg, {"v_pay": 0.05})
+    assert sig["v_pay"] == 0.05
+    v_pay0 = cfg.deployment_params()["v_pay"]
+    c, _ = MC.dispersed(cfg, 100.0, {"v_pay": 0.1}, {})
+    assert c.deployment["v_pay"] == pytest.approx(v_pay0 * 1.1) and c.deployment["L_target"] == 3.0e3
+    assert c.deployment_params()["v_pay"] == pytest.approx(v_pay0 * 1.1)
+    assert cfg.deployment.get("v_pay") is None  # the base config is untouched
+    c, _ = MC.dispersed(cfg, 100.0, {"v_pay": -3.0}, {})  # never a stopped or reversed pay-out
+    assert c.deployment["v_pay"] == pytest.approx(0.05 * v_pay0)
+    devs = MC.draw(cfg, 6, sig, 1)
+    vals = {MC.dispersed(cfg, 100.0, d, {})[0].deployment["v_pay"] for d in devs}
+    assert len(vals) == 6  # every draw changes the run's pay-out rate
+    brk = RunConfig(scenario="deployment", law="deployment", overrides={"deployer": "brake"}).validate()
+    assert brk.deployment_params()["deployer"] == "brake" and "brake_F0" in MC.applicable(brk)
+    c, _ = MC.dispersed(brk, 100.0, {"brake_F0": 3.0}, {})
+    assert c.deployment["brake_F0"] == pytest.approx(brk.deployment_params()["brake_F0"] + 3.0)
+    c, _ = MC.dispersed(brk, 100.0, {"brake_F0": -1e9}, {})
+    assert c.deployment["brake_F0"] == 0.0
