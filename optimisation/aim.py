@@ -9,6 +9,16 @@ target, with the longitudinal vibration criterion kept low. Design variables (sc
 * ``k2/d1`` -- the paper's normalised damping gain of the longitudinal law (k1/c1 fixed, default
   the paper's -0.275), bounds [0, 400], scale 100.
 
+For ``deployment`` (law ``deployment``, :class:`AimDeployment`) the design variables are the
+deployment law's stages profile instead (the swing at the release is what the pay-out leaves):
+
+* ``v_pay`` [m/s] -- pay-out rate, bounds [4, v_eject] (a pay-out faster than the capsule's
+  ejection speed slackens the tether), scale 8; every evaluation's t_end is at least
+  ``L_target / v_pay + 1800 s`` so that a slow pay-out still reaches the release;
+* ``a_stop`` [m/s^2] -- the stop taper's deceleration, bounds [0.005, 0.1], scale 0.02.
+
+The back-swing gains after the stop are the base configuration's (the paper's optimum).
+
 Problem: minimise ``J_L(x) / J_L(x0)`` (J_L up to the release, computed in the FMU) subject to
 the equality constraint ``(perigee(x) - target) / 10 km = 0``; SLSQP with forward-difference
 gradients, the two perturbed runs and the base run of an iteration in one executor batch (in
@@ -31,10 +41,15 @@ BOUNDS = ((0.1, 1.2), (0.0, 400.0))
 SCALE = (1.0, 100.0)
 FD_STEP = 5e-3  # in scaled variables
 PERIGEE_UNIT = 10.0e3  # m
+T_SWING = 1800.0  # s: time allowed after a deployment's stop for the swing to reach the vertical
 
 
 class Aim:
     """The aiming problem for ``base`` (a release scenario) and a target perigee [m]."""
+
+    NAMES = ("theta_0", "k2n")
+    BOUNDS = BOUNDS
+    SCALE = SCALE
 
     def __init__(self, base: RunConfig, target_perigee: float, executor, *, k1n: float = -0.275,
                  x0: tuple | None = None, maxiter: int = 15, tol: float = 100.0, progress=None):
@@ -47,12 +62,18 @@ class Aim:
                              f"altitude {v['h_orbit'] / 1e3:g} km")
         self.base, self.target, self.ex = base, float(target_perigee), executor
         self.k1n = float(k1n)
-        self.x0 = tuple(x0) if x0 is not None else (v["theta_0"], 101.08)
+        self.x0 = tuple(float(a) for a in x0) if x0 is not None else self.default_start()
+        for n, a, (lo, hi) in zip(self.NAMES, self.x0, self.BOUNDS):
+            if not (lo <= a <= hi):
+                raise ValueError(f"aim start {n} = {a:g} is outside its bounds [{lo:g}, {hi:g}]")
         self.maxiter, self.tol, self.progress = int(maxiter), float(tol), progress
         self.cache: dict = {}
         self.history: list[dict] = []
         self.runs = 0
         self.J0 = None
+
+    def default_start(self) -> tuple:
+        return (self.base.plant_values()["theta_0"], 101.08)
 
     def config(self, theta_0: float, k2n: float) -> RunConfig:
         c = replace(self.base, law="longitudinal", overrides=dict(self.base.overrides, theta_0=float(theta_0)))
@@ -67,9 +88,8 @@ class Aim:
             self.runs += len(todo)
         return [self.cache[x] for x in xs]
 
-    @staticmethod
-    def _unscale(z) -> tuple:
-        return (round(float(z[0]) * SCALE[0], 12), round(float(z[1]) * SCALE[1], 12))
+    def _unscale(self, z) -> tuple:
+        return tuple(round(float(a) * s, 12) for a, s in zip(z, self.SCALE))
 
     def _fc(self, r: dict) -> tuple[float, float]:
         if r["status"] != "ok":
@@ -78,19 +98,22 @@ class Aim:
 
     def _batch(self, z):
         x = self._unscale(z)
-        pts = [x] + [self._unscale(np.asarray(z, float) + FD_STEP * np.eye(2)[i]) for i in range(2)]
+        z = np.asarray(z, float)
+        # forward differences, backward where the forward point would leave the box (e.g. v_pay at v_eject)
+        h = [-FD_STEP if z[i] + FD_STEP > self.BOUNDS[i][1] / self.SCALE[i] + 1e-12 else FD_STEP for i in range(2)]
+        pts = [x] + [self._unscale(z + h[i] * np.eye(2)[i]) for i in range(2)]
         res = self._eval(pts)
         if self.J0 is None:
             self.J0 = res[0]["J_L"]
         vals = [self._fc(r) for r in res]
         f0, c0 = vals[0]
-        gf = np.array([(vals[i + 1][0] - f0) / FD_STEP for i in range(2)])
-        gc = np.array([(vals[i + 1][1] - c0) / FD_STEP for i in range(2)])
+        gf = np.array([(vals[i + 1][0] - f0) / h[i] for i in range(2)])
+        gc = np.array([(vals[i + 1][1] - c0) / h[i] for i in range(2)])
         return f0, c0, gf, gc, res[0]
 
     def solve(self) -> dict:
         t0 = time.perf_counter()
-        z0 = np.array([self.x0[0] / SCALE[0], self.x0[1] / SCALE[1]])
+        z0 = np.array([a / s for a, s in zip(self.x0, self.SCALE)])
         self._batch(z0)  # J0
 
         def f(z):
@@ -108,12 +131,12 @@ class Aim:
         def cb(z):
             f0, c0, _, _, r = self._batch(z)
             x = self._unscale(z)
-            h = {"theta_0": x[0], "k2n": x[1], "perigee_alt": r["perigee_alt"], "J_L": r["J_L"], "t_release": r["t_release"]}
+            h = {**dict(zip(self.NAMES, x)), "perigee_alt": r["perigee_alt"], "J_L": r["J_L"], "t_release": r["t_release"]}
             self.history.append(h)
             if self.progress:
                 self.progress(h)
 
-        b = [(lo / s, hi / s) for (lo, hi), s in zip(BOUNDS, SCALE)]
+        b = [(lo / s, hi / s) for (lo, hi), s in zip(self.BOUNDS, self.SCALE)]
         res = minimize(f, z0, jac=df, method="SLSQP", bounds=b,
                        constraints=[{"type": "eq", "fun": c, "jac": dc}], callback=cb,
                        options={"maxiter": self.maxiter, "ftol": 1e-4})
@@ -122,11 +145,50 @@ class Aim:
         r0 = self._eval([self.x0])[0]
         return {"target_perigee": self.target, "achieved_perigee": r["perigee_alt"],
                 "miss": r["perigee_alt"] - self.target, "hit": abs(r["perigee_alt"] - self.target) <= self.tol,
-                "theta_0": x[0], "k1n": self.k1n, "k2n": x[1], "J_L": r["J_L"], "t_release": r["t_release"],
-                "start": {"theta_0": self.x0[0], "k2n": self.x0[1], "perigee_alt": r0["perigee_alt"], "J_L": r0["J_L"]},
+                **dict(zip(self.NAMES, x)), "variables": list(self.NAMES), "k1n": self.k1n, "J_L": r["J_L"],
+                "t_release": r["t_release"],
+                "start": {**dict(zip(self.NAMES, self.x0)), "perigee_alt": r0["perigee_alt"], "J_L": r0["J_L"]},
                 "J_L_ratio": r["J_L"] / r0["J_L"], "runs": self.runs, "iterations": int(res.nit),
                 "message": str(res.message), "success": bool(res.success), "history": self.history,
                 "wall": time.perf_counter() - t0}
+
+
+class AimDeployment(Aim):
+    """Aiming ``deployment``: tune the deployment law's pay-out rate ``v_pay`` and stop
+    deceleration ``a_stop`` (module docstring); the release is the controller's rule ``vertical``
+    after the stop."""
+
+    NAMES = ("v_pay", "a_stop")
+    SCALE = (8.0, 0.02)
+
+    def __init__(self, base: RunConfig, target_perigee: float, executor, **kw):
+        if base.law != "deployment":
+            raise ValueError(f"aiming deployment tunes law deployment's pay-out; the run's law is {base.law!r}")
+        if base.deployment_params()["profile_t"]:
+            raise ValueError("aiming deployment tunes the stages profile (v_pay, a_stop); drop the (t, L) table")
+        v_ej = float(base.plant_values().get("v_eject", 0.0))
+        if not v_ej > 4.0:
+            raise ValueError(f"aiming deployment needs v_eject > 4 m/s (the v_pay bounds are [4, v_eject]), not {v_ej:g}")
+        self.BOUNDS = ((4.0, v_ej), (0.005, 0.1))
+        super().__init__(base, target_perigee, executor, **kw)
+
+    def default_start(self) -> tuple:
+        d = self.base.deployment_params()
+        lo, hi = self.BOUNDS[0]
+        return (min(max(float(d["v_pay"]), lo), hi), float(d["a_stop"]))
+
+    def config(self, v_pay: float, a_stop: float) -> RunConfig:
+        dep = dict(self.base.deployment, v_pay=float(v_pay), a_stop=float(a_stop))
+        c = replace(self.base, deployment=dep)
+        # a slower pay-out stops later: leave it time to swing to the vertical (the run ends at the release)
+        t_end = max(c.horizon(), c.deployment_params()["L_target"] / float(v_pay) + T_SWING)
+        return replace(c, t_end=round(t_end / c.step) * c.step).validate()
+
+
+def make_aim(base: RunConfig, target_perigee: float, executor, **kw) -> Aim:
+    """The aiming problem for ``base``: :class:`AimDeployment` for law deployment, else :class:`Aim`."""
+    cls = AimDeployment if base.law == "deployment" else Aim
+    return cls(base, target_perigee, executor, **kw)
 
 
 def parse_target(text: str) -> float:
@@ -149,8 +211,8 @@ def format_result(r: dict) -> str:
         f"target perigee {r['target_perigee'] / 1e3:.3f} km: achieved {r['achieved_perigee'] / 1e3:.3f} km "
         f"(miss {r['miss']:.0f} m, {'hit' if r['hit'] else 'NOT hit'}) in {r['iterations']} SLSQP iterations, "
         f"{r['runs']} closed-loop runs, {r['wall']:.1f} s",
-        f"  theta_0 {s['theta_0']:.4f} -> {r['theta_0']:.4f} rad, k2/d1 {s['k2n']:.2f} -> {r['k2n']:.2f} "
-        f"(k1/c1 {r['k1n']:g}); released at t = {r['t_release']:.6g} s",
+        "  " + ", ".join(f"{n} {s[n]:.5g} -> {r[n]:.5g}" for n in r.get("variables", ("theta_0", "k2n")))
+        + f"; released at t = {r['t_release']:.6g} s",
         f"  J_L {s['J_L']:.6g} -> {r['J_L']:.6g} J s (ratio {r['J_L_ratio']:.4f}); start perigee "
         f"{s['perigee_alt'] / 1e3:.3f} km",
         f"  SLSQP: {r['message']}"])

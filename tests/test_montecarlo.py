@@ -6,6 +6,8 @@ import csv
 import json
 import math
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -115,3 +117,39 @@ def test_pay_out_rate_dispersion_applies_to_deployment_and_changes_the_config():
     assert c.deployment["brake_F0"] == pytest.approx(brk.deployment_params()["brake_F0"] + 3.0)
     c, _ = MC.dispersed(brk, 100.0, {"brake_F0": -1e9}, {})
     assert c.deployment["brake_F0"] == 0.0
+
+
+def test_aim_deployment_problem_set_up_and_one_short_evaluation():
+    """law deployment aims the pay-out (v_pay <= v_eject, a_stop) instead of theta_0/k2n; the
+    variables land in RunConfig.deployment; one 3 km deployment through the objective/constraint
+    (real FMU + controller, rule vertical after the stop)."""
+    from cosim.config import DEPLOYMENT_K1N, DEPLOYMENT_K2N
+    from optimisation import aim as A
+
+    base = RunConfig(scenario="deployment", law="deployment", deployment={"L_target": 3.0e3})
+    base = base.with_normalised_gains(DEPLOYMENT_K1N, DEPLOYMENT_K2N).validate()
+    ex = make_executor(workers=0)
+    try:
+        aim = A.make_aim(base, 300e3, ex)
+        assert isinstance(aim, A.AimDeployment) and aim.NAMES == ("v_pay", "a_stop")
+        v_ej = base.plant_values()["v_eject"]
+        assert aim.BOUNDS[0][1] == v_ej and aim.x0 == (base.deployment_params()["v_pay"], 0.02)
+        c = aim.config(5.0, 0.03)
+        d = c.deployment_params()
+        assert (d["v_pay"], d["a_stop"], d["L_target"]) == (5.0, 0.03, 3.0e3)
+        assert c.horizon() >= 3.0e3 / 5.0 + A.T_SWING - c.step and c.gains == base.gains
+        with pytest.raises(ValueError, match="outside its bounds"):
+            A.make_aim(base, 300e3, ex, x0=(v_ej + 1.0, 0.02))
+        with pytest.raises(ValueError, match="law deployment"):
+            A.AimDeployment(replace(base, law="longitudinal"), 300e3, ex)
+        assert isinstance(A.make_aim(RunConfig(scenario="dynamic_release"), 170e3, ex), A.Aim)
+        # one evaluation through the objective/constraint (a 3 km deployment)
+        r = aim._eval([aim.x0])[0]
+        assert r["status"] == "ok" and r["released"] and aim.runs == 1
+        assert r["t_release"] > 3.0e3 / aim.x0[0]  # after the stop (rule vertical needs dL_dep = 0)
+        aim.J0 = r["J_L"]
+        f0, c0 = aim._fc(r)
+        assert f0 == 1.0 and c0 == pytest.approx((r["perigee_alt"] - 300e3) / A.PERIGEE_UNIT)
+        assert r["perigee_alt"] < base.plant_values()["h_orbit"]  # released below the station
+    finally:
+        ex.close()

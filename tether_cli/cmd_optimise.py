@@ -67,11 +67,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-record", action="store_true", help="skip initial/optimised recordings and the overlay")
     a = p.add_argument_group("aiming the release (optimisation.aim)")
     a.add_argument("--target", metavar="perigee=ALT_KM", default=None,
-                   help="instead of the gains alone: tune the release swing theta_0 and k2/d1 so that the "
+                   help="instead of the gains alone: tune the release swing theta_0 and k2/d1 (law deployment: "
+                        "the pay-out rate v_pay and stop deceleration a_stop) so that the "
                         "perigee after the release hits ALT_KM, J_L kept low (SLSQP, J_L objective, "
                         "perigee equality constraint); e.g. tether optimise dynamic_release --target perigee=170")
-    a.add_argument("--aim-start", nargs=2, type=float, metavar=("THETA_0", "K2N"), default=None,
-                   help="start of the aiming (default: the scenario's theta_0 and k2/d1 = 101.08)")
+    a.add_argument("--aim-start", nargs=2, type=float, metavar=("X1", "X2"), default=None,
+                   help="start of the aiming: THETA_0 K2N (default: the scenario's theta_0 and k2/d1 = 101.08); "
+                        "law deployment: V_PAY A_STOP (default: the law's)")
     p.add_argument("-q", "--quiet", action="store_true", help="no per-iteration lines")
 
 
@@ -95,10 +97,6 @@ def run_aim(args) -> int:
 
     try:
         target = A.parse_target(args.target)
-        if args.scenario == "deployment":
-            raise ValueError("aiming `deployment` is not supported: the aim tunes the swing theta_0 the pay-out "
-                             "leaves and the longitudinal law, not the deployment law's profile; aim "
-                             "dynamic_release (the swing stands for the pay-out)")
         base = config_from_args(args)
         outdir = check_output_dir(Path(args.output or f"optimise_{args.scenario}"), "-o folder")
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
@@ -108,11 +106,12 @@ def run_aim(args) -> int:
 
     def show(h):
         if not args.quiet:
-            print(f"  theta_0 {h['theta_0']:.5f} rad, k2/d1 {h['k2n']:.3f}: perigee {h['perigee_alt'] / 1e3:.3f} km, "
-                  f"J_L {h['J_L']:.6g} J s", flush=True)
+            xs = ", ".join(f"{k} {h[k]:.6g}" for k in prob.NAMES)
+            print(f"  {xs}: perigee {h['perigee_alt'] / 1e3:.3f} km, J_L {h['J_L']:.6g} J s, "
+                  f"released at {h['t_release']:.6g} s", flush=True)
 
     try:
-        prob = A.Aim(base, target, ex, x0=args.aim_start, maxiter=args.maxiter, progress=show)
+        prob = A.make_aim(base, target, ex, x0=args.aim_start, maxiter=args.maxiter, progress=show)
         print(f"tether optimise {args.scenario} --target perigee={target / 1e3:g} km on {ex.describe()}", flush=True)
         res = prob.solve()
     except ValueError as e:
