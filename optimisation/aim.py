@@ -14,7 +14,7 @@ deployment law's stages profile instead (the swing at the release is what the pa
 
 * ``v_pay`` [m/s] -- pay-out rate, bounds [4, v_eject] (a pay-out faster than the capsule's
   ejection speed slackens the tether), scale 8; every evaluation's t_end is at least
-  ``L_target / v_pay + 1800 s`` so that a slow pay-out still reaches the release;
+  ``L_target / v_pay + v_pay / (2 a_stop) + 1800 s`` so that a slow pay-out still reaches the release;
 * ``a_stop`` [m/s^2] -- the stop taper's deceleration, bounds [0.005, 0.1], scale 0.02.
 
 The back-swing gains after the stop are the base configuration's (the paper's optimum).
@@ -181,7 +181,9 @@ class AimDeployment(Aim):
         dep = dict(self.base.deployment, v_pay=float(v_pay), a_stop=float(a_stop))
         c = replace(self.base, deployment=dep)
         # a slower pay-out stops later: leave it time to swing to the vertical (the run ends at the release)
-        t_end = max(c.horizon(), c.deployment_params()["L_target"] / float(v_pay) + T_SWING)
+        # (pay-out at v_pay, the stop taper takes v_pay / (2 a_stop) longer than a sudden stop)
+        t_end = max(c.horizon(), c.deployment_params()["L_target"] / float(v_pay)
+                    + float(v_pay) / (2.0 * float(a_stop)) + T_SWING)
         return replace(c, t_end=round(t_end / c.step) * c.step).validate()
 
 

@@ -137,7 +137,7 @@ def test_aim_deployment_problem_set_up_and_one_short_evaluation():
         c = aim.config(5.0, 0.03)
         d = c.deployment_params()
         assert (d["v_pay"], d["a_stop"], d["L_target"]) == (5.0, 0.03, 3.0e3)
-        assert c.horizon() >= 3.0e3 / 5.0 + A.T_SWING - c.step and c.gains == base.gains
+        assert c.horizon() >= 3.0e3 / 5.0 + 5.0 / 0.06 + A.T_SWING - c.step and c.gains == base.gains
         with pytest.raises(ValueError, match="outside its bounds"):
             A.make_aim(base, 300e3, ex, x0=(v_ej + 1.0, 0.02))
         with pytest.raises(ValueError, match="law deployment"):
