@@ -32,6 +32,15 @@ OUTPUTS_TOPIC = "/tether/plant/outputs"
 BEADS_TOPIC = "/tether/beads"
 CAPSULE_OUTPUTS = ("r_P", "u_P", "w_P", "beta_P", "gamma_P", "d_SP")
 FORMATS = (".mp4", ".gif")
+#: bounds of a frame and of a video (matplotlib's Agg canvas fails beyond 2^16 px a side; a frame
+#: of MAX_PIXELS RGBA pixels is 160 MB)
+MAX_DPI = 1000
+MAX_FPS = 240.0
+MAX_SIDE_PX = 8192
+MAX_PIXELS = 40_000_000
+#: at most this many frames (30 min of video at 20 fps); more bead samples are thinned (``every``
+#: raised) with a warning
+MAX_FRAMES = 36_000
 
 
 class AnimationError(ValueError):
@@ -60,6 +69,7 @@ class AnimationData:
     path_r: np.ndarray
     path_w: np.ndarray
     scenario: str = ""
+    warnings: list = None  # one-line remarks on the frames (duplicates dropped, thinned, ...)
 
     @property
     def n_frames(self) -> int:
@@ -75,9 +85,17 @@ def load(path, t_start: float | None = None, t_end: float | None = None,
         raise AnimationError(f"--every must be >= 1 (got {every})")
     p = Path(path)
     try:
-        rec = read_recording(p)
+        rec = read_recording(p, topics=(OUTPUTS_TOPIC, BEADS_TOPIC))
     except RecordingError as e:
-        raise AnimationError(str(e).splitlines()[0]) from None
+        if "has no topic" not in str(e):
+            raise AnimationError(str(e).splitlines()[0]) from None
+        rec = None
+    if rec is None:  # say which one is missing, as below
+        try:
+            rec = read_recording(p, topics=[t for t in (OUTPUTS_TOPIC, BEADS_TOPIC)
+                                            if t in read_recording(p, topics=()).topics])
+        except RecordingError as e:
+            raise AnimationError(str(e).splitlines()[0]) from None
     for topic in (OUTPUTS_TOPIC, BEADS_TOPIC):
         if topic not in rec.topics or rec.topics[topic].count == 0:
             what = "bead positions" if topic == BEADS_TOPIC else "plant outputs"
@@ -93,15 +111,32 @@ def load(path, t_start: float | None = None, t_end: float | None = None,
     if missing:
         raise AnimationError(f"{p}: {OUTPUTS_TOPIC} lacks the outputs {', '.join(missing)}")
     tb = np.asarray(beads["t"], float)
+    to = np.asarray(out["t"], float)
     lo = -math.inf if t_start is None else float(t_start)
     hi = math.inf if t_end is None else float(t_end)
+    if math.isnan(lo) or math.isnan(hi):
+        raise AnimationError("--t-start/--t-end must be numbers")
     if hi < lo:
         raise AnimationError(f"--t-end {hi:g} s is before --t-start {lo:g} s")
-    sel = np.flatnonzero((tb >= lo - 1e-9) & (tb <= hi + 1e-9))[::every]
+    warnings = list(rec.warnings)
+    # one frame per bead sample of the run: strictly later than the previous one (repeated or
+    # out-of-order samples are not new frames) and within the span of the plant outputs
+    keep = np.isfinite(tb) & (tb >= to.min() - 1e-9) & (tb <= to.max() + 1e-9) if len(to) else tb < -math.inf
+    run_max = np.maximum.accumulate(np.where(keep, tb, -math.inf))
+    later = np.concatenate(([True], tb[1:] > run_max[:-1])) if len(tb) else keep
+    keep &= later
+    if int(keep.sum()) < len(tb):
+        warnings.append(f"{p}: {len(tb) - int(keep.sum())} of {len(tb)} bead samples are repeated, out of "
+                        "order or outside the plant outputs' time span: not drawn")
+    sel = np.flatnonzero(keep & (tb >= lo - 1e-9) & (tb <= hi + 1e-9))[::every]
     if len(sel) == 0:
         raise AnimationError(f"{p}: no bead sample in [{lo:g}, {hi:g}] s (beads span "
-                             f"{tb[0]:g} .. {tb[-1]:g} s)")
-    to = np.asarray(out["t"], float)
+                             f"{tb.min():g} .. {tb.max():g} s)" if len(tb) else f"{p}: no bead sample")
+    if len(sel) > MAX_FRAMES:
+        k = -(-len(sel) // MAX_FRAMES)
+        warnings.append(f"{p}: {len(sel)} frames is more than {MAX_FRAMES}; drawing every {k}th "
+                        f"(as --every {k * every})")
+        sel = sel[::k]
     t = tb[sel]
 
     def at(key):
@@ -125,7 +160,7 @@ def load(path, t_start: float | None = None, t_end: float | None = None,
         w=np.asarray(beads["w"])[sel], capsule=cap, length=length, length_label=label,
         released=released, t_release=t_rel, path_t=to, path_u=np.asarray(out["u_P"], float),
         path_r=np.asarray(out["r_P"], float), path_w=np.asarray(out["w_P"], float),
-        scenario=str(rec.metadata.get("scenario", "")))
+        scenario=str(rec.metadata.get("scenario", "")), warnings=warnings)
 
 
 def capsule_axis(beta, gamma):
@@ -240,13 +275,40 @@ def _writer(out: Path, fps: float, dpi: int):
                          f"use one of {', '.join(FORMATS)} (or --still T for a .png)")
 
 
-def animate(data: AnimationData, out, fps: float = 20.0, dpi: int = 100,
-            size=(10.0, 5.0), progress: bool = False) -> dict:
-    """Write the animation of ``data`` to ``out`` (.mp4 or .gif); returns a summary dict
-    (frames, size in pixels, seconds of video, bytes)."""
+def check_output_format(out, still: bool = False) -> None:
+    """AnimationError unless ``out`` has an extension we write (.mp4/.gif; .png for a still)."""
     out = Path(out)
-    if fps <= 0:
-        raise AnimationError(f"--fps must be > 0 (got {fps:g})")
+    ext = out.suffix.lower()
+    if still:
+        if ext != ".png":
+            raise AnimationError(f"{out}: a still is written as .png")
+    elif ext not in FORMATS:
+        raise AnimationError(f"{out}: unsupported output format {ext or '(none)'!r}; "
+                             f"use one of {', '.join(FORMATS)} (or --still T for a .png)")
+
+
+def _check_frame(fps: float, dpi: int, size) -> None:
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise AnimationError(f"--fps must be a number in (0, {MAX_FPS:g}] (got {fps:g})")
+    if not (10 <= dpi <= MAX_DPI):
+        raise AnimationError(f"--dpi must be in [10, {MAX_DPI}] (got {dpi})")
+    w, h = size[0] * dpi, size[1] * dpi
+    if not (64 <= min(w, h) and max(w, h) <= MAX_SIDE_PX and w * h <= MAX_PIXELS):
+        raise AnimationError(f"a frame of {w:.0f}x{h:.0f} px is outside 64 .. {MAX_SIDE_PX} px a side, "
+                             f"{MAX_PIXELS / 1e6:g} Mpx")
+
+
+def animate(data: AnimationData, out, fps: float = 20.0, dpi: int = 100,
+            size=(10.0, 5.0), progress: bool = False, overwrite: bool = True) -> dict:
+    """Write the animation of ``data`` to ``out`` (.mp4 or .gif); returns a summary dict
+    (frames, size in pixels, seconds of video, bytes). The video is written beside ``out``
+    and moved there complete (:func:`msgs_conv.files.staged_output`: never through a link,
+    never over a folder or device; an existing file only with ``overwrite``)."""
+    from msgs_conv.files import UnsafeOutputError, staged_output
+
+    out = Path(out)
+    _check_frame(fps, dpi, size)
+    check_output_format(out)
     writer = _writer(out, fps, dpi)
     if not out.parent.exists():
         raise AnimationError(f"{out}: no such directory {out.parent}")
@@ -257,12 +319,17 @@ def animate(data: AnimationData, out, fps: float = 20.0, dpi: int = 100,
 
         bar = tqdm(total=data.n_frames, unit="frame", desc=f"animate {out.name}")
     try:
-        with writer.saving(scene.fig, str(out), dpi):
-            for i in range(data.n_frames):
-                scene.draw(i)
-                writer.grab_frame()
-                if bar is not None:
-                    bar.update(1)
+        with staged_output(out, overwrite, suffix=out.suffix.lower()) as tmp:
+            with writer.saving(scene.fig, tmp, dpi):
+                for i in range(data.n_frames):
+                    scene.draw(i)
+                    writer.grab_frame()
+                    if bar is not None:
+                        bar.update(1)
+    except UnsafeOutputError as e:
+        raise AnimationError(str(e)) from None
+    except OSError as e:
+        raise AnimationError(f"{out}: cannot write ({e.strerror or e})") from None
     finally:
         if bar is not None:
             bar.close()
@@ -271,16 +338,25 @@ def animate(data: AnimationData, out, fps: float = 20.0, dpi: int = 100,
             "duration_s": data.n_frames / fps, "bytes": out.stat().st_size}
 
 
-def save_still(data: AnimationData, t: float, out, dpi: int = 100, size=(10.0, 5.0)) -> dict:
-    """Write the frame nearest to time ``t`` [s] as a PNG; returns a summary dict."""
+def save_still(data: AnimationData, t: float, out, dpi: int = 100, size=(10.0, 5.0),
+               overwrite: bool = True) -> dict:
+    """Write the frame nearest to time ``t`` [s] as a PNG (staged like :func:`animate`);
+    returns a summary dict."""
+    from msgs_conv.files import UnsafeOutputError, staged_output
+
     out = Path(out)
-    if out.suffix.lower() != ".png":
-        raise AnimationError(f"{out}: a still is written as .png")
+    check_output_format(out, still=True)
+    _check_frame(1.0, dpi, size)
+    if not math.isfinite(float(t)):
+        raise AnimationError(f"--still must be a finite time, not {t!r}")
     i = int(np.argmin(np.abs(data.t - float(t))))
     scene = _Scene(data, size, dpi)
     scene.draw(i)
     try:
-        scene.fig.savefig(out, dpi=dpi)
+        with staged_output(out, overwrite, suffix=".png") as tmp:
+            scene.fig.savefig(tmp, dpi=dpi, format="png")
+    except UnsafeOutputError as e:
+        raise AnimationError(str(e)) from None
     except OSError as e:
         raise AnimationError(f"{out}: cannot write ({e.strerror or e})") from None
     w, h = scene.fig.canvas.get_width_height()

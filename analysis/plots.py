@@ -29,6 +29,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from analysis import metrics as M
+from msgs_conv.files import check_target, staged_output
 from analysis.report import is_deployment, load_run
 
 SWING_BEADS = (7, 14)  # the paper's Fig. 4 particles
@@ -50,11 +51,15 @@ def _figure(nrows: int, ncols: int = 1, size=(8.0, 6.0), title: str | None = Non
     return fig, [a for row in axes for a in row]
 
 
-def _save(fig: Figure, path) -> Figure:
+def _save(fig: Figure, path, overwrite: bool = True) -> Figure:
+    """Write ``fig`` to ``path`` (if given) as a PNG: staged beside it and moved into place
+    complete (:func:`msgs_conv.files.staged_output`), never through a symbolic link nor over a
+    folder or device; an existing regular file is replaced only with ``overwrite``."""
     if path is not None:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(p, dpi=DPI)
+        with staged_output(p, overwrite, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=DPI, format="png")
     return fig
 
 
@@ -265,28 +270,33 @@ def plot_deployment(run, path=None) -> Figure:
     return _save(fig, path)
 
 
-def plot_run(run, outdir, stem: str | None = None) -> list[Path]:
+def planned_figures(run, outdir, stem: str | None = None) -> list[tuple[Path, object]]:
+    """(path, plot function) of the figures :func:`plot_run` writes for ``run``."""
+    outdir = Path(outdir)
+    stem = stem or (run.stem if getattr(run, "stem", "") else run.scenario)
+    out = [(outdir / f"{stem}_stationkeeping.png", plot_stationkeeping) if run.scenario == "stationkeeping"
+           else (outdir / f"{stem}_swing.png", plot_swing),
+           (outdir / f"{stem}_energy.png", plot_energy)]
+    if is_deployment(run):
+        out.append((outdir / f"{stem}_deployment.png", plot_deployment))
+    return out
+
+
+def plot_run(run, outdir, stem: str | None = None, overwrite: bool = True) -> list[Path]:
     """The figures that fit ``run``'s scenario, as PNGs in ``outdir``; returns their paths.
 
     stationkeeping -> response + energy; swing3d -> 3-D swing + energy; anything else ->
-    swing (depth, u, w, angles) + energy; a run with a pay-out also the deployment figure."""
+    swing (depth, u, w, angles) + energy; a run with a pay-out also the deployment figure.
+    Every path is checked before the first figure is drawn (no link, no folder or device, no
+    existing file unless ``overwrite``: :class:`msgs_conv.files.UnsafeOutputError`)."""
     run = _as_run(run)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    stem = stem or (run.stem if getattr(run, "stem", "") else run.scenario)
+    planned = planned_figures(run, outdir, stem)
+    for p, _ in planned:
+        check_target(p, overwrite)
     paths = []
-    if run.scenario == "stationkeeping":
-        p = outdir / f"{stem}_stationkeeping.png"
-        plot_stationkeeping(run, p)
-    else:
-        p = outdir / f"{stem}_swing.png"
-        plot_swing(run, p)
-    paths.append(p)
-    p = outdir / f"{stem}_energy.png"
-    plot_energy(run, p)
-    paths.append(p)
-    if is_deployment(run):
-        p = outdir / f"{stem}_deployment.png"
-        plot_deployment(run, p)
+    for p, plot in planned:
+        _save(plot(run, None), p, overwrite)
         paths.append(p)
     return paths

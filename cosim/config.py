@@ -155,6 +155,7 @@ class RunConfig:
         unknown = sorted(set(self.deployment) - set(D.DEFAULTS) - {"deployer"})
         if unknown:
             raise ValueError(f"unknown deployment law parameters {unknown}; known: {sorted(D.DEFAULTS)}")
+        check_deployment_entries({k: v for k, v in self.deployment.items() if k != "deployer"})
         if self.law == "deployment":
             d = self.deployment_params()
             validate_params(None, **d)
@@ -309,23 +310,89 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+#: the longest (t, L) table of the deployment law: a reference shape, not a trajectory (10 000
+#: points is one every 0.3 s over the 2640 s pay-out of ``deployment``); the table goes to the
+#: controller as a ROS parameter and into every recording's metadata, and a 10^6-point one
+#: made a 2 s flight take 75 s and 1.7 GB and the controller node miss its discovery time-out
+MAX_PROFILE_POINTS = 10_000
+#: the largest --deploy-params file read [bytes] (a full table is about 200 kB of YAML)
+MAX_PARAMS_FILE = 1 << 20
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def check_deployment_entries(d: dict, where: str = "deployment law parameters") -> dict:
+    """The deployment law's parameters ``d`` with their YAML types checked: the numbers are
+    numbers (not strings, not booleans), the table a flat list of at most
+    :data:`MAX_PROFILE_POINTS` numbers, no unknown name. ValueError with one line naming every
+    offending entry; returns ``d`` with the tables as tuples of floats."""
+    bad, out = [], {}
+    unknown = sorted(str(k) for k in d if k not in D.RANGES and k not in D.ARRAYS)
+    if unknown:
+        from ros_nodes.control import PARAM_NAMES
+
+        ctrl = [k for k in unknown if k in PARAM_NAMES]
+        hint = (f" ({', '.join(ctrl)}: controller parameters, given on the command line, e.g. --k1, --set)"
+                if ctrl else "")
+        raise ValueError(f"{where}: unknown {'entry' if len(unknown) == 1 else 'entries'} "
+                         f"{', '.join(unknown)}{hint}; known: {', '.join(sorted(set(D.RANGES) | set(D.ARRAYS)))}")
+    for k, v in d.items():
+        if k in D.ARRAYS:
+            if not isinstance(v, (list, tuple)):
+                bad.append(f"{k} must be a list of numbers, not {type(v).__name__} {str(v)[:40]!r}")
+            elif len(v) > MAX_PROFILE_POINTS:
+                bad.append(f"{k} has {len(v)} points; at most {MAX_PROFILE_POINTS} (a reference shape: the "
+                           "law interpolates linearly in between)")
+            elif not all(_is_number(x) for x in v):
+                first = next(x for x in v if not _is_number(x))
+                bad.append(f"{k} must be a flat list of numbers, not one holding {type(first).__name__} "
+                           f"{str(first)[:40]!r}")
+            else:
+                out[k] = tuple(float(x) for x in v)
+        elif not _is_number(v):
+            bad.append(f"{k} must be a number, not {type(v).__name__} {str(v)[:40]!r}")
+        else:
+            out[k] = v
+    if bad:
+        raise ValueError(f"{where}: " + "; ".join(bad))
+    return out
+
+
 def deployment_from_yaml(path) -> dict:
-    """The deployment law's parameters from a ROS parameter YAML file (node ``tether_controller``
-    or a plain mapping); ValueError naming the file and the cause."""
+    """The deployment law's parameters from a ROS parameter YAML file (node ``tether_controller``'s
+    ``ros__parameters``; other nodes' sections are left alone) or a plain mapping; ValueError
+    naming the file and the cause: not a mapping, an unknown name, a wrong type (a quoted
+    number, a string where a table belongs, nested lists), a table of more than
+    :data:`MAX_PROFILE_POINTS` points or a file of more than :data:`MAX_PARAMS_FILE` bytes."""
     import yaml
 
+    where = f"--deploy-params {path}"
     try:
-        doc = yaml.safe_load(Path(path).read_text())
+        with open(path, "rb") as f:
+            raw = f.read(MAX_PARAMS_FILE + 1)
     except OSError as e:
-        raise ValueError(f"cannot read --deploy-params {path}: {e.strerror}") from None
+        raise ValueError(f"cannot read {where}: {e.strerror}") from None
+    if len(raw) > MAX_PARAMS_FILE:
+        raise ValueError(f"{where} is larger than {MAX_PARAMS_FILE >> 10} KiB: not a parameter file "
+                         f"(a table has at most {MAX_PROFILE_POINTS} points)")
+    try:
+        doc = yaml.safe_load(raw)
     except yaml.YAMLError as e:
-        raise ValueError(f"--deploy-params {path} is not valid YAML: {e}") from None
+        raise ValueError(f"{where} is not valid YAML: {' '.join(str(e).split())}") from None
     if isinstance(doc, dict) and "tether_controller" in doc:
-        doc = (doc["tether_controller"] or {}).get("ros__parameters", {})
+        node = doc["tether_controller"]
+        if not (isinstance(node, dict) and set(node) == {"ros__parameters"}
+                and isinstance(node["ros__parameters"], (dict, type(None)))):
+            raise ValueError(f"{where}: tether_controller must hold a mapping ros__parameters: "
+                             "{name: value, ...} (a ROS parameter file)")
+        doc = node["ros__parameters"] or {}
     if not isinstance(doc, dict):
-        raise ValueError(f"--deploy-params {path} must hold a mapping of parameters")
-    out = {k: v for k, v in doc.items() if k in D.DEFAULTS and k != "deployer"}
-    return out
+        raise ValueError(f"{where} must hold a mapping of parameters, not {type(doc).__name__}")
+    if "deployer" in doc:
+        raise ValueError(f"{where}: deployer is the plant's (--set deployer=winch|brake), not a law parameter")
+    return check_deployment_entries(doc, where)
 
 
 def default_law(scenario: str) -> str:

@@ -45,6 +45,7 @@ import errno
 import fcntl
 import json
 import os
+import stat
 import struct
 import zlib
 from importlib.metadata import PackageNotFoundError, version
@@ -57,6 +58,7 @@ from mcap.writer import MCAP0_MAGIC
 
 import yaml
 
+from . import files as _files
 from .schemas import channel_metadata, message_definition, qos_profile_dicts, topic_qos, topic_type_hash
 from .topics import TOPIC_TYPES
 
@@ -126,7 +128,17 @@ class _UnbufferedSink:
                 fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
             except FileExistsError:
                 existed = True
-                fd = os.open(path, os.O_WRONLY)
+                # never through a planted link, never blocking on a FIFO; a regular file only
+                try:
+                    fd = os.open(path, os.O_WRONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+                except OSError as e:
+                    if e.errno in (errno.ELOOP, errno.ENXIO, errno.EISDIR):
+                        raise RecordingWriteError(f"{path} is not a regular file (a link, FIFO, folder "
+                                                  "or device): move it away") from None
+                    raise
+                if not stat.S_ISREG(os.fstat(fd).st_mode):
+                    os.close(fd)
+                    raise RecordingWriteError(f"{path} is not a regular file: move it away")
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as e:
@@ -225,8 +237,10 @@ class RecordingWriter:
         self.overwrite = bool(overwrite)
         self.write_path = partial_path(self.path) if self.staged else self.path
         self.error: str | None = None  # the first write error (then nothing more is written)
-        if self.staged and os.path.isdir(self.path):
-            raise RecordingWriteError(f"recording {self.path} is a folder; give a file name")
+        if self.staged:  # a link, folder, device... is never replaced, a too long name refused now
+            why = _files.target_problem(self.path)
+            if why:
+                raise RecordingWriteError(why)
         try:
             self._sink = _UnbufferedSink(self.write_path, lock=self.staged, stale_ok=self.overwrite)
         except OSError as exc:
@@ -371,16 +385,17 @@ class RecordingWriter:
 
     def _publish(self) -> None:
         """Move the staged file to its final path (atomic; still under the lock): replace an
-        existing file only with ``overwrite``, else leave the ``.partial`` and say so."""
+        existing regular file only with ``overwrite`` and only after a complete write (a
+        failed one -- disk full -- keeps the old file and leaves the new one in the
+        ``.partial``); never a link, folder or device; else leave the ``.partial`` and say so."""
+        if self.error is not None and _files.lexists(self.path):
+            return  # the old recording stays; self.error already says where the new one is
         try:
-            if self.overwrite:
-                os.replace(self.write_path, self.path)
-            else:
-                os.link(self.write_path, self.path)  # fails if the final path appeared meanwhile
-                os.unlink(self.write_path)
-        except OSError as exc:
+            _files.publish(self.write_path, self.path, self.overwrite and self.error is None)
+        except (OSError, _files.UnsafeOutputError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else str(exc)
             raise RecordingWriteError(f"cannot move the recording {self.write_path} to {self.path}: "
-                                      f"{exc.strerror}; the recording is left in {self.write_path}") from None
+                                      f"{why}; the recording is left in {self.write_path}") from None
 
     def __enter__(self) -> "RecordingWriter":
         return self
@@ -395,8 +410,13 @@ class RecordingWriter:
         try:
             self._sink.write(data)
         except OSError as exc:  # disk full, I/O error: the file keeps what fitted
-            self.error = (f"writing the recording {self.write_path} failed: {exc.strerror or exc}; "
-                          "it holds the run up to what fitted")
+            if self.staged and _files.lexists(self.path):  # a failed replacement: the old one stays
+                self.error = (f"writing the recording {self.write_path} failed: {exc.strerror or exc}; "
+                              f"{self.path} is left as it was, {self.write_path} holds the new run "
+                              "up to what fitted")
+            else:
+                self.error = (f"writing the recording {self.path} failed: {exc.strerror or exc}; "
+                              "it holds the run up to what fitted")
             raise RecordingWriteError(self.error) from None
 
     def _write_record(self, record) -> int:

@@ -8,9 +8,11 @@ from __future__ import annotations
 import argparse
 import json
 
-from tether_cli.outputs import OutputError, check_output_dir
 import sys
 from pathlib import Path
+
+from msgs_conv.files import UnsafeOutputError, check_target
+from tether_cli.outputs import OutputError, check_output_dir
 
 from analysis import plots
 from analysis.report import AnalysisError, format_summary, jsonable, load_run, summarise
@@ -22,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                   "initial-vs-optimised overlay)")
     p.add_argument("--labels", nargs="+", help="labels of the recordings in figures (default: file stems)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of the table")
+    p.add_argument("--overwrite", action="store_true", help="replace figures already in the --plots folder")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,12 +52,25 @@ def run(args: argparse.Namespace) -> int:
     figures = []
     if args.plots:
         out = Path(args.plots)
-        for r in runs:
-            figures += [str(p) for p in plots.plot_run(r, out)]
-        if len(runs) == 2:
-            p = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png"
-            plots.plot_overlay(runs[0], runs[1], p, labels=(runs[0].label, runs[1].label))
-            figures.append(str(p))
+        planned = [p for r in runs for p, _ in plots.planned_figures(r, out)]
+        overlay = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png" if len(runs) == 2 else None
+        planned += [overlay] if overlay is not None else []
+        try:  # every figure's place before the first is drawn: no link, no file replaced silently
+            if len(set(planned)) != len(planned):
+                raise UnsafeOutputError("the recordings have the same file name, so their figures would "
+                                        "have the same names: copy one under another name")
+            for p in planned:
+                check_target(p, args.overwrite)
+            for r in runs:
+                figures += [str(p) for p in plots.plot_run(r, out, overwrite=args.overwrite)]
+            if overlay is not None:
+                fig = plots.plot_overlay(runs[0], runs[1], None, labels=(runs[0].label, runs[1].label))
+                plots._save(fig, overlay, args.overwrite)
+                figures.append(str(overlay))
+        except (UnsafeOutputError, OSError) as e:
+            msg = str(e) if isinstance(e, UnsafeOutputError) else f"cannot write a figure: {e.strerror or e}"
+            print(f"tether analyse: error: {msg}", file=sys.stderr)
+            return 2
     try:
         if args.json:
             doc = {"recordings": summaries, "figures": figures}

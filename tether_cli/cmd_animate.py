@@ -4,6 +4,7 @@ Bad input is a one-line error and exit code 2."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
@@ -13,9 +14,29 @@ def _size(text: str) -> tuple[float, float]:
         w, h = (float(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"size {text!r} is not WxH in inches (e.g. 10x5)") from None
-    if not (w > 0 and h > 0):
-        raise argparse.ArgumentTypeError(f"size {text!r}: both sides must be > 0")
+    if not (0 < w <= MAX_INCHES and 0 < h <= MAX_INCHES):
+        raise argparse.ArgumentTypeError(f"size {text!r}: both sides must be in (0, {MAX_INCHES:g}] inches")
     return w, h
+
+
+MAX_INCHES = 100.0
+
+
+def _check_picture(args) -> str | None:
+    """Why the frame options cannot make a video, or None (before the recording is read)."""
+    from analysis.animate import MAX_DPI, MAX_FPS, MAX_PIXELS, MAX_SIDE_PX
+
+    if not (10 <= args.dpi <= MAX_DPI):
+        return f"--dpi must be in [10, {MAX_DPI}] (got {args.dpi})"
+    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+        return f"--fps must be a number in (0, {MAX_FPS:g}] (got {args.fps:g})"
+    w, h = args.size[0] * args.dpi, args.size[1] * args.dpi
+    if max(w, h) > MAX_SIDE_PX or w * h > MAX_PIXELS:
+        return (f"--size {args.size[0]:g}x{args.size[1]:g} at --dpi {args.dpi} is {w:.0f}x{h:.0f} px; at most "
+                f"{MAX_SIDE_PX} px a side and {MAX_PIXELS / 1e6:g} Mpx a frame")
+    if w < 64 or h < 64:
+        return f"--size {args.size[0]:g}x{args.size[1]:g} at --dpi {args.dpi} is {w:.0f}x{h:.0f} px; at least 64 px a side"
+    return None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,25 +53,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--t-end", type=float, default=None, metavar="S", help="last frame time [s]")
     p.add_argument("--still", type=float, default=None, metavar="T",
                    help="write only the frame nearest to T [s], as a PNG")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     from analysis import animate as A
 
-    if args.dpi < 10:
-        print(f"tether animate: error: --dpi must be >= 10 (got {args.dpi})", file=sys.stderr)
+    from tether_cli.outputs import OutputError, check_output_file
+
+    why = _check_picture(args)
+    if why is None:  # the output's place and format before the recording is read
+        try:
+            check_output_file(args.output, args.overwrite, "-o")
+            A.check_output_format(args.output, still=args.still is not None)
+        except (OutputError, A.AnimationError) as e:
+            why = str(e)
+    if why is not None:
+        print(f"tether animate: error: {why}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     try:
         data = A.load(args.recording, args.t_start, args.t_end, args.every)
+        for w in data.warnings:
+            print(f"tether animate: warning: {w}", file=sys.stderr)
         if args.still is not None:
-            info = A.save_still(data, args.still, args.output, dpi=args.dpi, size=args.size)
+            info = A.save_still(data, args.still, args.output, dpi=args.dpi, size=args.size,
+                                overwrite=args.overwrite)
             print(f"still t = {info['t']:.1f} s -> {info['output']} ({info['width']}x{info['height']} px, "
                   f"{info['bytes'] / 1024:.0f} kB)")
             return 0
         info = A.animate(data, args.output, fps=args.fps, dpi=args.dpi, size=args.size,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, overwrite=args.overwrite)
     except A.AnimationError as e:
         print(f"tether animate: error: {e}", file=sys.stderr)
         return 2

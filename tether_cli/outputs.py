@@ -7,10 +7,14 @@ probe file is created and removed in it, so a read-only mount, a path under a re
 folder the user cannot write are all refused, whatever the permission bits say (root)."""
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
+import stat
 import tempfile
 from pathlib import Path
+
+from msgs_conv.files import lexists, target_problem
 
 
 class OutputError(ValueError):
@@ -30,10 +34,29 @@ def _probe(folder: Path, place: str) -> None:
         raise OutputError(f"cannot write {place}: {_why(e)}") from None
 
 
+def _kind(p: Path) -> str | None:
+    """"dir", "file", "other" or None (nothing there); OutputError if it cannot be looked at
+    (a folder on the way the user may not search: ``Path.exists`` would raise)."""
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        return None
+    except NotADirectoryError:
+        raise OutputError(f"{p}: a part of the path is not a folder") from None
+    except OSError as e:
+        if e.errno == errno.ENAMETOOLONG:
+            raise OutputError(f"{p}: file name too long") from None
+        if e.errno == errno.ELOOP:
+            return "other"
+        raise OutputError(f"cannot look at {p}: {_why(e)}") from None
+    return "dir" if stat.S_ISDIR(st.st_mode) else "file" if stat.S_ISREG(st.st_mode) else "other"
+
+
 def check_output_dir(path, what: str = "output folder") -> Path:
     """A folder to write into: created if missing, refused unless writable."""
     p = Path(path)
-    if p.exists() and not p.is_dir():
+    kind = _kind(p)
+    if kind not in (None, "dir"):
         raise OutputError(f"{what} {p} exists and is not a folder")
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -44,21 +67,29 @@ def check_output_dir(path, what: str = "output folder") -> Path:
 
 
 def check_output_file(path, overwrite: bool = False, what: str = "output") -> Path:
-    """A file to write: not a folder, not existing unless ``overwrite``, its folder writable."""
+    """A file to write: not a folder, a link (dangling or not), a device, a FIFO; not existing
+    unless ``overwrite``; a name short enough to be staged; its folder writable."""
     p = Path(path)
-    if p.is_dir():
-        raise OutputError(f"{what} {p} is a folder; give a file name")
-    if p.exists() and not overwrite:
-        raise OutputError(f"{p} exists; choose another -o/--output or pass --overwrite")
     parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"the folder of {what} {p} does not exist" if not parent.exists()
+    pk = _kind(parent)
+    if pk != "dir":
+        raise OutputError(f"the folder of {what} {p} does not exist" if pk is None
                           else f"{parent} (the folder of {what} {p}) is not a folder")
+    if _kind(p) == "dir":
+        raise OutputError(f"{what} {p} is a folder; give a file name")
+    why = target_problem(p)
+    if why:
+        raise OutputError(f"{what}: {why}")
+    if lexists(p) and not overwrite:
+        raise OutputError(f"{p} exists; choose another -o/--output or pass --overwrite")
     _probe(parent, f"{what} {p}")
     partial = Path(str(p) + ".partial")  # msgs_conv.writer.partial_path: a run writing p holds its lock
-    if partial.exists():
+    if lexists(partial):
+        why = target_problem(partial, 0)
+        if why:
+            raise OutputError(f"{what}: {why}")
         try:
-            fd = os.open(partial, os.O_RDONLY)
+            fd = os.open(partial, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
         except OSError:
             return p
         try:
