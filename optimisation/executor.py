@@ -17,6 +17,8 @@ its initializer; on Dask the cache fills on a worker's first task (or through ``
 """
 from __future__ import annotations
 
+import asyncio
+
 import concurrent.futures as cf
 import ctypes
 import json
@@ -330,6 +332,63 @@ class LocalExecutor(Executor):
             self._pool = None
 
 
+#: seconds a --scheduler address gets to accept a connection and send Dask's handshake
+PROBE_TIMEOUT = 5.0
+#: a Dask handshake message is a few hundred bytes; a first frame-length field beyond this is
+#: not Dask's (an HTTP reply read as a length made Dask try to allocate 3 EiB)
+_MAX_HANDSHAKE = 1 << 20
+
+
+def probe_scheduler(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+    """RuntimeError (one line) unless ``address`` (``tcp://host:port`` or ``host:port``) accepts
+    a TCP connection and sends what a Dask scheduler sends first -- its handshake, unasked: the
+    message's byte count (u64) then its frame count (u64), then the frames -- within ``timeout``
+    seconds. A refused port
+    fails at once, an address that accepts and never answers (or waits for a request, as an
+    HTTP server does) after ``timeout``, a server whose first bytes are no plausible Dask
+    frame header at once. Other schemes (tls://, ws://, inproc://) are left to Dask."""
+    import socket
+    import struct as _struct
+    from urllib.parse import urlsplit
+
+    text = str(address)
+    if "://" in text and not text.startswith("tcp://"):
+        return
+    u = urlsplit(text if "://" in text else "tcp://" + text)
+    try:
+        host, port = u.hostname, u.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise RuntimeError(f"--scheduler {address!r} is not host:port or tcp://host:port")
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except socket.timeout:
+        raise RuntimeError(f"the Dask scheduler at {address} did not accept a connection within {timeout:g} s") from None
+    except OSError as e:
+        raise RuntimeError(f"cannot connect to the Dask scheduler at {address}: {e.strerror or e}") from None
+    try:
+        sock.settimeout(timeout)
+        head = b""
+        while len(head) < 16:
+            try:
+                b = sock.recv(16 - len(head))
+            except socket.timeout:
+                raise RuntimeError(f"{address} accepted the connection but sent no Dask handshake within "
+                                   f"{timeout:g} s: not a Dask scheduler (or a hung one)") from None
+            except OSError as e:
+                raise RuntimeError(f"{address} closed the connection: {e.strerror or e}") from None
+            if not b:
+                raise RuntimeError(f"{address} closed the connection without a Dask handshake: "
+                                   "not a Dask scheduler")
+            head += b
+    finally:
+        sock.close()
+    total, n_frames = _struct.unpack("<QQ", head)
+    if not (16 <= total <= _MAX_HANDSHAKE and 1 <= n_frames <= 64):
+        raise RuntimeError(f"{address} answered {head[:12]!r}..., not a Dask handshake: not a Dask scheduler")
+
+
 class DaskExecutor(Executor):
     """Evaluations on a dask.distributed cluster given by its scheduler address (or a Client).
 
@@ -347,10 +406,14 @@ class DaskExecutor(Executor):
         if isinstance(scheduler, Client):
             self.client, self._own = scheduler, False
         else:
+            probe_scheduler(scheduler, min(timeout, PROBE_TIMEOUT))
             try:
                 self.client, self._own = Client(scheduler, timeout=timeout), True
-            except OSError as e:
-                raise RuntimeError(f"cannot connect to the Dask scheduler at {scheduler}: {e}") from None
+            except (OSError, asyncio.TimeoutError) as e:
+                raise RuntimeError(f"cannot connect to the Dask scheduler at {scheduler}: "
+                                   f"{' '.join(str(e).split()) or type(e).__name__}") from None
+            except MemoryError:  # a length field of a stranger's reply taken for a frame size
+                raise RuntimeError(f"{scheduler} answered, but not as a Dask scheduler") from None
         info = self.client.scheduler_info()
         self.workers = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
         self.address = self.client.scheduler.address

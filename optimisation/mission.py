@@ -46,7 +46,24 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     unknown = sorted(set(e) - set(ENTRY_DEFAULTS))
     if unknown:
         raise ValueError(f"unknown entry settings {unknown}; known: {sorted(ENTRY_DEFAULTS)}")
+    check_entry(e)
     return {"config": asdict(cfg), "entry": e, "tag": tag}
+
+
+def check_entry(e: dict) -> dict:
+    """ValueError (one line, naming the option) unless the entry settings can fly: a known
+    atmosphere, a finite beta > 0 [kg/m^2], a finite max_days > 0, a finite density_scale > 0
+    (as ``tether entry`` refuses them, before any run)."""
+    from analysis.entry import ATMOSPHERES
+
+    if e.get("atmosphere", "msis-table") not in ATMOSPHERES:
+        raise ValueError(f"--atmosphere must be one of {', '.join(ATMOSPHERES)}, not {e['atmosphere']!r}")
+    for key, opt, unit in (("beta", "--beta", "kg/m^2"), ("max_days", "--max-days", "d"),
+                           ("density_scale", "density_scale", "")):
+        v = e.get(key, 1.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{opt} must be a finite number > 0{' ' + unit if unit else ''}, not {v!r}")
+    return e
 
 
 def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True) -> dict:

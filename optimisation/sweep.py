@@ -52,6 +52,22 @@ def parse_axis(text: str, name: str) -> np.ndarray:
     return vals
 
 
+def check_grid(configs: dict[str, RunConfig], k1n: np.ndarray, k2n: np.ndarray) -> None:
+    """ValueError (one line, naming the gain, its grid value and the valid range) unless every
+    cell's gains are controller parameters the controller accepts; checked before the sweep
+    (the ranges are intervals, so the grid's corners decide)."""
+    from cosim.config import controller_parameters
+
+    for name, cfg in configs.items():
+        for a in (float(np.min(k1n)), float(np.max(k1n))):
+            for b in (float(np.min(k2n)), float(np.max(k2n))):
+                try:
+                    controller_parameters(cfg.with_normalised_gains(a, b))
+                except ValueError as e:
+                    raise ValueError(f"the grid cell k1/c1 = {a:g}, k2/d1 = {b:g} ({name}) is not a valid "
+                                     f"controller setting: {e}") from None
+
+
 def sweep(configs: dict[str, RunConfig], k1n: np.ndarray, k2n: np.ndarray, executor, evaluate=None) -> dict:
     """Evaluate every (scenario, k1n, k2n) in one batch; returns ``{scenario: grid dict}``."""
     evaluate = evaluate or evaluate_config

@@ -64,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
         if args.runs < 2:
             raise ValueError(f"--runs must be >= 2, not {args.runs}")
         entry = {"beta": args.beta, "atmosphere": args.atmosphere, "max_days": args.max_days}
+        from optimisation.mission import check_entry
+
+        check_entry(entry)  # as tether entry refuses them: before any run
         check_output_dir(args.output, "-o folder")  # before any run (OutputError: a ValueError)
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError) as e:

@@ -18,7 +18,7 @@ from cosim.config import add_run_arguments, config_from_args
 from fmu_tether import params as P
 from optimisation import optimise as O
 from optimisation.executor import make_executor, preflight
-from optimisation.sweep import best_cell, parse_axis, plot_heatmap, sweep_with_progress, write_grid
+from optimisation.sweep import best_cell, check_grid, parse_axis, plot_heatmap, sweep_with_progress, write_grid
 from tether_cli.outputs import OutputError, check_output_dir
 
 
@@ -65,6 +65,7 @@ def run(args) -> int:
             configs[name] = config_from_args(a)
             if configs[name].law != "longitudinal":
                 raise ValueError("the sweep varies the longitudinal law's k1, k2: use --law longitudinal")
+        check_grid(configs, k1n, k2n)  # out-of-range gains before the first run, not mid-sweep
     except ValueError as e:
         print(f"tether sweep: {e}", file=sys.stderr)
         return 2

@@ -24,8 +24,16 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``tether CMD: error: ... (tether CMD --help)``, exit 2
+    (the usage block stays in ``--help``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="tether",
         description="tether-sim: tethered satellite system plant (FMU), ROS 2 winch control, "
         "MCAP recordings, analysis and gain optimisation.",
