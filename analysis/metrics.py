@@ -407,7 +407,9 @@ def deployment_metrics(t, L_dep, dL_dep, theta_P, T_S, released=None, tol_L: flo
     ``t_vertical`` [s]: the first time after the stop the chord swings back through the
     vertical (NaN if not); ``T_max`` [N] (``t_T_max``): peak tension of the winch segment;
     slack episodes of the winch segment (count, total time). Everything up to the release
-    (``released`` > 0.5 from then on), if the run has one.
+    (``released`` > 0.5 from then on), if the run has one; ``released_during_payout``: the
+    release came before the pay-out stopped (no stop before the release, or the stop is the
+    release's: the spool holds from the release on).
     """
     t = np.asarray(t, float)
     L = np.asarray(L_dep, float)
@@ -447,6 +449,9 @@ def deployment_metrics(t, L_dep, dL_dep, theta_P, T_S, released=None, tol_L: flo
         "theta_max": float(thk[i_th]), "t_theta_max": float(tk[i_th]),
         "theta_at_stop": float(thk[i_stop]) if math.isfinite(t_stop) else math.nan,
         "t_vertical": t_vertical, "t_release": t_rel,
+        # released before the pay-out reached its stop (the stop is then the release's doing)
+        "released_during_payout": bool(math.isfinite(t_rel) and (
+            not math.isfinite(t_stop) or t_stop >= t_rel - 1.5 * float(np.median(np.diff(t))))),
         "T_max": float(Tk[i_T]), "t_T_max": float(tk[i_T]),
         "slack_episodes": sl["slack_episodes"], "slack_time": sl["slack_time"],
     }

@@ -73,6 +73,57 @@ def _omega_from(metadata: dict, outputs: dict) -> float:
     raise AnalysisError("recording has no orbital rate (metadata 'orbital_rate' or output Omega_orb)")
 
 
+def recording_problems(outputs: dict, md: dict, beads: dict | None = None, complete: bool = True) -> list[str]:
+    """What a recording's samples say against its own metadata, as one-line warnings (empty:
+    consistent): fewer samples than the run it claims (truncated: the writer died, or the file
+    was cut), a step or a bead count other than the metadata's (``step``, ``record_every``,
+    ``n``), a status other than ``ok``, non-finite plant outputs."""
+    out = []
+    t = np.asarray(outputs.get("t", ()), float)
+    if t.size == 0:
+        return ["no plant output samples"]
+    try:
+        step = float(md["step"]) * int(md.get("record_every", "1"))
+    except (KeyError, ValueError):
+        step = math.nan
+    if t.size >= 2 and math.isfinite(step) and step > 0:
+        dt = float(np.median(np.diff(t)))
+        if not math.isclose(dt, step, rel_tol=1e-6, abs_tol=1e-9):
+            out.append(f"the samples are {dt:.6g} s apart, the metadata says a step of {step:.6g} s: "
+                       "not the run the metadata describes")
+    try:
+        n_steps = int(md["n_steps"])
+        every = int(md.get("record_every", "1"))
+        t_end = n_steps * float(md["step"])
+    except (KeyError, ValueError):
+        n_steps = None
+    if n_steps is not None and n_steps > 0 and every > 0 and math.isfinite(step) and step > 0:
+        status = md.get("status", "")
+        expected = n_steps // every + 1
+        if status in ("", "ok") and t.size < expected:
+            why = "its writer did not finish" if not complete else "the samples end early"
+            out.append(f"truncated: {t.size} of the run's {expected} samples, up to t = {t[-1]:.6g} s of "
+                       f"t_end = {t_end:.6g} s ({why}); everything after is missing")
+        elif status in ("", "ok") and t.size > expected:
+            out.append(f"{t.size} samples, more than the {expected} of the run the metadata describes")
+    if beads is not None and "n" in md and str(md["n"]).isdigit():
+        r = np.asarray(beads.get("r", np.zeros((0, 0))))
+        if r.ndim == 2 and r.shape[0] and r.shape[1] != int(md["n"]):
+            out.append(f"the bead samples hold {r.shape[1]} beads, the metadata says n = {md['n']}")
+    bad = []
+    for k, v in outputs.items():
+        if k in ("t", "t_ns", "log_time_ns"):
+            continue
+        a = np.asarray(v)
+        if a.dtype.kind == "f":
+            n_bad = int(a.size - np.count_nonzero(np.isfinite(a)))
+            if n_bad:
+                bad.append(f"{k} ({n_bad})")
+    if bad:
+        out.append(f"non-finite plant outputs: {', '.join(bad[:6])}{' ...' if len(bad) > 6 else ''} samples")
+    return out
+
+
 def load_run(path, label: str | None = None) -> RunData:
     """Read a recording (raises :class:`AnalysisError` with a one-line reason)."""
     p = Path(path)
@@ -110,6 +161,10 @@ def load_run(path, label: str | None = None) -> RunData:
     if not complete and not any("truncat" in w.lower() or "incomplete" in w.lower() or "out-of-order" in w
                                 for w in warnings):
         warnings.append("recording is incomplete (its writer did not finish): analysed up to the last readable sample")
+    problems = recording_problems(outputs, md, beads, complete)
+    if problems:
+        complete = False
+        warnings += [f"{p}: {w}" for w in problems]
     return RunData(outputs={k: np.asarray(v) for k, v in outputs.items()},
                    beads=({k: np.asarray(v) for k, v in beads.items()} if beads is not None else None),
                    metadata=md, omega_orb=_omega_from(md, outputs), label=label or p.stem, stem=p.stem,
@@ -256,6 +311,12 @@ def summarise(run: RunData) -> dict:
         "deployment": deployment(run),
         "mission": mission(run),
     }
+    d = s["deployment"]
+    if d and d.get("released_during_payout"):
+        t_rel = (s["mission"] or {}).get("t_release") or d["t_release"]
+        s["warnings"].append(f"{run.stem}: the capsule was released at t = {t_rel:.6g} s while the tether was "
+                             f"still paying out (L_dep = {d['L_final']:.6g} m, the pay-out never reached its "
+                             "stop): the deployment metrics end at the release")
     return s
 
 
@@ -288,10 +349,11 @@ def jsonable(x):
 
 
 def _g(x, fmt=".6g"):
-    if x is None:
+    """``x`` formatted; "-" for None and NaN (not measured), "inf" for an infinite value."""
+    if x is None or (isinstance(x, (float, np.floating)) and math.isnan(x)):
         return "-"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
+    if isinstance(x, (float, np.floating)) and not math.isfinite(x):
+        return str(float(x))
     return format(x, fmt)
 
 
@@ -313,43 +375,62 @@ def format_summary(summaries: list[dict]) -> str:
         ("step [s]", lambda s: _g(s["step"])),
         ("k1/c1, k2/d1", lambda s: f"{gn(s, 'k1/c1')}, {gn(s, 'k2/d1')}"),
         ("k1 [N/m], k2 [N s/m]", lambda s: f"{_g(s['gains'].get('k1'), '.4g')}, {_g(s['gains'].get('k2'), '.4g')}"),
-        ("time [s] (orbits)", lambda s: f"{s['t_end']:.6g} ({s['orbits']:.3f})"),
+        ("time [s] (orbits)", lambda s: f"{_g(s['t_end'], '.6g')} ({_g(s['orbits'], '.3f')})"),
         ("complete", lambda s: "yes" if s["complete"] else (
             f"NO ({s['duplicates']} duplicate, {s['out_of_order']} out-of-order samples)"
             if s.get("duplicates") or s.get("out_of_order") else "NO (truncated)")),
         ("run status", lambda s: s["status"] or "-"),
         ("J_E [J s] (FMU)", lambda s: _g(s["J_E"])),
         ("J_L [J s] (FMU)", lambda s: _g(s["J_L"])),
-        ("J_E trapezoid / FMU", lambda s: f"{_g(s['J_E_window_trapezoid'])} ({s['J_E_rel_diff'] * 100:.3g} %)"),
+        ("J_E trapezoid / FMU", lambda s: f"{_g(s['J_E_window_trapezoid'])} ({_g(s['J_E_rel_diff'] * 100, '.3g')} %)"),
         ("W_T peak, final [J]", lambda s: "-" if s["W_T"] is None else f"{_g(s['W_T']['peak'], '.5g')}, {_g(s['W_T']['final'], '.5g')}"),
         ("W_T vib. decay [1/s]", lambda s: "-" if s["W_T"] is None else _g(s["W_T"]["rate"], ".4g")),
         ("nu longitudinal (r_P)", lambda s: nu(s, "longitudinal")),
         ("nu libration (u_P)", lambda s: nu(s, "libration_in_plane")),
         ("nu out-of-plane (w_P)", lambda s: nu(s, "libration_out_of_plane")),
         ("nu string (bead-chord)", lambda s: nu(s, "string")),
-        ("r_P min..max [m]", lambda s: f"{s['payload']['r_P_min']:.6g}..{s['payload']['r_P_max']:.6g}"),
-        ("max |u_P|, |w_P| [m]", lambda s: f"{s['payload']['max_abs_u_P']:.5g}, {s['payload']['max_abs_w_P']:.5g}"),
-        ("max |beta_P|, |gamma_P|", lambda s: f"{s['attitude']['max_abs_beta_P']:.4g}, {s['attitude']['max_abs_gamma_P']:.4g} rad"),
-        ("payload tumbling", lambda s: (f"YES (from t = {s['attitude']['t_tumble']:.5g} s)" if s["attitude"]["tumbling"] else "no")),
-        ("T_S min..max [N]", lambda s: f"{s['tension']['T_S_min']:.4g}..{s['tension']['T_S_max']:.4g}"),
-        ("slack time [s]", lambda s: f"{s['slack']['slack_time']:.4g} ({s['slack']['slack_episodes']} episodes)"),
+        ("r_P min..max [m]", lambda s: f"{_g(s['payload']['r_P_min'], '.6g')}..{_g(s['payload']['r_P_max'], '.6g')}"),
+        ("max |u_P|, |w_P| [m]", lambda s: f"{_g(s['payload']['max_abs_u_P'], '.5g')}, {_g(s['payload']['max_abs_w_P'], '.5g')}"),
+        ("max |beta_P|, |gamma_P|", lambda s: f"{_g(s['attitude']['max_abs_beta_P'], '.4g')}, {_g(s['attitude']['max_abs_gamma_P'], '.4g')} rad"),
+        ("payload tumbling", lambda s: (f"YES (from t = {_g(s['attitude']['t_tumble'], '.5g')} s)" if s["attitude"]["tumbling"] else "no")),
+        ("T_S min..max [N]", lambda s: f"{_g(s['tension']['T_S_min'], '.4g')}..{_g(s['tension']['T_S_max'], '.4g')}"),
+        ("slack time [s]", lambda s: f"{_g(s['slack']['slack_time'], '.4g')} ({s['slack']['slack_episodes']} episodes)"),
     ]
     if any(s.get("deployment") for s in summaries):
-        def dep(key, fmt):
-            return lambda s: "-" if not s.get("deployment") else _g(s["deployment"][key], fmt)
+        def dep(key, fmt, none="-"):
+            def f(s):
+                d = s.get("deployment")
+                if not d:
+                    return "-"
+                v = d[key]
+                return none if isinstance(v, float) and math.isnan(v) else _g(v, fmt)
+            return f
+
+        def dep_time(s):
+            d = s.get("deployment")
+            if not d:
+                return "-"
+            if d.get("released_during_payout"):
+                t_rel = (s.get("mission") or {}).get("t_release") or d["t_release"]
+                return f"none: released during the pay-out at t = {t_rel:.6g} s"
+            if math.isnan(d["deployment_time"]):
+                return "none: still paying out at the end" if d["L_final"] > d["L_start"] else "none"
+            return _g(d["deployment_time"], ".6g")
 
         rows += [
             ("L start..final [m]", lambda s: "-" if not s.get("deployment") else
-             f"{s['deployment']['L_start']:.6g}..{s['deployment']['L_final']:.6g}"),
-            ("deployment time [s]", dep("deployment_time", ".6g")),
+             f"{_g(s['deployment']['L_start'], '.6g')}..{_g(s['deployment']['L_final'], '.6g')}"
+             + (" (at the release)" if s["deployment"].get("released_during_payout") else "")),
+            ("deployment time [s]", dep_time),
             ("max swing ahead [rad]", lambda s: "-" if not s.get("deployment") else
-             f"{s['deployment']['theta_max']:.4g} (t = {s['deployment']['t_theta_max']:.5g} s)"),
-            ("chord at the stop [rad]", dep("theta_at_stop", ".4g")),
-            ("back through vertical [s]", dep("t_vertical", ".6g")),
+             f"{_g(s['deployment']['theta_max'], '.4g')} (t = {_g(s['deployment']['t_theta_max'], '.5g')} s)"),
+            ("chord at the stop [rad]", lambda s: "- (no stop)" if (s.get("deployment") or {}).get(
+                "released_during_payout") else dep("theta_at_stop", ".4g", "- (no stop)")(s)),
+            ("back through vertical [s]", dep("t_vertical", ".6g", "- (not seen)")),
             ("peak tension [N]", lambda s: "-" if not s.get("deployment") else
-             f"{s['deployment']['T_max']:.5g} (t = {s['deployment']['t_T_max']:.5g} s)"),
+             f"{_g(s['deployment']['T_max'], '.5g')} (t = {_g(s['deployment']['t_T_max'], '.5g')} s)"),
             ("slack (deployment) [s]", lambda s: "-" if not s.get("deployment") else
-             f"{s['deployment']['slack_time']:.4g} ({s['deployment']['slack_episodes']} episodes)"),
+             f"{_g(s['deployment']['slack_time'], '.4g')} ({s['deployment']['slack_episodes']} episodes)"),
         ]
 
     def km(s, when, key):
@@ -360,10 +441,15 @@ def format_summary(summaries: list[dict]) -> str:
     if any(s.get("mission") for s in summaries):
         rows += [
             ("mission: released", lambda s: "-" if not s.get("mission") else (
-                f"at t = {s['mission']['t_release']:.6g} s (by {s['mission']['release_by']})"
+                f"at t = {_g(s['mission']['t_release'], '.6g')} s (by {s['mission']['release_by']})"
                 if s["mission"]["released"] else "no")),
-            ("deployed length L [m]", lambda s: "-" if "L_dep_start" not in (s.get("mission") or {}) else
-             f"{s['mission']['L_dep_start']:.6g} -> {s['mission']['L_dep_end']:.6g}"),
+        ]
+        if not any(s.get("deployment") for s in summaries):  # else "L start..final" says it
+            rows += [
+                ("deployed length L [m]", lambda s: "-" if "L_dep_start" not in (s.get("mission") or {}) else
+                 f"{_g(s['mission']['L_dep_start'], '.6g')} -> {_g(s['mission']['L_dep_end'], '.6g')}"),
+            ]
+        rows += [
             ("perigee, apogee before [km]", lambda s: f"{km(s, 'before', 'perigee_alt_P')}, {km(s, 'before', 'apogee_alt_P')}"),
             ("perigee, apogee after release [km]",
              lambda s: f"{km(s, 'after', 'perigee_alt_P')}, {km(s, 'after', 'apogee_alt_P')}"),

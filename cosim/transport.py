@@ -63,7 +63,10 @@ class InProcess(Transport):
         c = self.controller
         t = stamp * 1e-9
         F = self._update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-        return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8])))
+        rel = c.release.decide(t, s[9], s[8])
+        if rel:  # the spool holds from the release on (as WinchController.command)
+            c.v_reel = 0.0
+        return _new_tuple(Command, (F, c.v_reel, rel))
 
     def bind(self, plant):
         c, update, new, cls = self.controller, self._update, _new_tuple, Command
@@ -84,7 +87,10 @@ class InProcess(Transport):
             s = msensors()
             t = stamp * 1e-9
             F = update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-            return new(cls, (F, c.v_reel, decide(t, s[9], s[8])))
+            rel = decide(t, s[9], s[8])
+            if rel:  # the spool holds from the release on (as WinchController.command)
+                c.v_reel = 0.0
+            return new(cls, (F, c.v_reel, rel))
 
         return answer_mission
 

@@ -287,9 +287,14 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         (law ``deployment``; the laws of the paper command the force only, v_reel = 0) and the
         release decision (:class:`ros_nodes.release.ReleaseDecider`: rule ``release_rule`` on
         the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], latched) as a
-        :class:`Command`."""
+        :class:`Command`. From the release on the spool holds (``v_reel = 0``): a release
+        during the pay-out stops the pay-out there (the capsule is gone; the deployment law
+        would otherwise go on paying out towards L_target)."""
         F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)
-        return Command(F, self.v_reel, self.release.decide(t, theta_P, dL_dep))
+        release = self.release.decide(t, theta_P, dL_dep)
+        if release:
+            self.v_reel = 0.0
+        return Command(F, self.v_reel, release)
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

@@ -49,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"tether analyse: warning: {w}", file=sys.stderr)
         runs.append(r)
     summaries = [summarise(r) for r in runs]
+    for r, sm in zip(runs, summaries):
+        for w in sm["warnings"][len(r.warnings):]:  # what the metrics found (e.g. a release during pay-out)
+            print(f"tether analyse: warning: {w}", file=sys.stderr)
     figures = []
     if args.plots:
         out = Path(args.plots)

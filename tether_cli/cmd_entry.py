@@ -74,7 +74,15 @@ def _read_recording(path: str):
     for k in ("incl_orbit", "raan_orbit", "u0_orbit", "epoch"):
         if k in md:
             params.setdefault(k, md[k])
-    return outputs, params
+    from analysis.report import recording_problems
+
+    try:
+        beads = rec.series("/tether/beads") if "/tether/beads" in rec.topics else None
+    except (RecordingError, KeyError, ValueError):
+        beads = None
+    problems = [w.split(": ", 1)[1] if w.startswith(str(p)) else w for w in rec.warnings]
+    problems += recording_problems(outputs, md, beads, rec.complete)
+    return outputs, params, [f"{p}: {w}" for w in problems]
 
 
 def _parse_state(text: str):
@@ -103,8 +111,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         place = {"incl": E.DEFAULT_INCL, "raan": E.DEFAULT_RAAN, "u0": E.DEFAULT_U0, "epoch": E.DEFAULT_EPOCH}
         if args.recording:
-            outputs, params = _read_recording(args.recording)
-            case = E.release_from_outputs(outputs, params)
+            outputs, params, problems = _read_recording(args.recording)
+            warns += problems
+            try:
+                case = E.release_from_outputs(outputs, params)
+            except E.EntryError as e:
+                cut = sorted((w for w in problems if "truncated" in w or "incomplete" in w),
+                             key=lambda w: "truncated: " not in w)
+                if cut:  # say why: the release may be in the part that is missing
+                    raise E.EntryError(f"{e}; but the recording is cut short ({cut[0].split(': ', 1)[-1]})") from None
+                raise
             r, v, t_rel, t_state = case.r_N, case.v_N, case.t_release, case.t_state
             place.update(incl=case.incl, raan=case.raan, u0=case.u0, epoch=case.epoch)
             if case.defaults_used:
