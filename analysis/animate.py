@@ -85,7 +85,7 @@ def load(path, t_start: float | None = None, t_end: float | None = None,
         raise AnimationError(f"--every must be >= 1 (got {every})")
     p = Path(path)
     try:
-        rec = read_recording(p, topics=(OUTPUTS_TOPIC, BEADS_TOPIC))
+        rec = read_recording(p, topics=(OUTPUTS_TOPIC, BEADS_TOPIC), stream=True)
     except RecordingError as e:
         if "has no topic" not in str(e):
             raise AnimationError(str(e).splitlines()[0]) from None
@@ -93,7 +93,7 @@ def load(path, t_start: float | None = None, t_end: float | None = None,
     if rec is None:  # say which one is missing, as below
         try:
             rec = read_recording(p, topics=[t for t in (OUTPUTS_TOPIC, BEADS_TOPIC)
-                                            if t in read_recording(p, topics=()).topics])
+                                            if t in read_recording(p, topics=()).topics], stream=True)
         except RecordingError as e:
             raise AnimationError(str(e).splitlines()[0]) from None
     for topic in (OUTPUTS_TOPIC, BEADS_TOPIC):

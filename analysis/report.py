@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis import metrics as M
-from msgs_conv.reader import RecordingError, read_recording
+from msgs_conv.reader import ORDERED_TOPICS, RecordingError, read_recording
 
 #: topics the analysis needs; beads are optional (string mode, bead curves)
 REQUIRED_TOPICS = ("/tether/plant/outputs",)
@@ -132,7 +132,11 @@ def load_run(path, label: str | None = None) -> RunData:
     if not p.is_file():
         raise AnalysisError(f"{p}: not a file")
     try:
-        rec = read_recording(p)
+        # the topics analysed and those whose sample order is checked, decoded while read
+        # (memory: the decoded arrays, not the message bytes)
+        want = (OUTPUTS_TOPIC, BEADS_TOPIC, *ORDERED_TOPICS)
+        rec = read_recording(p, topics=[t for t in dict.fromkeys(want)
+                                        if t in read_recording(p, topics=()).topics], stream=True)
     except RecordingError as e:  # its message names the file
         raise AnalysisError(str(e).splitlines()[0]) from None
     except (OSError, ValueError, EOFError) as e:

@@ -166,6 +166,9 @@ class Recording:
     schemas: dict = field(default_factory=dict)  # type name -> (encoding, definition text)
     _raw: dict = field(default_factory=dict, repr=False)  # topic -> (list[int], list[bytes])
     _series: dict = field(default_factory=dict, repr=False)
+    streamed: bool = False  # read with stream=True: series decoded while reading, no payloads kept
+    _parts: dict = field(default_factory=dict, repr=False)  # streamed: topic -> [partial series]
+    _streamed_topics: set = field(default_factory=set, repr=False)  # decoded while read, bytes dropped
 
     # ------------------------------------------------------------ access
     def _check(self, topic: str):
@@ -179,6 +182,9 @@ class Recording:
     def messages(self, topic: str) -> list[tuple[int, bytes]]:
         """(log_time_ns, CDR bytes) of every message of ``topic``, in file order."""
         self._check(topic)
+        if topic in self._streamed_topics:
+            raise RecordingError(f"{self.path} was read with stream=True: its messages were decoded "
+                                 "and not kept (use series(), or read it without stream)")
         times, datas = self._raw[topic]
         return list(zip(times, datas))
 
@@ -206,7 +212,7 @@ class Recording:
     @property
     def t_end(self) -> float:
         """Largest log time [s] of the loaded messages (0 for an empty recording)."""
-        ends = [max(v[0]) for v in self._raw.values() if v[0]]
+        ends = [max(v[0]) for v in self._raw.values() if len(v[0])]
         return max(ends) / 1e9 if ends else 0.0
 
     def metadata_value(self, key: str, default=None):
@@ -236,8 +242,18 @@ def _resolve(path) -> Path:
     return p
 
 
-def read_recording(path, topics=None) -> Recording:
-    """Read an MCAP recording (only ``topics`` if given: an iterable of topic names)."""
+#: streamed reading decodes the wanted messages whenever this many payload bytes are pending
+STREAM_BATCH_BYTES = 8 << 20
+
+
+def read_recording(path, topics=None, *, stream: bool = False) -> Recording:
+    """Read an MCAP recording (only ``topics`` if given: an iterable of topic names).
+
+    ``stream``: decode the wanted topics' series batch by batch while reading (every
+    :data:`STREAM_BATCH_BYTES` of payload) and drop the message bytes: memory is then the decoded
+    arrays (8 bytes per value) plus one batch and one chunk, instead of every payload kept as a
+    Python ``bytes`` object and then decoded once more. :meth:`Recording.series` and
+    :meth:`Recording.log_times` work as before; :meth:`Recording.messages` is not available."""
     p = _resolve(path)
     try:
         with open(p, "rb") as f:  # the start magic and the footer decide how to read
@@ -253,6 +269,7 @@ def read_recording(path, topics=None) -> Recording:
                              f"{MAGIC!r})")
     want = None if topics is None else set(topics)
     rec = Recording(path=str(p))
+    rec.streamed = bool(stream)
     budget = _Budget(p, size)
     if size >= 8 + 9 + 20 + 8 and tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
         try:
@@ -265,6 +282,8 @@ def read_recording(path, topics=None) -> Recording:
             raise RecordingError(f"{p} is a damaged MCAP file: {type(exc).__name__}: {exc}") from None
     else:
         _recover(p, rec, want, budget)
+    if stream:
+        _finish_stream(rec)
     for info in rec.topics.values():
         if info.name in rec._raw:
             info.count = len(rec._raw[info.name][0])
@@ -287,6 +306,33 @@ class _State:
         self.channels: dict[int, str] = {}
         self.lists: dict[int, tuple[list, list]] = {}  # wanted channel id -> (times, datas)
         self.n_msgs = 0  # messages read (all channels), stream reading only
+
+        self.pending = 0  # bytes read into the lists since the last flush (an upper bound)
+
+    def flush(self, added: int = 0, force: bool = False) -> None:
+        """Streamed reading: decode the pending messages of every wanted topic into a partial
+        series and drop their bytes (when more than STREAM_BATCH_BYTES are pending, or ``force``)."""
+        rec = self.rec
+        if not rec.streamed:
+            return
+        self.pending += added
+        if not force and self.pending < STREAM_BATCH_BYTES:
+            return
+        self.pending = 0
+        for cid, (times, datas) in self.lists.items():
+            if not datas:
+                continue
+            topic = self.channels[cid]
+            info = rec.topics[topic]
+            if info.type not in _SERIES_TYPES:  # no series decoder (e.g. /tf): its bytes are kept
+                continue
+            try:
+                part = _decode_series(topic, info.type, times, datas)
+            except cdr.CdrError as exc:
+                raise RecordingError(f"{rec.path}: cannot decode topic {topic}: {exc}") from None
+            rec._parts.setdefault(topic, []).append(part)
+            times.clear()
+            datas.clear()
 
     def schema(self, sid, name, encoding, data: bytes):
         self.schemas[sid] = (name, encoding, data)
@@ -353,6 +399,7 @@ def _scan(p: Path, rec: Recording, want, budget: _Budget) -> None:
         if summary is None or not summary.chunk_indexes:  # unchunked or unindexed: read linearly
             f.seek(0)
             _stream_records(f, st, budget)
+            st.flush(force=True)
             return
         for s in summary.schemas.values():
             st.schema(s.id, s.name, s.encoding, bytes(s.data))
@@ -368,7 +415,11 @@ def _scan(p: Path, rec: Recording, want, budget: _Budget) -> None:
                 continue  # no wanted channel in this chunk
             f.seek(ci.chunk_start_offset + 9)  # past the record's opcode and length
             chunk = Chunk.read(ReadDataStream(f))
-            _chunk_messages(budget.chunk(chunk, f"at offset {ci.chunk_start_offset}"), lists)
+            data = budget.chunk(chunk, f"at offset {ci.chunk_start_offset}")
+            del chunk
+            _chunk_messages(data, lists)
+            st.flush(len(data))
+        st.flush(force=True)
 
 
 def _chunk_records(data: bytes):
@@ -409,6 +460,7 @@ def _stream_records(f, st: "_State", budget: _Budget) -> bool:
             if lst is not None:
                 lst[0].append(r.log_time)
                 lst[1].append(bytes(r.data))
+                st.flush(len(r.data) + 31)
             st.n_msgs += 1
         elif isinstance(r, Schema):
             st.schema(r.id, r.name, r.encoding, bytes(r.data))
@@ -440,8 +492,26 @@ def _recover(p: Path, rec: Recording, want, budget: _Budget) -> None:
             reason += f"; reading stopped at a truncated or damaged record ({detail})"
         except Exception as exc:  # noqa: BLE001 - zstd errors and the like: keep what was read
             reason += f"; reading stopped at a damaged record ({type(exc).__name__}: {exc})"
+        st.flush(force=True)
     rec.warnings.append(f"{p}: incomplete recording: {reason}; recovered {st.n_msgs} messages "
                         "up to the last complete chunk")
+
+
+def _finish_stream(rec: Recording) -> None:
+    """Streamed reading: join each topic's partial series (in file order) into its series."""
+    for topic, parts in rec._parts.items():
+        keys = list(parts[0])
+        if any(list(p) != keys for p in parts[1:]):
+            raise RecordingError(f"{rec.path}: the messages of {topic} change their fields within the recording")
+        try:
+            merged = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+        except ValueError as exc:
+            raise RecordingError(f"{rec.path}: the messages of {topic} change their shape within the "
+                                 f"recording ({exc})") from None
+        rec._series[topic] = merged
+        rec._raw[topic] = (merged["log_time_ns"], [])
+        rec._streamed_topics.add(topic)
+    rec._parts.clear()
 
 
 #: topics with one message per sample: their log times must rise strictly
@@ -495,6 +565,11 @@ def _times(out: dict, t_ns: np.ndarray, log_ns: np.ndarray) -> dict:
     out["t"] = t_ns * _SEC
     out["log_time_ns"] = log_ns
     return out
+
+
+#: message types :func:`_decode_series` decodes
+_SERIES_TYPES = ("rosgraph_msgs/msg/Clock", "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseStamped",
+                 "geometry_msgs/msg/PoseArray", "std_msgs/msg/Float64MultiArray")
 
 
 def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.ndarray]:

@@ -61,7 +61,7 @@ def _read_recording(path: str):
     if not p.is_file():
         raise EntryError(f"{p}: no such file")
     try:
-        rec = read_recording(p)
+        rec = read_recording(p, topics=(OUTPUTS_TOPIC,), stream=True)  # decoded while read
         outputs = rec.series(OUTPUTS_TOPIC)
     except (RecordingError, KeyError, OSError, ValueError, EOFError) as e:
         raise EntryError(f"{p}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
@@ -76,12 +76,8 @@ def _read_recording(path: str):
             params.setdefault(k, md[k])
     from analysis.report import recording_problems
 
-    try:
-        beads = rec.series("/tether/beads") if "/tether/beads" in rec.topics else None
-    except (RecordingError, KeyError, ValueError):
-        beads = None
     problems = [w.split(": ", 1)[1] if w.startswith(str(p)) else w for w in rec.warnings]
-    problems += recording_problems(outputs, md, beads, rec.complete)
+    problems += recording_problems(outputs, md, None, rec.complete)
     return outputs, params, [f"{p}: {w}" for w in problems]
 
 
