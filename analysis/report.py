@@ -136,7 +136,8 @@ def load_run(path, label: str | None = None) -> RunData:
         # (memory: the decoded arrays, not the message bytes)
         want = (OUTPUTS_TOPIC, BEADS_TOPIC, *ORDERED_TOPICS)
         rec = read_recording(p, topics=[t for t in dict.fromkeys(want)
-                                        if t in read_recording(p, topics=()).topics], stream=True)
+                                        if t in read_recording(p, topics=()).topics], stream=True,
+                             times_only=[t for t in ORDERED_TOPICS if t != OUTPUTS_TOPIC])
     except RecordingError as e:  # its message names the file
         raise AnalysisError(str(e).splitlines()[0]) from None
     except (OSError, ValueError, EOFError) as e:

@@ -169,6 +169,7 @@ class Recording:
     streamed: bool = False  # read with stream=True: series decoded while reading, no payloads kept
     _parts: dict = field(default_factory=dict, repr=False)  # streamed: topic -> [partial series]
     _streamed_topics: set = field(default_factory=set, repr=False)  # decoded while read, bytes dropped
+    _times_only: set = field(default_factory=set, repr=False)  # streamed: log times kept, nothing else
 
     # ------------------------------------------------------------ access
     def _check(self, topic: str):
@@ -196,6 +197,8 @@ class Recording:
     def series(self, topic: str) -> dict[str, np.ndarray]:
         """Decoded arrays of ``topic`` (see the module docstring); cached."""
         self._check(topic)
+        if topic in self._times_only:
+            raise RecordingError(f"topic {topic!r} of {self.path} was read for its log times only (times_only=)")
         if topic not in self._series:
             times, datas = self._raw[topic]
             info = self.topics[topic]
@@ -246,14 +249,16 @@ def _resolve(path) -> Path:
 STREAM_BATCH_BYTES = 8 << 20
 
 
-def read_recording(path, topics=None, *, stream: bool = False) -> Recording:
+def read_recording(path, topics=None, *, stream: bool = False, times_only=()) -> Recording:
     """Read an MCAP recording (only ``topics`` if given: an iterable of topic names).
 
     ``stream``: decode the wanted topics' series batch by batch while reading (every
     :data:`STREAM_BATCH_BYTES` of payload) and drop the message bytes: memory is then the decoded
     arrays (8 bytes per value) plus one batch and one chunk, instead of every payload kept as a
     Python ``bytes`` object and then decoded once more. :meth:`Recording.series` and
-    :meth:`Recording.log_times` work as before; :meth:`Recording.messages` is not available."""
+    :meth:`Recording.log_times` work as before; :meth:`Recording.messages` is not available.
+    ``times_only`` (with ``stream``): topics of which only the log times are kept (counts, the
+    order check), neither decoded nor their bytes kept."""
     p = _resolve(path)
     try:
         with open(p, "rb") as f:  # the start magic and the footer decide how to read
@@ -270,6 +275,7 @@ def read_recording(path, topics=None, *, stream: bool = False) -> Recording:
     want = None if topics is None else set(topics)
     rec = Recording(path=str(p))
     rec.streamed = bool(stream)
+    rec._times_only = set(times_only) if stream else set()
     budget = _Budget(p, size)
     if size >= 8 + 9 + 20 + 8 and tail[-8:] == MAGIC and tail[0] == OP_FOOTER:
         try:
@@ -324,6 +330,11 @@ class _State:
                 continue
             topic = self.channels[cid]
             info = rec.topics[topic]
+            if topic in rec._times_only:
+                rec._parts.setdefault(topic, []).append({"log_time_ns": np.asarray(times, np.int64)})
+                times.clear()
+                datas.clear()
+                continue
             if info.type not in _SERIES_TYPES:  # no series decoder (e.g. /tf): its bytes are kept
                 continue
             try:
@@ -508,7 +519,8 @@ def _finish_stream(rec: Recording) -> None:
         except ValueError as exc:
             raise RecordingError(f"{rec.path}: the messages of {topic} change their shape within the "
                                  f"recording ({exc})") from None
-        rec._series[topic] = merged
+        if topic not in rec._times_only:
+            rec._series[topic] = merged
         rec._raw[topic] = (merged["log_time_ns"], [])
         rec._streamed_topics.add(topic)
     rec._parts.clear()
