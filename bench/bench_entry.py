@@ -4,7 +4,7 @@ of the ``msis-table`` atmosphere against calling NRLMSIS directly.
     .venv/bin/python bench/bench_entry.py [--skip-direct-decay]
 
 The ISS case: the rigid-rod dynamic release of a 20 km tether after the 0.6 rad back-swing
-(analysis.release), default placement/epoch, beta = 100 kg/m^2, J2 on. The steep case: the same
+(orbit.release), default placement/epoch, beta = 100 kg/m^2, J2 on. The steep case: the same
 release point with the perigee put 400 km below the ground.
 """
 from __future__ import annotations
@@ -16,7 +16,9 @@ import time
 import numpy as np
 
 from analysis import entry as E
-from analysis.release import dynamic_release
+from orbit import atmosphere, frames
+from orbit.constants import MU_EARTH, R_EARTH
+from orbit.release import dynamic_release
 
 
 def iss_state():
@@ -25,9 +27,9 @@ def iss_state():
 
 
 def steep_state():
-    ra, rp = E.R_SPHERE + 380e3, E.R_SPHERE - 400e3
+    ra, rp = R_EARTH + 380e3, R_EARTH - 400e3
     a = 0.5 * (ra + rp)
-    return np.array([ra, 0.0, 0.0]), np.array([0.0, math.sqrt(E.MU_EARTH * (2 / ra - 1 / a)), 0.0])
+    return np.array([ra, 0.0, 0.0]), np.array([0.0, math.sqrt(MU_EARTH * (2 / ra - 1 / a)), 0.0])
 
 
 def line(tag, res, wall):
@@ -43,9 +45,9 @@ def line(tag, res, wall):
 def table_error(res):
     """Table vs direct NRLMSIS at the trajectory's samples below 500 km."""
     tr, earth = res.trajectory, res.earth
-    msis = E.MsisAtmosphere(earth)
+    msis = atmosphere.MsisAtmosphere(earth)
     r0, v0 = tr.r[0], tr.v[0]
-    table = E.msis_track_table(msis, r0, v0, 0.0)
+    table = atmosphere.msis_track_table(msis, r0, v0, 0.0)
     m = tr.h < 500e3
     direct = msis.density_many(tr.h[m], tr.lat[m], tr.lon[m], tr.t[m])
     tab = table.profile(tr.h[m])
@@ -72,7 +74,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-direct-decay", action="store_true")
     args = ap.parse_args()
-    E.EarthFrame()  # astropy import and IERS tables, once
+    frames.EarthFrame()  # astropy import and IERS tables, once
     r, v = steep_state()
     for atm in ("exponential", "msis-table", "msis"):
         w = time.perf_counter()

@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     from cosim import plants
     from cosim.config import RunConfig, add_run_arguments, config_from_args, controller_parameters
     from cosim.transport import InProcess, Transport
-    from ros_nodes.control import Command
+    from control.laws import Command
 
     # ---- 1. the mission, as `tether simulate deployment` configures it
     p = argparse.ArgumentParser()

@@ -15,8 +15,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from fmu_tether import params as P
-from ros_nodes import deployment as D
-from ros_nodes.control import LAW_ALIASES, LAWS, law_name, segment_constants, validate_params
+from control import deployment as D
+from control.laws import LAW_ALIASES, LAWS, law_name, segment_constants, validate_params
 
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
@@ -56,11 +56,11 @@ class RunConfig:
     l_ref: float | None = None  # m; None = l_S_eq of the plant (zero force at rest)
     beads_every: int = 100  # record /tether/beads every this many steps
     fmu: str | None = None  # path; None = build/cached TetherPlant.fmu for n
-    #: law ``deployment``: its parameters over :data:`ros_nodes.deployment.DEFAULTS`
+    #: law ``deployment``: its parameters over :data:`control.deployment.DEFAULTS`
     #: (L_target, v_pay, a_stop, k_L, tol_L, brake_F0, k_brake, profile_t, profile_L); the
     #: deployer is the plant's
     deployment: dict = field(default_factory=dict)
-    # the controller decides the release (ros_nodes.release); None = the scenario's release_rule /
+    # the controller decides the release (control.release); None = the scenario's release_rule /
     # release_time. The FMU's own rule is `never` in closed-loop runs (fmu_overrides).
     release_rule: str | None = None
     release_time: float | None = None
@@ -161,7 +161,7 @@ class RunConfig:
             L_max = self.plant_values().get("L_max", 0.0)
             if L_max and d["L_target"] > L_max:
                 raise ValueError(f"L_target = {d['L_target']:g} m is beyond the tether on the spool, L_max = {L_max:g} m")
-        from ros_nodes.release import check_rule, check_time
+        from control.release import check_rule, check_time
         rule, t_rel = self.controller_release()
         check_rule(rule)
         check_time(t_rel)
@@ -191,7 +191,7 @@ class RunConfig:
 
 
 def controller_parameters(cfg: RunConfig) -> dict:
-    """The controller's parameters for a run (:mod:`ros_nodes.control` names: law, k1..ks,
+    """The controller's parameters for a run (:mod:`control.laws` names: law, k1..ks,
     tau, f_min, f_max, l_ref = :meth:`RunConfig.reference_length`, release_rule, release_time =
     :meth:`RunConfig.controller_release`), validated. The one
     mapping used by the in-process controller, the ROS node's parameter file and gains.yaml."""

@@ -9,7 +9,7 @@ whole number of ns) -- the plant's own time (:attr:`fmu_tether.host.PlantFMU.tim
 2. encode the state topics stamped t_k (joint states, ``/clock``, payload pose, plant outputs,
    and the beads every ``cfg.beads_every`` steps) when a recording or the transport needs
    them; the transport publishes them (DDS), the recorder writes them;
-3. the transport gets the controller's answer, a :class:`ros_nodes.control.Command`
+3. the transport gets the controller's answer, a :class:`control.laws.Command`
    (``F_act``, ``v_reel``, ``release``) for the sample t_k;
 4. record the command message;
 5. hold the command over [t_k, t_k + h]: ``plant.step(F_act, h, v_reel, release)``.

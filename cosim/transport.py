@@ -2,11 +2,11 @@
 
 A transport answers one sample: :meth:`Transport.answer` gets the sample's stamp [ns], the
 plant (at t_k) and the sample's encoded state messages (or None when the loop encodes none),
-and returns the controller's :class:`ros_nodes.control.Command`; :meth:`Transport.message`
+and returns the controller's :class:`control.laws.Command`; :meth:`Transport.message`
 gives the command message the recording holds (the bytes received over DDS, or the encoded
 command). Two implementations:
 
-* :class:`InProcess` (here): :class:`ros_nodes.control.WinchController` in this process, fed
+* :class:`InProcess` (here): :class:`control.laws.WinchController` in this process, fed
   with the plant's sensors and ``t = stamp * 1e-9`` -- exactly what the ROS controller node
   computes from the header stamp, so an offline run and a live run agree bit for bit;
 * ``ros_nodes.bridge.DdsTransport``: publishes the messages over DDS and waits for the
@@ -19,7 +19,7 @@ ends it as diverged).
 from __future__ import annotations
 
 from msgs_conv.cdr import encode_command
-from ros_nodes.control import Command, WinchController
+from control.laws import Command, WinchController
 
 
 class TransportError(RuntimeError):

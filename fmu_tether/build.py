@@ -2,8 +2,10 @@
 
 The FMU bundles a copy of the model code under a unique, content-hashed package name
 ``tether_fmu_<hash>`` (a module name already in ``sys.modules`` would shadow the bundled
-one, and every host of this project imports ``fmu_tether``), an entry module that pins the
-number of beads, pythonfmu's Python sources and its prebuilt binaries.
+one, and every host of this project imports ``fmu_tether``), the modules of the ``orbit``
+package the model imports (as the subpackage ``tether_fmu_<hash>.orbit``: the model's
+``from orbit.X import ...`` lines become ``from .orbit.X import ...`` in the bundle), an entry
+module that pins the number of beads, pythonfmu's Python sources and its prebuilt binaries.
 
 The model description is pythonfmu's, post-processed so that ``fmpy validate`` reports no
 problem: ``<UnitDefinitions>`` directly after ``<CoSimulation>``, a unit on every variable,
@@ -17,10 +19,12 @@ temporary name and is renamed into place, so concurrent callers are safe.
 """
 from __future__ import annotations
 
+import ast
 import atexit
 import hashlib
 import io
 import os
+import re
 import shutil
 import tempfile
 import uuid
@@ -50,6 +54,53 @@ _UNITS = {
 }
 
 
+def _orbit_dir() -> Path:
+    import orbit
+    return Path(orbit.__file__).resolve().parent
+
+
+def _imports(path: Path, package: str | None) -> list[str]:
+    """The modules of ``orbit`` imported by the source file ``path``: absolute ``orbit.X``
+    imports (``package`` None, the model's sources) or relative ``.X`` ones (inside orbit)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "orbit" for a in node.names):
+            raise RuntimeError(f"{path.name}: write 'from orbit.X import ...' (the bundle rewrites only that form)")
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        mod = node.module or ""
+        if package is None and node.level == 0 and mod.split(".")[0] == "orbit":
+            names = [mod.split(".")[1]] if "." in mod else [a.name for a in node.names]
+        elif package is not None and node.level == 1:
+            names = [mod.split(".")[0]] if mod else [a.name for a in node.names]
+        else:
+            continue
+        found += names
+    return found
+
+
+def orbit_sources() -> tuple[str, ...]:
+    """File names of the ``orbit`` modules the bundled model imports, directly or through each
+    other (sorted)."""
+    todo = [m for name in SOURCES for m in _imports(HERE / name, None)]
+    done: set[str] = set()
+    while todo:
+        m = todo.pop()
+        if m in done:
+            continue
+        done.add(m)
+        todo += _imports(_orbit_dir() / f"{m}.py", "orbit")
+    return tuple(sorted(f"{m}.py" for m in done))
+
+
+_ORBIT_IMPORT = re.compile(r"^(\s*)from orbit\b", re.MULTILINE)
+
+
+def bundled_source(name: str) -> bytes:
+    """A model source as the FMU holds it: its ``from orbit...`` imports made relative."""
+    return _ORBIT_IMPORT.sub(r"\1from .orbit", (HERE / name).read_text()).encode()
+
+
 def _pythonfmu_dir() -> Path:
     import pythonfmu
     return Path(pythonfmu.__file__).resolve().parent
@@ -60,6 +111,8 @@ def source_hash() -> str:
     h = hashlib.sha256()
     for name in (*SOURCES, "build.py"):
         h.update(name.encode() + b"\0" + (HERE / name).read_bytes() + b"\0")
+    for name in ("__init__.py", *orbit_sources()):
+        h.update(b"orbit/" + name.encode() + b"\0" + (_orbit_dir() / name).read_bytes() + b"\0")
     pf = _pythonfmu_dir()
     for f in sorted(pf.glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
@@ -170,7 +223,9 @@ def build_fmu(n: int = 20, out_dir: str | os.PathLike = ".", filename: str | Non
         z.writestr(f"resources/{entry}.py", _entry_module(pkg, n))
         z.writestr(f"resources/{pkg}/__init__.py", _bundle_init(pkg, digest))
         for name in SOURCES:
-            z.write(HERE / name, f"resources/{pkg}/{name}")
+            z.writestr(f"resources/{pkg}/{name}", bundled_source(name))
+        for name in ("__init__.py", *orbit_sources()):
+            z.write(_orbit_dir() / name, f"resources/{pkg}/orbit/{name}")
         for f in sorted(_pythonfmu_dir().glob("*.py")):
             z.write(f, f"resources/pythonfmu/{f.name}")
     # write to a temporary name, then rename: readers never see a partial file

@@ -19,6 +19,8 @@ import math
 import numba as nb
 import numpy as np
 
+from orbit.constants import R_EARTH  # the reference sphere of the altitudes [m]
+
 from . import layout as L
 
 # output indices as module constants (numba folds them): O_l_S, O_dl_S, ...
@@ -1364,8 +1366,6 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     out[O_theta_P] = math.atan2(out[O_u_P], out[O_r_P])
 
 
-#: radius of the reference sphere for altitudes [m]
-R_EARTH = 6371.0e3
 
 
 @nb.njit(**_JIT)

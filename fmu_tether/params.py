@@ -14,10 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import layout as L
+from orbit.constants import DEFAULT_EPOCH, DEFAULT_INCL, DEFAULT_RAAN, DEFAULT_U0, MU_EARTH, R_EARTH
 
-MU_EARTH = 3.986004418e14  # m^3/s^2
-R_EARTH = 6371.0e3  # m
+from . import layout as L
 
 # name: (default, unit, description, (lo, hi, lo_open, hi_open))
 #: The FMU's real-valued user parameters (and ``slack``, a boolean). Defaults are the
@@ -42,9 +41,9 @@ PARAMETERS: dict[str, tuple] = {
     "J_P_yy": (20.0, "kg.m2", "payload principal inertia about body y", (0.0, 1.0e9, True, False)),
     "J_P_zz": (25.0, "kg.m2", "payload principal inertia about body z (its symmetry axis, towards the tether)", (0.0, 1.0e9, True, False)),
     "a_P": (0.5, "m", "tether attachment point on the payload's body z axis, distance from its CM", (0.0, 100.0, False, False)),
-    "incl_orbit": (math.radians(51.6), "rad", "orbit placement for the analysis (not used by the plant): inclination of frame N's XY plane", (0.0, math.pi, False, False)),
-    "raan_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
-    "u0_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "incl_orbit": (DEFAULT_INCL, "rad", "orbit placement for the analysis (not used by the plant): inclination of frame N's XY plane", (0.0, math.pi, False, False)),
+    "raan_orbit": (DEFAULT_RAAN, "rad", "orbit placement for the analysis (not used by the plant): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "u0_orbit": (DEFAULT_U0, "rad", "orbit placement for the analysis (not used by the plant): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
 }
 BOOL_PARAMETERS: dict[str, tuple] = {
     "slack": (True, "segments carry tension only (a tether cannot push)"),
@@ -53,7 +52,7 @@ BOOL_PARAMETERS: dict[str, tuple] = {
 STRING_PARAMETERS: dict[str, tuple] = {
     "deployer": ("winch", "winch: pay-out at the commanded rate v_reel; brake: friction-brake spool, F_act is the brake tension", ("winch", "brake")),
     "release_rule": ("never", "never / time (at release_time) / vertical (the chord crosses the local vertical swinging back, after pay-out has stopped); the release input releases in every case", ("never", "time", "vertical")),
-    "epoch": ("2026-01-01T00:00:00Z", "orbit placement for the analysis (not used by the plant): UTC epoch of t = 0, ISO 8601", None),
+    "epoch": (DEFAULT_EPOCH, "orbit placement for the analysis (not used by the plant): UTC epoch of t = 0, ISO 8601", None),
 }
 #: shortest deployed length the winch reels in to [m] (per segment: L_MIN_SEGMENT * (n + 1))
 L_MIN_SEGMENT = 1.0

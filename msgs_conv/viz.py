@@ -46,7 +46,7 @@ import struct
 
 import numpy as np
 
-from fmu_tether.params import MU_EARTH
+from orbit.constants import MU_EARTH
 
 from . import topics as T
 from .cdr import ENCAPSULATION, NS_PER_S

@@ -4,7 +4,7 @@ the release) up to the release, then the capsule's flight to the ground
 deployment`` and ``bench/bench_mission_entry.py``.
 
 The closed loop stops at the communication point right after the release (the controller's
-decision is latched in :class:`ros_nodes.release.ReleaseDecider`; the plant's state there is
+decision is latched in :class:`control.release.ReleaseDecider`; the plant's state there is
 the capsule's free state, two-body only from then on in the plant), or at the horizon. The entry
 starts from the capsule's ECI state ``x_P..vz_P`` at that time, with the orbit placement of the
 run's parameters (``incl_orbit``, ``raan_orbit``, ``u0_orbit``, ``epoch``), a ballistic
@@ -26,6 +26,7 @@ from cosim.plants import plant_for
 from cosim.transport import InProcess
 from fmu_tether import params as P
 from fmu_tether.layout import O
+from orbit.constants import R_EARTH
 
 #: entry settings of a mission (``analysis.entry.entry_from_state`` keywords) and their defaults
 ENTRY_DEFAULTS = {"beta": 100.0, "atmosphere": "msis-table", "density_scale": 1.0, "max_days": 30.0, "j2": True}
@@ -143,7 +144,7 @@ def great_circle(lat1, lon1, lat2, lon2) -> tuple[float, float]:
     return ang, brg
 
 
-def down_cross_range(lat, lon, lat0, lon0, heading, R: float = 6371.0e3) -> tuple[float, float]:
+def down_cross_range(lat, lon, lat0, lon0, heading, R: float = R_EARTH) -> tuple[float, float]:
     """Down-range and cross-range [m] of a point (lat, lon) [deg] from the reference (lat0, lon0)
     with the flight direction ``heading`` [rad from north] there (azimuthal equidistant
     projection about the reference: distance along the great circle, bearing relative to the

@@ -56,7 +56,7 @@ from fmu_tether.host import exit_process
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import RecordingWriteError
-from ros_nodes.control import Command
+from control.laws import Command
 from ros_nodes.qos import LeanSpinner, profile
 from ros_nodes.signals import SignalFlag
 

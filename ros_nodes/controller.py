@@ -4,9 +4,9 @@
 Event-driven: every sample on ``/tether/winch/joint_states`` (reliable, keep-last) is answered
 in the subscription callback by one ``/tether/winch/effort_command`` message whose
 ``header.stamp`` is the sample's stamp (the bridge's lock-step handshake), carrying the
-controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_reel, joint
+controller's :class:`control.laws.Command` (winch effort F_act, velocity v_reel, joint
 ``release``). The control code is
-:class:`ros_nodes.control.WinchController` (PT1 filter, law, saturation), called with
+:class:`control.laws.WinchController` (PT1 filter, law, saturation), called with
 ``t = stamp_ns * 1e-9``.
 
 Parameters (declared with descriptors and ranges, changeable at run time, e.g. with
@@ -14,14 +14,14 @@ Parameters (declared with descriptors and ranges, changeable at run time, e.g. w
 change nothing): ``law`` (longitudinal | lateral | nonlinear | passive | deployment; ``off``, also as
 the YAML boolean false, is a deprecated alias of passive), ``k1`` [N/m],
 ``k2`` [N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m],
-the deployment law's (:mod:`ros_nodes.deployment`): ``deployer`` (winch | brake), ``L_target``
+the deployment law's (:mod:`control.deployment`): ``deployer`` (winch | brake), ``L_target``
 [m], ``v_pay`` [m/s], ``a_stop`` [m/s^2], ``k_L`` [1/s], ``tol_L`` [m], ``brake_F0`` [N],
 ``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays), and the release's
-``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s];
+``release_rule`` (never | time | vertical, :mod:`control.release`), ``release_time`` [s];
 ``run_token`` (read-only: set by ``tether run``, answer only samples whose ``header.frame_id``
 carries it).
 
-Release: decided per sample by :class:`ros_nodes.release.ReleaseDecider` from the joints
+Release: decided per sample by :class:`control.release.ReleaseDecider` from the joints
 ``chord_pitch`` and ``spool`` (latched, joint ``release`` of the answer); by hand with
 ``ros2 service call /tether_controller/release std_srvs/srv/Trigger`` (the next answered
 sample carries release = true).
@@ -51,8 +51,8 @@ except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly,
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
-from ros_nodes import control as C
-from ros_nodes import deployment as D
+from control import laws as C
+from control import deployment as D
 from ros_nodes.qos import LeanSpinner, profile
 from ros_nodes.signals import SignalFlag
 

@@ -13,7 +13,7 @@ import yaml
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
-from ros_nodes.control import WinchController, stamp_to_time
+from control.laws import WinchController, stamp_to_time
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "config" / "controller_example.yaml"

@@ -1,10 +1,10 @@
-"""ros_nodes.control: PT1 filter and control laws (pure Python, no ROS)."""
+"""control.laws: PT1 filter and control laws (pure Python, no ROS)."""
 import math
 
 import numpy as np
 import pytest
 
-from ros_nodes import control as C
+from control import laws as C
 from fmu_tether import params as P
 
 
@@ -93,7 +93,7 @@ def test_set_params_validated_and_atomic():
 def test_param_ranges_accept_their_bounds_and_refuse_beyond():
     """Every range accepts its closed bounds, refuses a value just outside (naming the
     parameter and the valid range), and the defaults are valid."""
-    from ros_nodes import deployment as D
+    from control import deployment as D
 
     # every parameter is a choice (law, release_rule, deployer), a ranged number, or one of the
     # deployment law's arrays

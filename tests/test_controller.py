@@ -15,7 +15,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from msgs_conv import topics as T  # noqa: E402
-from ros_nodes import control as C  # noqa: E402
+from control import laws as C  # noqa: E402
 from ros_nodes.qos import profile  # noqa: E402
 
 YAML = """\
@@ -187,7 +187,7 @@ def test_runtime_parameter_change_and_rejection(probe, params_yaml):
 
 def test_deployment_law_parameters_at_run_time(probe):
     """law deployment from a parameter file with a (t, L) table (config/deployment_profile.yaml):
-    v_reel answers the spool joint bit for bit like ros_nodes.control; the profile arrays and
+    v_reel answers the spool joint bit for bit like control.laws; the profile arrays and
     the law's numbers change at run time, invalid ones are rejected with a reason."""
     yaml_file = Path(__file__).resolve().parent.parent / "config" / "deployment_profile.yaml"
     proc = start_controller("--params-file", str(yaml_file), "-p", "law:=deployment")

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from ros_nodes import control as C
-from ros_nodes import deployment as D
+from control import laws as C
+from control import deployment as D
 
 H = 0.01
 

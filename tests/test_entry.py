@@ -1,4 +1,4 @@
-"""Entry and landing (analysis.entry) against independent references: an own Kepler solver, energy
+"""Entry and landing (orbit package and analysis.entry) against independent references: an own Kepler solver, energy
 conservation, vis-viva / angular momentum at the entry interface, IAU 1976 precession + GMST 1982
 for the Earth-fixed frame; pymsis and astropy run offline; the release-state adapter and the CLI."""
 import json
@@ -7,10 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from tether_cli import cmd_entry
 from analysis import entry as E
+from orbit import atmosphere, frames, propagation, twobody
+from orbit.constants import MU_EARTH, R_EARTH, WGS84_A, WGS84_E2, WGS84_F
+from tether_cli import cmd_entry
 
-MU = E.MU_EARTH
+MU = MU_EARTH
 
 
 def _kepler_positions(r0, v0, ts):
@@ -41,7 +43,7 @@ def _kepler_positions(r0, v0, ts):
 def _state(perigee_alt, apogee_alt, incl=0.0):
     """A state at the apogee (sphere altitudes) of an orbit inclined by ``incl`` to the XY plane
     (in N: 0 is the station's orbit plane)."""
-    ra, rp = E.R_SPHERE + apogee_alt, E.R_SPHERE + perigee_alt
+    ra, rp = R_EARTH + apogee_alt, R_EARTH + perigee_alt
     a = 0.5 * (ra + rp)
     va = math.sqrt(MU * (2 / ra - 1 / a))
     return np.array([ra, 0.0, 0.0]), np.array([0.0, va * math.cos(incl), va * math.sin(incl)])
@@ -49,19 +51,19 @@ def _state(perigee_alt, apogee_alt, incl=0.0):
 
 def test_no_drag_no_entry_and_kepler_match_and_energy():
     r0, v0 = _state(200e3, 400e3, incl=0.9)
-    tr = E.propagate(r0, v0, atmosphere=None, j2=False, t_max=3.2 * 5500, rtol=1e-12, atol_r=1e-6, atol_v=1e-9)
+    tr = propagation.propagate(r0, v0, atmosphere=None, j2=False, t_max=3.2 * 5500, rtol=1e-12, atol_r=1e-6, atol_v=1e-9)
     assert tr.t_entry is None and tr.t_ground is None and tr.t[-1] == pytest.approx(3.2 * 5500)
     assert tr.h.min() > 120e3
     ref = _kepler_positions(r0, v0, tr.t)
     err = np.linalg.norm(tr.r - ref, axis=1)
     assert err.max() < 1.0, f"max deviation from Kepler {err.max():.3f} m"
-    en = E.specific_energy(tr.r, tr.v)
+    en = propagation.specific_energy(tr.r, tr.v)
     assert np.ptp(en) / abs(en[0]) < 1e-11
     # with J2 the energy including the J2 potential is conserved (and the orbit differs from Kepler)
-    tr2 = E.propagate(r0, v0, atmosphere=None, j2=True, t_max=3 * 5500, rtol=1e-12, atol_r=1e-6, atol_v=1e-9)
-    en2 = E.specific_energy(tr2.r, tr2.v, j2=True)
+    tr2 = propagation.propagate(r0, v0, atmosphere=None, j2=True, t_max=3 * 5500, rtol=1e-12, atol_r=1e-6, atol_v=1e-9)
+    en2 = propagation.specific_energy(tr2.r, tr2.v, j2=True)
     assert np.ptp(en2) / abs(en2[0]) < 1e-11
-    assert np.ptp(E.specific_energy(tr2.r, tr2.v, j2=False)) / abs(en2[0]) > 1e-6
+    assert np.ptp(propagation.specific_energy(tr2.r, tr2.v, j2=False)) / abs(en2[0]) > 1e-6
     # the report says no entry, with the orbit
     rep = E.entry_from_state(r0, v0, atmosphere="none", max_days=0.1).report
     assert not rep.entered and not rep.landed and rep.entry is None and rep.lifetime_method == "none"
@@ -128,26 +130,26 @@ def _itrs_reference(r_gcrs, iso):
 def _lat_lon_bowring(r):
     x, y, z = r
     p = math.hypot(x, y)
-    lat = math.atan2(z, p * (1 - E.WGS84_E2))
+    lat = math.atan2(z, p * (1 - WGS84_E2))
     for _ in range(10):
-        N = E.WGS84_A / math.sqrt(1 - E.WGS84_E2 * math.sin(lat) ** 2)
+        N = WGS84_A / math.sqrt(1 - WGS84_E2 * math.sin(lat) ** 2)
         h = p / math.cos(lat) - N
-        lat = math.atan2(z, p * (1 - E.WGS84_E2 * N / (N + h)))
+        lat = math.atan2(z, p * (1 - WGS84_E2 * N / (N + h)))
     return math.degrees(lat), math.degrees(math.atan2(y, x)), h
 
 
 def test_placement_and_frame_chain_against_gmst():
     incl, raan, u0 = math.radians(51.6), math.radians(40.0), math.radians(30.0)
-    R = E.n_to_gcrs(incl, raan, u0)
+    R = frames.n_to_gcrs(incl, raan, u0)
     assert np.allclose(R @ R.T, np.eye(3), atol=1e-15)
     # the station's position: latitude asin(sin i sin u0); the orbit normal: (sin i sin raan, -sin i cos raan, cos i)
     x = R @ np.array([1.0, 0, 0])
     assert math.asin(x[2]) == pytest.approx(math.asin(math.sin(incl) * math.sin(u0)), abs=1e-14)
     assert R @ np.array([0, 0, 1.0]) == pytest.approx(
         [math.sin(incl) * math.sin(raan), -math.sin(incl) * math.cos(raan), math.cos(incl)], abs=1e-14)
-    earth = E.EarthFrame("2026-09-10T13:20:00", incl, raan, u0)
+    earth = frames.EarthFrame("2026-09-10T13:20:00", incl, raan, u0)
     assert earth.notes == []
-    assert "outside astropy's bundled IERS table" in E.EarthFrame("2040-01-01T00:00:00").notes[0]
+    assert "outside astropy's bundled IERS table" in frames.EarthFrame("2040-01-01T00:00:00").notes[0]
     for tau in (0.0, 3600.0, 2.5 * 86400):
         iso = earth.utc(tau)
         for rg in (np.array([6.5e6, 1.2e6, 2.0e6]), np.array([-3e6, 4e6, -5.1e6])):
@@ -161,7 +163,7 @@ def test_placement_and_frame_chain_against_gmst():
             assert lat_q == pytest.approx(lat, abs=1e-3)
             assert (lon_q - lon + 180) % 360 - 180 == pytest.approx(0, abs=1e-3)
             # closed-form geodetic vs the iterative one
-            la, hh = E.geodetic_scalar(*itrs)
+            la, hh = frames.geodetic_scalar(*itrs)
             assert math.degrees(la) == pytest.approx(lat_q, abs=1e-9) and hh == pytest.approx(h_q, abs=1e-3)
 
 
@@ -181,16 +183,16 @@ def test_landing_point_against_independent_frames():
 
 
 def test_msis_offline_table_and_fallback():
-    earth = E.EarthFrame()
+    earth = frames.EarthFrame()
     r0, v0 = _state(180e3, 380e3)
-    msis = E.MsisAtmosphere(earth)
-    table = E.msis_track_table(msis, r0, v0, 0.0)
+    msis = atmosphere.MsisAtmosphere(earth)
+    table = atmosphere.msis_track_table(msis, r0, v0, 0.0)
     assert table.density(120e3) == pytest.approx(2e-8, rel=0.5)  # order of magnitude at 120 km
     # log-interpolation between grid nodes vs the exact along-track mean there
     ts = np.linspace(0, 5400, 96, endpoint=False)
-    pos = np.array([E._kepler_position(r0, v0, t) for t in ts])
+    pos = np.array([twobody.kepler_position(r0, v0, t) for t in ts])
     it = earth.q_to_itrs(pos, ts)
-    lat, _ = E.geodetic(it[:, 0], it[:, 1], it[:, 2])
+    lat, _ = frames.geodetic(it[:, 0], it[:, 1], it[:, 2])
     lon = np.degrees(np.arctan2(it[:, 1], it[:, 0]))
     for h in (150.5e3, 202.5e3, 402.5e3):
         exact = msis.density_many(np.full(96, h), np.degrees(lat), lon, ts).mean()
@@ -201,10 +203,10 @@ def test_msis_offline_table_and_fallback():
     assert direct.max() / direct.min() > 1.3
     warns = []
     with pytest.warns(RuntimeWarning, match="pymsis failed"):
-        atm = E.make_atmosphere("msis", None, r_q0=r0, v_q0=v0, warnings=warns)
-    assert isinstance(atm, E.ExponentialAtmosphere) and warns
+        atm = atmosphere.make_atmosphere("msis", None, r_q0=r0, v_q0=v0, warnings=warns)
+    assert isinstance(atm, atmosphere.ExponentialAtmosphere) and warns
     with pytest.raises(E.EntryError, match="atmosphere 'foo'"):
-        E.make_atmosphere("foo", earth)
+        atmosphere.make_atmosphere("foo", earth)
 
 
 def test_release_from_outputs_adapter():
@@ -264,13 +266,13 @@ def test_lifetime_estimate_circular_quadrature_and_full_propagation():
     from scipy.integrate import quad
 
     rho0, H, beta = 3e-10, 40e3, 100.0
-    R_mean = E.WGS84_A * (1 - E.WGS84_F / 2)
+    R_mean = WGS84_A * (1 - WGS84_F / 2)
     prof = lambda h: rho0 * np.exp(-(np.asarray(h) - 200e3) / H)  # noqa: E731
     a0 = R_mean + 250e3
-    est = E.lifetime_estimate(a0, 0.0, beta, prof, incl=math.pi / 2, h_stop=150e3)
+    est = propagation.lifetime_estimate(a0, 0.0, beta, prof, incl=math.pi / 2, h_stop=150e3)
     ref, _ = quad(lambda a: beta / (prof(a - R_mean) * math.sqrt(MU * a)), R_mean + 150e3, a0, epsrel=1e-10)
     assert est == pytest.approx(ref, rel=1e-3)
-    from analysis.release import dynamic_release
+    from orbit.release import dynamic_release
 
     d = dynamic_release(20e3, 0.6)
     r0, v0 = np.array([d.r, 0, 0]), np.array([0, d.v_t, 0])

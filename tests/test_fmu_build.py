@@ -139,3 +139,27 @@ def test_fmpy_simulate_bad_parameter_names_it(fmu20, tmp_path):
     assert r.returncode != 0
     assert "invalid parameter M_P = -5.0: valid range (0, 1e+09] kg" in r.stderr
     assert "status 4 (fatal)" in r.stderr
+
+
+def test_the_fmu_carries_the_orbit_modules_it_imports(fmu20, tmp_path):
+    """The model's ``from orbit.X import`` lines point into the bundle: the zip holds
+    ``tether_fmu_<hash>/orbit/constants.py`` and the FMU simulates under fmpy with the project's
+    own ``orbit`` made unimportable (a planted package of that name that raises on import)."""
+    from fmu_tether.build import orbit_sources, package_name
+
+    assert "constants.py" in orbit_sources()
+    pkg = package_name()
+    with zipfile.ZipFile(fmu20) as z:
+        names = set(z.namelist())
+        params_src = z.read(f"resources/{pkg}/params.py").decode()
+    assert {f"resources/{pkg}/orbit/__init__.py", f"resources/{pkg}/orbit/constants.py"} <= names
+    assert "from .orbit.constants import" in params_src and "\nfrom orbit." not in params_src
+    planted = tmp_path / "planted" / "orbit"
+    planted.mkdir(parents=True)
+    (planted / "__init__.py").write_text("raise ImportError('the project orbit package was imported')\n")
+    env = {**__import__("os").environ, "PYTHONPATH": str(planted.parent)}
+    r = subprocess.run([str(BIN / "fmpy"), "simulate", str(fmu20), "--stop-time", "2", "--output-interval", "1",
+                        "--output-file", str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=300,
+                       cwd=tmp_path, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "o.csv").read_text().count("\n") == 4

@@ -12,10 +12,10 @@ import pytest
 from fmu_helpers import O
 from fmu_tether import params as P
 from fmu_tether.host import PlantFMU, ensure_fmu
+from orbit.constants import MU_EARTH as MU
+from orbit.constants import R_EARTH as R_E
 
 N = 20
-MU = 3.986004418e14
-R_E = 6371.0e3
 
 
 def run(scenario, overrides, t_end, h, until_released=False, release_at=None):

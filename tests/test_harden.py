@@ -232,7 +232,7 @@ def test_every_law_value_works_unquoted_on_the_three_ros_paths(tmp_path):
 
 
 def test_passive_law_and_off_alias_offline():
-    from ros_nodes import control as C
+    from control import laws as C
 
     for law in ("passive", "off"):
         c = C.WinchController(law=law, k1=1e3, k2=1e3, k3=1e3, ks=1e3)

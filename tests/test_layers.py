@@ -1,18 +1,32 @@
-"""The import direction of DESIGN.md's Layout: no module of fmu_tether, msgs_conv or
-ros_nodes imports the analysis, the optimisation or the CLI, and the core (cosim) imports
-neither the analysis, the optimisation nor the CLI. Each module is imported in a fresh
-interpreter and its sys.modules inspected (the real import graph, function-level imports
-that ran at import time included)."""
+"""The package graph points one way (docs/README "Layout"):
+
+    tether_cli -> optimisation -> analysis / ros_nodes -> cosim -> control, msgs_conv -> fmu_tether -> orbit
+
+A package imports only packages on a lower floor (packages on one floor do not import each
+other). Checked twice: statically, every import statement of every module (function-local ones
+included) parsed with ``ast``; and for real, every module imported in a fresh interpreter and its
+``sys.modules`` inspected (what actually loads, e.g. through a library's own imports)."""
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
-UPPER = ("analysis", "optimisation", "tether_cli")
-LOWER = ("fmu_tether", "msgs_conv", "ros_nodes")
+#: floor of every package of the project (0 = ground floor)
+FLOORS = {
+    "orbit": 0,
+    "fmu_tether": 1,
+    "control": 2, "msgs_conv": 2,
+    "cosim": 3,
+    "analysis": 4, "ros_nodes": 4,
+    "optimisation": 5,
+    "tether_cli": 6,
+}
 
 PROBE = r"""
 import importlib, json, sys
@@ -26,41 +40,82 @@ def _modules(pkg: str) -> list[str]:
     return sorted(f"{pkg}.{p.stem}" for p in (ROOT / pkg).glob("*.py") if p.stem != "__init__")
 
 
-def _imported(module: str, upper) -> list[str]:
-    r = subprocess.run([sys.executable, "-c", PROBE % (tuple(upper),), module], cwd=ROOT,
+def _forbidden(pkg: str) -> tuple[str, ...]:
+    """The project's packages ``pkg`` may not import: its own floor and every one above."""
+    return tuple(p for p, f in FLOORS.items() if p != pkg and f >= FLOORS[pkg])
+
+
+def static_imports(path: Path, pkg: str) -> set[tuple[str, int]]:
+    """(top-level package, line) of every import in the file ``path`` of the package ``pkg``,
+    relative imports resolved (they stay inside ``pkg``)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out |= {(a.name.split(".")[0], node.lineno) for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            out.add((pkg if node.level else (node.module or "").split(".")[0], node.lineno))
+    return out
+
+
+def _imported(module: str, packages) -> list[str]:
+    r = subprocess.run([sys.executable, "-c", PROBE % (tuple(packages),), module], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, f"importing {module} failed:\n{r.stderr[-2000:]}"
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def test_lower_layers_import_no_analysis_optimisation_or_cli():
-    mods = [m for pkg in LOWER for m in _modules(pkg)]
-    assert "ros_nodes.bridge" in mods and "msgs_conv.reader" in mods and "fmu_tether.host" in mods
-    # one interpreter per package keeps this fast; a hit is then traced to its module
-    for pkg in LOWER:
-        r = subprocess.run([sys.executable, "-c", PROBE % (UPPER,), *_modules(pkg)], cwd=ROOT,
-                           capture_output=True, text=True, timeout=180)
-        assert r.returncode == 0, r.stderr[-2000:]
-        hits = json.loads(r.stdout.strip().splitlines()[-1])
-        if hits:
-            culprits = {m: _imported(m, UPPER) for m in _modules(pkg)}
-            raise AssertionError(f"{pkg} imports upper layers: " + str({m: h for m, h in culprits.items() if h}))
+def test_every_package_has_a_floor():
+    """No package of the project is left out of the check (a new one must be placed)."""
+    found = {p.parent.name for p in ROOT.glob("*/__init__.py")} - {"tests", "bench", "docs"}
+    assert found == set(FLOORS), f"packages without a floor: {found - set(FLOORS)}; gone: {set(FLOORS) - found}"
 
 
-def test_core_imports_no_analysis_optimisation_or_cli():
-    r = subprocess.run([sys.executable, "-c", PROBE % (UPPER,), *_modules("cosim")], cwd=ROOT,
+def test_no_import_statement_points_up_or_sideways():
+    bad = []
+    for pkg in FLOORS:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            for top, line in sorted(static_imports(path, pkg)):
+                if top in _forbidden(pkg):
+                    bad.append(f"{path.relative_to(ROOT)}:{line} imports {top}")
+    assert not bad, "imports against the package graph:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("pkg", list(FLOORS))
+def test_importing_a_package_loads_nothing_above_it(pkg):
+    """Every module of ``pkg`` imported in one fresh interpreter; a hit is traced to its module."""
+    forbidden = _forbidden(pkg)
+    if not forbidden:
+        return
+    mods = _modules(pkg)
+    r = subprocess.run([sys.executable, "-c", PROBE % (forbidden,), *mods], cwd=ROOT,
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert json.loads(r.stdout.strip().splitlines()[-1]) == []
+    if json.loads(r.stdout.strip().splitlines()[-1]):
+        culprits = {m: _imported(m, forbidden) for m in mods}
+        raise AssertionError(f"{pkg} loads packages above it: " + str({m: h for m, h in culprits.items() if h}))
 
 
-def test_the_probe_sees_an_upward_import():
-    """The check can fail: the CLI's simulate command imports the core, and analysis.plots
-    imports analysis.report (an import the probe must report)."""
-    assert "analysis.report" in _imported("analysis.plots", UPPER)
+def test_the_checks_see_an_upward_import(tmp_path):
+    """Both checks can fail: the probe reports what a module loads (the CLI's simulate command
+    loads the core, analysis.plots loads analysis.report), and the parser finds a function-local
+    import."""
+    assert "analysis.report" in _imported("analysis.plots", ("analysis",))
     assert "cosim.loop" in _imported("tether_cli.cmd_simulate", ("cosim",))
+    f = tmp_path / "m.py"
+    f.write_text("import math\n\n\ndef late():\n    from tether_cli import main\n    from .x import y\n")
+    assert static_imports(f, "orbit") == {("math", 1), ("tether_cli", 5), ("orbit", 6)}
+    assert "tether_cli" in _forbidden("orbit") and "msgs_conv" in _forbidden("control")
 
 
-def test_the_launcher_does_not_load_rclpy():
-    """cosim.live (``tether run``) starts the ROS processes; it needs no rclpy itself."""
+def test_the_orbit_package_imports_no_project_code():
+    """The ground floor: numpy, scipy, astropy, pymsis and the standard library only."""
+    allowed = {"numpy", "scipy", "astropy", "pymsis", "__future__"} | set(sys.stdlib_module_names)
+    tops = {top for p in (ROOT / "orbit").rglob("*.py") for top, _ in static_imports(p, "orbit")} - {"orbit"}
+    assert tops <= allowed, tops - allowed
+
+
+def test_the_launcher_and_the_laws_do_not_load_rclpy():
+    """cosim.live (``tether run``) starts the ROS processes; it needs no rclpy itself, and the
+    pure laws run without ROS."""
     assert _imported("cosim.live", ("rclpy",)) == []
+    assert _imported("control.laws", ("rclpy",)) == []

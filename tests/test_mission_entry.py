@@ -11,8 +11,8 @@ import pytest
 
 from msgs_conv import topics as T
 from msgs_conv.reader import read_recording
+from orbit.constants import MU_EARTH as MU
 
-MU = 3.986004418e14
 
 
 def tether(*args, timeout=300):

@@ -16,6 +16,7 @@ from cosim.config import RunConfig
 from optimisation import montecarlo as MC
 from optimisation.executor import make_executor
 from optimisation.mission import down_cross_range, great_circle
+from orbit.constants import R_EARTH
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -27,7 +28,7 @@ def _free_cached_plants():
 def test_down_cross_range_frame():
     """A point reached by flying d along the heading is (d, 0); one to the right is (0, +d)
     (the destination formula of spherical trigonometry, independent of the projection code)."""
-    R = 6371.0e3
+    R = R_EARTH
 
     def dest(lat, lon, brg, d):
         p1, l1, a = math.radians(lat), math.radians(lon), d / R

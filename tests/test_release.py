@@ -1,22 +1,22 @@
-"""The release decided by the controller (ros_nodes.release): the pure rules, and system runs of
+"""The release decided by the controller (control.release): the pure rules, and system runs of
 the real FMU + controller (offline loop): static release from the hanging tether, dynamic release
 after the 0.6 rad back-swing, checked against vis-viva and the rigid-rod estimate
-(analysis.release), and the controller's decision against the FMU's own rule."""
+(orbit.release), and the controller's decision against the FMU's own rule."""
 import math
 
 import numpy as np
 import pytest
 
-from analysis import release as AR
 from cosim import plants
 from cosim.config import RunConfig, controller_parameters
 from cosim.loop import simulate
 from fmu_tether.layout import O
-from ros_nodes.control import WinchController
-from ros_nodes.release import ReleaseDecider
+from control.laws import WinchController
+from control.release import ReleaseDecider
+from orbit import release as AR
+from orbit.constants import MU_EARTH as MU
+from orbit.constants import R_EARTH as R_E
 
-MU = 3.986004418e14
-R_E = 6371.0e3
 MISSION = ("released", "t_release", "perigee_alt_P", "apogee_alt_P", "theta_P", "dL_dep",
            "x_P", "y_P", "z_P", "vx_P", "vy_P", "vz_P", "x_S", "y_S", "z_S")
 

@@ -1,4 +1,4 @@
-"""Rigid-rod release estimates (analysis.release) against independent computations: a two-body
+"""Rigid-rod release estimates (orbit.release) against independent computations: a two-body
 integration for the perigee, the small-L expansion, the dumbbell limit and the plant's
 quarter libration period."""
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from analysis import release as R
+from orbit import release as R
 
 MU, RE, H = R.MU_EARTH, R.R_EARTH, R.H_ORBIT
 RS = RE + H

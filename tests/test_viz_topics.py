@@ -20,6 +20,7 @@ import yaml
 
 from msgs_conv import topics as T
 from msgs_conv import viz
+from orbit.constants import MU_EARTH, R_EARTH
 
 ROOT = Path(__file__).resolve().parents[1]
 T_END, BEADS_EVERY, H = 3.0, 50, 0.01
@@ -93,7 +94,7 @@ def test_markers_bytes_equal_rosbags_and_rclpy_reads_them():
 def test_orbital_frame_axes_are_lvlh():
     Om, t = 1.13e-3, 123.4
     pos, q = viz.orbital_frame(t, Om)
-    rad = (3.986004418e14 / Om**2) ** (1 / 3)
+    rad = (MU_EARTH / Om**2) ** (1 / 3)
     th = Om * t
     np.testing.assert_allclose(pos, (rad * math.cos(th), rad * math.sin(th), 0.0), rtol=1e-14)
     e_r = np.array(pos) / np.linalg.norm(pos)
@@ -153,7 +154,7 @@ def test_new_topics_decode_with_rosbags_and_mcap(rec):
     # the same content through both decoders; the markers and /tf agree with beads and pose
     poses = {t: m for t, m in msgs[T.PAYLOAD_POSE]}
     beads = {t: m for t, m in msgs[T.BEADS]}
-    R0 = 6371.0e3 + 400.0e3  # swing3d: the station starts at h_orbit = 400 km
+    R0 = R_EARTH + 400.0e3  # swing3d: the station starts at h_orbit = 400 km
     for (t, tf), (t2, tf_m), (t3, mk) in zip(msgs[T.TF], seen[T.TF], msgs[T.MARKERS]):
         assert t == t2 == t3 and t in beads
         orb, cap = tf.transforms

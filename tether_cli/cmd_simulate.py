@@ -1,7 +1,7 @@
 """``tether simulate SCENARIO [run options] [-o rec.mcap]``: the closed loop in one process.
 
 A thin layer over :func:`cosim.loop.simulate`: the real FMU run by fmpy and the
-winch controller (:mod:`ros_nodes.control`) in lock-step, exactly as ``tether run`` does over
+winch controller (:mod:`control.laws`) in lock-step, exactly as ``tether run`` does over
 DDS, with the same MCAP recording. Prints a one-screen summary; exit codes: 0 done,
 2 bad input (options, parameters, output path), 3 the run diverged (the recording, if any,
 holds the run up to the last good step).

@@ -1,7 +1,7 @@
 """The deployment law (law ``deployment``): pay the tether out along a reference profile, stop
 at the target length, then hand over to the paper's longitudinal law for the back-swing.
 
-Plain Python, no rclpy: :class:`ros_nodes.control.WinchController` calls :meth:`Deployment.step`
+Plain Python, no rclpy: :class:`control.laws.WinchController` calls :meth:`Deployment.step`
 for every sample of law ``deployment``, in the ROS node and in the offline loop alike.
 
 Sensors: the deployed unstretched length ``L_dep`` [m] and its rate ``dL_dep`` [m/s] (joint

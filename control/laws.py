@@ -12,7 +12,7 @@ Laws (Dignath & Schiehlen 2000, section 2), all on PT1-filtered signals, then sa
 * ``passive``       F_act = 0 (no control; ``off`` is a deprecated alias: a bare ``off`` is a
   YAML boolean, so ROS parameter files, ``-p law:=off`` and ``ros2 param set`` send false)
 * ``deployment``    pay-out along a profile (``v_reel``), stop at ``L_target``, then the
-                    longitudinal law (:mod:`ros_nodes.deployment`)
+                    longitudinal law (:mod:`control.deployment`)
 
 ``l_ref`` [m] is the length of segment 0 at the quasi-static equilibrium (the FMU's ``l_S_eq``),
 so the winch force is zero at rest. Positive F_act pulls the first bead towards the station.
@@ -31,8 +31,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ros_nodes import deployment as D
-from ros_nodes import release as R
+from control import deployment as D
+from control import release as R
 
 LAWS = ("longitudinal", "lateral", "nonlinear", "passive", "deployment")
 #: deprecated law names -> their law
@@ -285,7 +285,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
                 theta_P: float = 0.0) -> Command:
         """The answer to the sample at time t [s]: :meth:`update`'s force, the pay-out rate
         (law ``deployment``; the laws of the paper command the force only, v_reel = 0) and the
-        release decision (:class:`ros_nodes.release.ReleaseDecider`: rule ``release_rule`` on
+        release decision (:class:`control.release.ReleaseDecider`: rule ``release_rule`` on
         the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], latched) as a
         :class:`Command`."""
         F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)

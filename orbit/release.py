@@ -26,8 +26,9 @@ from dataclasses import asdict, dataclass
 
 from scipy.optimize import brentq
 
-MU_EARTH = 3.986004418e14  # m^3/s^2 (as the plant)
-R_EARTH = 6371.0e3  # m (the plant's sphere)
+from .constants import MU_EARTH, R_EARTH
+from .twobody import apsides
+
 H_ORBIT = 400.0e3  # m, station altitude (plant default)
 
 __all__ = ["ReleaseEstimate", "apsides", "static_release", "dynamic_release", "swing_rate_at_vertical",
@@ -56,20 +57,6 @@ class ReleaseEstimate:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def apsides(r: float, v_r: float, v_t: float, mu: float = MU_EARTH) -> tuple[float, float, float, float]:
-    """Two-body orbit of a state at radius ``r`` [m] with radial / transverse velocity [m/s]:
-    ``(r_perigee, r_apogee, ecc, a)`` [m, m, 1, m] from vis-viva and the angular momentum.
-    Raises ``ValueError`` for an unbound (parabolic/hyperbolic) state."""
-    v2 = v_r * v_r + v_t * v_t
-    eps = 0.5 * v2 - mu / r
-    if eps >= 0.0:
-        raise ValueError(f"unbound state (specific energy {eps:g} J/kg >= 0): no perigee/apogee")
-    a = -mu / (2.0 * eps)
-    h = r * abs(v_t)
-    ecc = math.sqrt(max(0.0, 1.0 - h * h / (mu * a)))
-    return a * (1.0 - ecc), a * (1.0 + ecc), ecc, a
 
 
 def _omega(R_S: float, mu: float, omega: float | None) -> float:
