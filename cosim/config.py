@@ -246,7 +246,7 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     p.add_argument("--law", choices=LAWS + tuple(LAW_ALIASES), default=None,
                    help="winch control law (default: deployment for scenario deployment, else longitudinal; "
                         "off = passive, deprecated)")
-    d = p.add_argument_group("deployment law (--law deployment; ros_nodes/deployment.py)")
+    d = p.add_argument_group("deployment law (--law deployment; control/deployment.py)")
     d.add_argument("--L-target", type=float, help=f"target deployed length [m] (default {D.DEFAULTS['L_target']:g})")
     d.add_argument("--v-pay", type=float, help=f"pay-out rate [m/s] (default {D.DEFAULTS['v_pay']:g})")
     d.add_argument("--a-stop", type=float, help=f"deceleration of the stop [m/s^2] (default {D.DEFAULTS['a_stop']:g})")
@@ -331,7 +331,7 @@ def check_deployment_entries(d: dict, where: str = "deployment law parameters") 
     bad, out = [], {}
     unknown = sorted(str(k) for k in d if k not in D.RANGES and k not in D.ARRAYS)
     if unknown:
-        from ros_nodes.control import PARAM_NAMES
+        from control.laws import PARAM_NAMES
 
         ctrl = [k for k in unknown if k in PARAM_NAMES]
         hint = (f" ({', '.join(ctrl)}: controller parameters, given on the command line, e.g. --k1, --set)"

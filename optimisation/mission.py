@@ -55,7 +55,7 @@ def check_entry(e: dict) -> dict:
     """ValueError (one line, naming the option) unless the entry settings can fly: a known
     atmosphere, a finite beta > 0 [kg/m^2], a finite max_days > 0, a finite density_scale > 0
     (as ``tether entry`` refuses them, before any run)."""
-    from analysis.entry import ATMOSPHERES
+    from orbit.atmosphere import ATMOSPHERES
 
     if e.get("atmosphere", "msis-table") not in ATMOSPHERES:
         raise ValueError(f"--atmosphere must be one of {', '.join(ATMOSPHERES)}, not {e['atmosphere']!r}")

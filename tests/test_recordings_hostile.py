@@ -148,7 +148,7 @@ def test_release_during_payout_stops_the_payout_and_is_reported(tmp_path):
 
 
 def test_controller_holds_the_spool_from_the_release():
-    from ros_nodes import control as C
+    from control import laws as C
 
     c = C.WinchController(law="deployment", release_rule="time", release_time=1.0, l_ref=900.0)
     before = c.command(0.5, 900.0, 0.0, 0.0, 0.0, L_dep=600.0, dL_dep=8.0)
