@@ -42,7 +42,7 @@ def make_recording(path: Path, mb: float) -> dict:
                 if c and t == 0 and topic != "/clock":
                     continue  # one sample per stamp
                 w.write(topic, d, t + off)
-    n_out = sum(1 for m in msgs if m[1] == "/tether/plant/outputs") * copies
+    n_out = sum(1 for m in msgs if m[1] == "/tether/plant/outputs") * copies - (copies - 1)  # t = 0 once
     return {"uncompressed_MB": per_copy * copies / 1e6, "file_MB": path.stat().st_size / 1e6,
             "copies": copies, "output_samples": n_out}
 

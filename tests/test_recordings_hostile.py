@@ -193,3 +193,39 @@ def test_animate_frames_capped(monkeypatch):
     monkeypatch.setattr(A, "MAX_FRAMES", 100)
     d = A.load(REC)
     assert d.n_frames <= 100 and any("more than 100" in w for w in d.warnings)
+
+
+# ---------------------------------------------------------------- streamed reading
+def test_streamed_reading_gives_the_eager_series(monkeypatch, release_rec):
+    from msgs_conv import reader as R
+
+    monkeypatch.setattr(R, "STREAM_BATCH_BYTES", 50_000)  # many batches even in a small file
+    for path in (REC, release_rec):
+        a, b = R.read_recording(path), R.read_recording(path, stream=True)
+        assert a.message_count == b.message_count and a.t_end == b.t_end and a.complete == b.complete
+        for topic in ("/tether/plant/outputs", "/tether/beads", "/tether/winch/joint_states"):
+            sa, sb = a.series(topic), b.series(topic)
+            assert sa.keys() == sb.keys()
+            for k in sa:
+                assert np.array_equal(sa[k], sb[k]), (topic, k)
+        with pytest.raises(R.RecordingError, match="stream"):
+            b.messages("/tether/beads")
+
+
+def test_streamed_reading_memory_bound(tmp_path):
+    """A synthetic ~27 MB (uncompressed) recording read in a fresh process: the streamed peak
+    stays within the documented bound (imports + 2 x decoded + batch + chunk, with 30 MB of
+    slack). The eager-vs-streamed figures at 0.3 and 1 GB are bench/bench_recording_memory.py's
+    (at this size both peaks are the imports')."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import bench_recording_memory as B
+    finally:
+        sys.path.pop(0)
+    path = tmp_path / "big.mcap"
+    info = B.make_recording(path, 40)  # (about 27 MB: whole copies of the reference)
+    assert info["uncompressed_MB"] > 25
+    streamed = B.measure(path, True)
+    assert streamed["samples"] == info["output_samples"]
+    bound = 70 + 2 * streamed["decoded_MB"] + 8.5 + 30
+    assert streamed["peak_rss_MB"] < bound, (streamed, bound)
