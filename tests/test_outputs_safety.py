@@ -274,3 +274,18 @@ def test_long_recording_name_analysed_with_figures(tmp_path):
     r = tether("analyse", rec, "--plots", tmp_path / "figs")
     assert r.returncode == 2
     assert "long" in one_line(r)
+
+
+@pytest.mark.parametrize("kind", ["chardev", "symlink"])
+def test_run_refuses_a_non_regular_recording_before_the_nodes(tmp_path, kind):
+    """`tether run` (exit 1: its documented error code) refuses before it starts any node."""
+    node = tmp_path / "rec.mcap"
+    if kind == "chardev":
+        os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    else:
+        node.symlink_to(tmp_path / "elsewhere.mcap")
+    r = tether("run", "backswing", "--t-end", "1", "--no-progress", "-o", node, "--overwrite", timeout=120)
+    assert r.returncode == 1
+    err = one_line(r)
+    assert str(node) in err and "controller" not in err, err
+    assert stat.S_IFMT(os.lstat(node).st_mode) == (stat.S_IFCHR if kind == "chardev" else stat.S_IFLNK)
