@@ -5,7 +5,7 @@
 The preset's constant ``v_reel = 8 m/s`` (``_v_reel``) through ``PlantFMU.step`` (fmpy
 low-level API, like bench/bench_fmu.py), release rule as in the preset; wall and process CPU
 time, the time spent below/above 8.3 km (where the automatic step passes 0.01 s), and the
-final state's key figures (L, release time, chord angle). Issue 10 target: <= 30 s wall.
+final state's key figures (L, release time, chord angle). Target: <= 30 s wall (docs/mission.md).
 ``--compare``: also the model alone (``TetherModel.advance``, no FMI) with the stabilised
 short-tether steps (RKC2) and without (RK4 at its automatic step, the scheme before), same
 process: CPU time and the largest differences of the 1 s samples, and the energy balance.

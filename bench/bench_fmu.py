@@ -14,7 +14,7 @@
     driven directly, no FMI), FMI calls (the rest).
 
 (ratio) same-run slowdown of the kernel with slack-event location against the kernel before
-    it (:mod:`fmu_tether.kernel_legacy`), on the non-slack cases: the stationkeeping loop of (1)
+    it (``bench/baseline.py``: the pinned revision's ``kernel_legacy``), on the non-slack cases: the stationkeeping loop of (1)
     (n = 50, 1 s steps, one orbit) and the backswing loop of (2) (n = 20, 0.01 s steps, 80 000
     steps), bare ``rk4_advance`` loops, interleaved repeats. Target: ratio <= 1.10.
 
@@ -146,7 +146,6 @@ def case2(repeat: int) -> None:
         s.exit_initialization_mode()
         vr_F = [s._vr_F]
         vr_s = [L.O[k] for k in ("l_S", "dl_S", "theta_S", "dtheta_S", "phi_S", "dphi_S", "T_S")]
-        t = 0.0
         for k in range(steps):
             s.set_real(vr_F, [0.0])
             s.do_step(k * h, h)
@@ -175,7 +174,9 @@ def case2(repeat: int) -> None:
 # ------------------------------------------------------------------------------- ratio
 def kernel_ratio(repeat: int) -> None:
     """Same-run ratio: rk4_advance (event location) / rk4_advance_legacy, non-slack cases."""
-    from fmu_tether import kernel_legacy as leg
+    from baseline import legacy_kernel_or_exit
+
+    leg = legacy_kernel_or_exit()
 
     cases = (("stationkeeping", 50, 1.0, None), ("backswing", 20, 0.01, 80_000))
     for sc, n, h, steps in cases:

@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-mission", action="store_true")
     args = ap.parse_args(argv)
 
-    from cosim import loop as C
+    from cosim import loop as cosim_loop
     from cosim import plants
     from cosim.config import RunConfig, add_run_arguments, config_from_args, controller_parameters
     from cosim.transport import InProcess, Transport
@@ -60,12 +60,12 @@ def main(argv=None) -> int:
     cfg = config_from_args(p.parse_args(["deployment"]))
     if not args.skip_mission:
         plant = plants.plant_for(cfg)
-        C.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
+        cosim_loop.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
         walls, marks = [], []
         for _ in range(args.repeat):
             plant = plants.plant_for(cfg, plant)
             ticks = []
-            res = C.run_loop(cfg, plant, InProcess(controller_parameters(cfg)),
+            res = cosim_loop.run_loop(cfg, plant, InProcess(controller_parameters(cfg)),
                              progress=lambda k: ticks.append((k, time.perf_counter())), progress_every=1000,
                              sample_every=1000, sampled=("L_dep", "theta_P", "T_S"))
             assert not res.diverged, res.message
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
             return answer
 
     plant = plants.plant_for(bcfg)
-    C.run_loop(RunConfig(**{**bcfg.__dict__, "t_end": 1.0}), plant, InProcess(params))
+    cosim_loop.run_loop(RunConfig(**{**bcfg.__dict__, "t_end": 1.0}), plant, InProcess(params))
     rows = {"base controller (branch point)": [], "this branch (deployment hooks)": []}
     J = {}
     cases = [("base controller (branch point)", BaseTransport),
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
     for rep in range(args.fixed_repeat):
         for name, tr in (cases if rep % 2 == 0 else cases[::-1]):  # alternate the order
             plant = plants.plant_for(bcfg, plant)
-            r = C.run_loop(bcfg, plant, tr())
+            r = cosim_loop.run_loop(bcfg, plant, tr())
             assert not r.diverged
             rows[name].append(r.wall)
             J[name] = r.J_E

@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="repetitions of each measurement (default 3)")
     args = ap.parse_args(argv)
 
-    from cosim import loop as C
+    from cosim import loop as cosim_loop
     from cosim import plants
     from cosim.config import RunConfig
 
@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     plant = plants.load_plant(cfg)
     t_load = time.perf_counter() - t0
     t0 = time.perf_counter()
-    C.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
+    cosim_loop.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
     t_warm = time.perf_counter() - t0
     s0 = plants._T0[plant][1]
 
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
 
     def closed(record=None, every=1):
         t = time.perf_counter()
-        res = C.simulate(cfg, plant=plant, record=record, record_every=every)
+        res = cosim_loop.simulate(cfg, plant=plant, record=record, record_every=every)
         wall = time.perf_counter() - t  # includes the recording's close (summary, indexes)
         assert not res.diverged, res.message
         return wall, res

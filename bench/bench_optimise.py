@@ -24,7 +24,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from optimisation import optimise as O  # noqa: E402
+from optimisation import optimise as optim  # noqa: E402
 from cosim.loop import simulate  # noqa: E402
 from cosim.plants import load_plant  # noqa: E402
 from optimisation.executor import make_executor  # noqa: E402
@@ -60,7 +60,7 @@ def machine_speedup(repeat: int = 3) -> float:
 
 
 def single_eval(base: RunConfig, repeat: int = 3) -> float:
-    cfg = base.with_normalised_gains(*O.DEFAULT_START)
+    cfg = base.with_normalised_gains(*optim.DEFAULT_START)
     plant = load_plant(cfg)
     simulate(cfg, plant=plant)  # warm
     best = math.inf
@@ -72,13 +72,13 @@ def single_eval(base: RunConfig, repeat: int = 3) -> float:
     return best
 
 
-def one(prob: O.Problem, workers: int) -> dict:
+def one(prob: optim.Problem, workers: int) -> dict:
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     ex = make_executor(workers=workers, warm=[c.config(prob.base, *prob.start) for c in prob.cases])
     t_start = time.perf_counter() - t0
     try:
-        r = O.optimise(prob, ex, progress=False)
+        r = optim.optimise(prob, ex, progress=False)
     finally:
         ex.close()
     return {"workers": workers, "wall": r.wall, "startup": t_start, "runs": r.evaluations,
@@ -160,7 +160,7 @@ def main() -> int:
         base = RunConfig(scenario="backswing", t_end=a.t_end)
         t1 = single_eval(base)
         print(f"baseline: one closed-loop run backswing {a.t_end:g} s at 0.01 s in this process: {t1:.3f} s")
-        rows = [one(O.Problem(base), w) for w in workers]
+        rows = [one(optim.Problem(base), w) for w in workers]
         res["nominal"] = report(f"nominal backswing optimisation, {a.t_end:g} s (structural bound on the speed-up: about 1.5)", rows, t1)
         res["nominal"]["single_eval"] = t1
         r = rows[-1]
@@ -173,7 +173,7 @@ def main() -> int:
         base = RunConfig(scenario="backswing", t_end=a.robust_t_end)
         t1 = single_eval(base)
         print(f"\nbaseline: one closed-loop run backswing {a.robust_t_end:g} s in this process: {t1:.3f} s")
-        prob = O.Problem(base, cases=O.robust_cases(base))
+        prob = optim.Problem(base, cases=optim.robust_cases(base))
         rows = [one(prob, w) for w in workers]
         res["robust"] = report(f"robust optimisation, 8 scenarios, {a.robust_t_end:g} s", rows, t1)
         res["robust"]["single_eval"] = t1

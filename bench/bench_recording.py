@@ -9,9 +9,9 @@ the same run.
   per-message path alone: the zstd cost is per chunk, the same in both);
 * read: ``msgs_conv.reader.read_recording`` + ``series`` of the fixed-layout topics
   (clock, joint states, effort command, payload pose) vs rosbags (``AnyReader`` raw messages +
-  typestore ``deserialize_cdr`` into the same arrays), vs the previous reader with its own MCAP
-  record parser (``bench/_legacy_reader.py``, same payload decoding) and vs raw iteration with
-  rosbags and mcap.
+  typestore ``deserialize_cdr`` into the same arrays) and vs raw iteration with rosbags and
+  mcap. (The previous reader with its own MCAP record parser measured the same speed as this one:
+  docs/recordings.md; it is no longer kept.)
 
 Usage: ``python bench/bench_recording.py [--steps 20000] [--repeat 3]`` (best of ``repeat``).
 """
@@ -29,8 +29,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from msgs_conv.reader import read_recording  # noqa: E402
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _legacy_reader import read_recording as legacy_read  # noqa: E402  (baseline: the reader before mcap's)
 from fmu_tether import layout as L  # noqa: E402
 from msgs_conv import cdr  # noqa: E402
 from msgs_conv import topics as T  # noqa: E402
@@ -188,11 +186,6 @@ def bench_read(path: str, repeat: int) -> None:
             for _ in r.messages(connections=conns):
                 pass
 
-    def legacy():
-        rec = legacy_read(path, topics=FIXED)
-        for t in FIXED:
-            assert len(rec.series(t)["t"]) == counts[t]
-
     def mcap_raw():
         with open(path, "rb") as f:
             for _ in make_reader(f).iter_messages(topics=list(FIXED)):
@@ -206,7 +199,6 @@ def bench_read(path: str, repeat: int) -> None:
     row("rosbags AnyReader + deserialize_cdr into arrays (baseline)", n, base)
     row("rosbags AnyReader raw messages, no decoding", n, best(rosbags_raw, repeat), base)
     row("mcap make_reader().iter_messages raw, no decoding", n, best(mcap_raw, 1), base)
-    row("bench/_legacy_reader (own MCAP parser) + series (decoded)", n, best(legacy, repeat), base)
     row("msgs_conv.reader.read_recording + series (decoded arrays)", n, best(ours, repeat), base)
 
 

@@ -7,7 +7,7 @@ communication steps: max over t of |E(t) - E(0) - (W_act - W_diss)| (fixed lengt
 terms) relative to the peak W_T, with the plant's automatic step and at multiples of h0, the automatic step of the taut
 tether (default 2 h0, h0, h0/2, h0/4); the
 observed order log(err(h1)/err(h2))/log(h1/h2). ``--legacy`` also runs the kernel before event location
-(:mod:`fmu_tether.kernel_legacy`). The plant model is driven in-process (no FMI: the
+(``bench/baseline.py``: the pinned revision's ``kernel_legacy``). The plant model is driven in-process (no FMI: the
 integrator is what is measured). Figures go to docs/model.md.
 """
 from __future__ import annotations
@@ -20,7 +20,6 @@ import time
 import numpy as np
 
 from fmu_tether import dynamics as dyn
-from fmu_tether import kernel_legacy as leg
 from fmu_tether import layout as L
 from fmu_tether import params as P
 from fmu_tether.model import TetherModel
@@ -49,6 +48,10 @@ def balance_error(n: int, overrides: dict, orbits: float, step: float, legacy: b
     W_T[0] = out[L.O["W_T"]]
     y, u, buf = m.y.copy(), np.zeros(L.N_INPUT), dyn.make_buffers(n)
     nsub = m.substeps(h)
+    if legacy:
+        from baseline import legacy_kernel_or_exit
+
+        leg = legacy_kernel_or_exit()
     t0 = time.process_time()
     for k in range(steps):
         if legacy:

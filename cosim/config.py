@@ -19,12 +19,15 @@ from control import deployment as D
 from control.laws import LAW_ALIASES, LAWS, law_name, segment_constants, validate_params
 
 GAIN_NAMES = ("k1", "k2", "k3", "k4", "ks")
+#: the refusal of a normalised damping gain on an undamped tether (d1 = D_T/l0 = 0 would make
+#: any k2/d1 a k2 of 0 without a word)
+UNDAMPED_K2N = "--k2n (k2/d1) needs a damped tether: D_T = 0 makes d1 = D_T/l0 = 0; give --k2 in N s/m"
 #: default gains: the paper's initial values (k1/c1, k2/d1) = (0, 10)
 DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 #: default gains of law deployment's back-swing (at L_target): the paper's optimum, which damps
 #: the longitudinal vibration the stop leaves (the initial values (0, 10) barely do)
 DEPLOYMENT_K1N, DEPLOYMENT_K2N = -0.275, 101.08
-DEFAULT_STEP = 0.01  # s, communication step (see DESIGN.md: 0.1 s is unstable for large k2)
+DEFAULT_STEP = 0.01  # s, communication step (docs/ros.md, "The communication step": 0.1 s is unstable for large k2)
 MAX_STEP = 1.0e6  # s, largest communication step accepted
 MAX_T_END = 1.0e9  # s, largest --t-end accepted (~32 years)
 
@@ -129,6 +132,8 @@ class RunConfig:
 
     def with_normalised_gains(self, k1n: float, k2n: float) -> "RunConfig":
         c1, d1 = segment_constants(self.gain_values(), self.n)
+        if d1 == 0.0 and k2n != 0.0:
+            raise ValueError(UNDAMPED_K2N)
         g = dict(self.gains, k1=k1n * c1, k2=k2n * d1)
         return RunConfig(**{**asdict(self), "gains": g})
 
@@ -352,6 +357,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         raise ValueError("give --k2 or --k2n, not both")
     k1n0, k2n0 = (DEPLOYMENT_K1N, DEPLOYMENT_K2N) if law == "deployment" else (DEFAULT_K1N, DEFAULT_K2N)
     k1 = args.k1 if args.k1 is not None else (args.k1n if args.k1n is not None else k1n0) * c1
+    if d1 == 0.0 and args.k2 is None and args.k2n is not None:
+        raise ValueError(UNDAMPED_K2N)
     k2 = args.k2 if args.k2 is not None else (args.k2n if args.k2n is not None else k2n0) * d1
     cfg.gains = {"k1": k1, "k2": k2, "k3": args.k3, "k4": args.k4, "ks": args.ks}
     return cfg.validate()

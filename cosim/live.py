@@ -29,12 +29,12 @@ import yaml
 from tqdm import tqdm
 
 from cosim.config import RunConfig, controller_parameters, write_config
+from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_OK, EXIT_SIGINT, EXIT_SIGTERM
 
 #: Fast DDS ports of domain d: 7400 + 250*d .. +249 (discovery and user traffic, RTPS spec)
 _PB, _DG = 7400, 250
 DOMAIN_RANGE = (1, 101)  # domain ids safe on Linux with the default port mapping
 
-EXIT_OK, EXIT_ERROR, EXIT_DIVERGED, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 3, 130, 143
 
 
 def _udp_ports_in_use() -> set[int]:

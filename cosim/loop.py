@@ -25,8 +25,8 @@ last good state [s], and ``J_E = J_L = +inf``; the values reached are kept in
 ``J_E_partial``/``J_L_partial``. An interruption (KeyboardInterrupt, or whatever exception
 ``check`` raises) finishes the recording with status "interrupted" and propagates.
 
-Re-use: :func:`simulate` takes the plant from :func:`cosim.plants.plant_for` (cached, rewound
-to t = 0 by ``set_state``).
+Re-use: :func:`simulate` borrows the plant from :data:`cosim.plants.POOL` for the run (kept loaded,
+rewound to t = 0 by ``set_state``), or rewinds the plant it is given.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cosim.config import RunConfig, controller_parameters, step_ns
-from cosim.plants import plant_for
+from cosim.plants import checkout
 from cosim.recorder import Recorder
 from cosim.transport import InProcess, Transport, TransportError
 from fmu_tether.host import PlantError
@@ -232,7 +232,11 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
     if not (isinstance(record_every, int) and record_every >= 1):
         raise ValueError(f"record_every must be an integer >= 1, not {record_every!r}")
     transport = InProcess(controller_parameters(cfg))
-    plant = plant_for(cfg, plant)
+    with checkout(cfg, plant) as plant:
+        return _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite)
+
+
+def _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite):
     N = cfg.n_steps()
     rec = Recorder(record, cfg, plant, SOURCE, record_every, overwrite) if record is not None else None
     bar = None

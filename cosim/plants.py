@@ -1,25 +1,34 @@
 """The plant of a run: :func:`load_plant` (the one loader, for ``tether simulate``, the
-bridge and the optimiser's workers) and the cache/rewind that lets the optimiser re-use one
-FMU instance for hundreds of runs.
+bridge and the optimiser's workers) and the one pool of loaded plants that lets a process re-use
+an FMU instance for hundreds of runs.
 
-A plant loaded by :func:`plant_for` is kept (one per FMU file and parameter set) with its
-t = 0 FMU state; the next run with the same plant parameters rewinds it by ``set_state``
-instead of re-instantiating. A caller may also pass its own plant (a
-:class:`fmu_tether.host.PlantFMU` at t = 0 or previously used here).
+:data:`POOL` (a :class:`PlantPool`) keeps idle plants per FMU file and plant parameter set, each
+with its t = 0 FMU state; :meth:`PlantPool.borrow` checks one out for a run (thread-safe: every
+concurrently running evaluation, e.g. Dask's worker threads, gets its own instance), rewound by
+``set_state`` instead of re-instantiated, and takes it back afterwards (a plant whose run raised
+is closed instead). :func:`cosim.loop.simulate`, the mission and the optimiser's workers all use
+it. A caller may also pass its own plant (a :class:`fmu_tether.host.PlantFMU` at t = 0 or
+previously used here): :func:`plant_for` rewinds it.
 """
 from __future__ import annotations
 
 import atexit
 import json
+import threading
 import weakref
+from collections import OrderedDict
+from contextlib import contextmanager
 from pathlib import Path
 
 from cosim.config import RunConfig
 from fmu_tether.host import PlantError, PlantFMU, ensure_fmu
 from fmu_tether.params import ParameterError, resolve
 
+#: at most this many idle plants (distinct parameter sets or concurrent runs) stay loaded
+POOL_SIZE = 16
 
-def P_resolve(cfg: RunConfig) -> dict:
+
+def resolved_parameters(cfg: RunConfig) -> dict:
     """The FMU's resolved parameters of ``cfg`` (scenario preset + :meth:`RunConfig.fmu_overrides`)."""
     return resolve(cfg.scenario, cfg.fmu_overrides(), cfg.n)
 
@@ -31,9 +40,6 @@ class PlantLoadError(ValueError):
 
 #: plant -> (parameter key, t = 0 state): rewind instead of re-instantiating
 _T0: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-#: (fmu path, n, parameter key) -> plant, kept for later calls without an explicit plant
-_CACHE: dict = {}
-_CACHE_MAX = 2
 
 
 def param_key(cfg: RunConfig) -> str:
@@ -75,34 +81,123 @@ def load_plant(cfg: RunConfig, instance_name: str = "plant") -> PlantFMU:
     return plant
 
 
+def _close_quietly(plant) -> None:
+    try:
+        plant.close()
+    except Exception:  # noqa: BLE001 - closing a stale instance must not fail a run
+        pass
+
+
+class PlantPool:
+    """Idle loaded plants of this process, keyed by FMU file and plant parameters (at most
+    ``size`` of them, the least recently used closed first); thread-safe checkout."""
+
+    def __init__(self, size: int = POOL_SIZE):
+        self.size = size
+        self.lock = threading.Lock()
+        self.free: OrderedDict[tuple, list] = OrderedDict()  # key -> idle plants
+        self.busy = 0
+
+    @staticmethod
+    def key(cfg: RunConfig) -> tuple:
+        return (str(fmu_path(cfg)), cfg.n, param_key(cfg))
+
+    def count(self) -> int:
+        """Plants loaded through the pool: idle and checked out."""
+        with self.lock:
+            return sum(len(v) for v in self.free.values()) + self.busy
+
+    def take(self, cfg: RunConfig) -> PlantFMU:
+        """An idle plant for ``cfg`` (rewound to t = 0) or a new one; the caller owns it."""
+        key = self.key(cfg)
+        with self.lock:
+            idle = self.free.get(key)
+            plant = idle.pop() if idle else None
+            if idle is not None and not idle:
+                del self.free[key]
+        return plant_for(cfg, plant) if plant is not None else load_plant(cfg)
+
+    def give_back(self, cfg: RunConfig, plant: PlantFMU) -> None:
+        """Keep ``plant`` (loaded for ``cfg``) for later runs; closes the oldest beyond ``size``."""
+        stale = []
+        with self.lock:
+            key = self.key(cfg)
+            self.free.setdefault(key, []).append(plant)
+            self.free.move_to_end(key)
+            while sum(len(v) for v in self.free.values()) > self.size:
+                k, lst = next(iter(self.free.items()))
+                stale.append(lst.pop(0))
+                if not lst:
+                    del self.free[k]
+        for p in stale:
+            _close_quietly(p)
+
+    @contextmanager
+    def borrow(self, cfg: RunConfig):
+        """A plant at t = 0 for ``cfg`` for the duration of the ``with`` block, then kept (or
+        closed, if the block raised: the plant may be in any state)."""
+        with self.lock:
+            self.busy += 1
+        plant = None
+        try:
+            plant = self.take(cfg)
+            yield plant
+        except BaseException:
+            if plant is not None:
+                _close_quietly(plant)
+            plant = None
+            raise
+        finally:
+            with self.lock:
+                self.busy -= 1
+            if plant is not None:
+                self.give_back(cfg, plant)
+
+    def clear(self) -> None:
+        """Close every idle plant."""
+        with self.lock:
+            plants = [p for lst in self.free.values() for p in lst]
+            self.free.clear()
+        for p in plants:
+            _close_quietly(p)
+
+
+#: the process's one pool of loaded plants
+POOL = PlantPool()
+
+
+@contextmanager
+def checkout(cfg: RunConfig, plant: PlantFMU | None = None):
+    """The plant of a run: the given one rewound (:func:`plant_for`), else one borrowed from
+    :data:`POOL` for the duration of the ``with`` block."""
+    if plant is not None:
+        yield plant_for(cfg, plant)
+        return
+    with POOL.borrow(cfg) as p:
+        yield p
+
+
 def clear_cache() -> None:
     """Release the plants kept for re-use (also run at interpreter exit, so no FMU instance is
     left to be freed during interpreter finalisation)."""
-    while _CACHE:
-        _CACHE.pop(next(iter(_CACHE))).close()
+    POOL.clear()
 
 
 atexit.register(clear_cache)
 
 
 def plant_for(cfg: RunConfig, plant: PlantFMU | None = None) -> PlantFMU:
-    """A plant at t = 0 for ``cfg``: the given one rewound, a cached one rewound, or a new one
-    (then cached). ValueError if the given plant has other plant parameters."""
+    """A plant at t = 0 for ``cfg``: the given one rewound, or (none given) one taken from
+    :data:`POOL`, which the caller then owns. ValueError if the given plant has other plant
+    parameters."""
     key = param_key(cfg)
     if plant is None:
-        ck = (str(fmu_path(cfg)), cfg.n, key)
-        plant = _CACHE.get(ck)
-        if plant is None:
-            plant = load_plant(cfg)
-            while len(_CACHE) >= _CACHE_MAX:
-                _CACHE.pop(next(iter(_CACHE))).close()
-            _CACHE[ck] = plant
-            return plant
+        return POOL.take(cfg)
     saved = _T0.get(plant)
     if saved is None:
         if plant.time_ns != 0:
             raise ValueError("the plant given to simulate() is not at t = 0 and has no saved initial state")
-        if getattr(plant, "params", None) is not None and dict(plant.params) != P_resolve(cfg):
+        if getattr(plant, "params", None) is not None and dict(plant.params) != resolved_parameters(cfg):
             raise ValueError("the plant given to simulate() was instantiated with other plant parameters "
                              "than the run's; load a new one")
         _T0[plant] = (key, plant.get_state())

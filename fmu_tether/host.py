@@ -29,7 +29,6 @@ import atexit
 import collections
 import ctypes
 import math
-import os
 import shutil
 import struct
 import tempfile
@@ -427,32 +426,3 @@ class PlantFMU:
             self.close()
         except Exception:
             pass
-
-
-def exit_process(code: int):
-    """End a process that has run the FMU: Python's own shutdown (non-daemon threads joined,
-    ``atexit`` handlers run: recordings and FMU instances closed, worker pools stopped), stdio
-    flushed, then ``os._exit(code)`` — skipping only the C-level exit handlers of the loaded
-    shared libraries.
-
-    History: a process that ran the pythonfmu FMU intermittently aborted in those handlers
-    ("corrupted double-linked list") after all its work was done. The cause, a use-after-free
-    in pythonfmu's runtime library at exit, is compensated by :mod:`fmu_tether.pythonfmu_exit`
-    (docs/fmu.md), so a plain exit is safe again and this function is no longer needed; the
-    console scripts (``tether``, ``tether-bridge``) still call it. Library code never does.
-    """
-    import sys
-    import threading
-
-    try:
-        shutdown = getattr(threading, "_shutdown", None)
-        if shutdown is not None:
-            shutdown()
-        atexit._run_exitfuncs()
-    finally:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except Exception:  # noqa: BLE001 - a closed pipe must not keep the process alive
-                pass
-        os._exit(int(code) & 0xFF)

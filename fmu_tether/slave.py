@@ -215,7 +215,7 @@ class TetherPlantBase(Fmi2Slave):
         reg(Real("F_act", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                  description="winch force, positive pulls bead 1 towards the station (acts in parallel with segment 0)"))
         self.units["F_act"] = "N"
-        for name, (default, unit, desc, _rng) in P.PARAMETERS.items():
+        for name, (_default, unit, desc, _rng) in P.PARAMETERS.items():
             var = Fmi2Variability.tunable if name in TUNABLE else Fmi2Variability.fixed
             reg(Real(name, causality=Fmi2Causality.parameter, variability=var, description=desc))
             self.units[name] = unit

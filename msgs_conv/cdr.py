@@ -12,7 +12,7 @@ counts, padding) are passed as pre-encoded ``bytes``. An encode is then one ``di
 variable field (:data:`LAYOUTS`), which the recording reader uses to decode many messages at once
 with numpy.
 
-Messages (see DESIGN.md, "ROS 2 interface"):
+Messages (the topics of docs/ros.md; their names, types and QoS: :mod:`msgs_conv.topics`):
 
 * ``rosgraph_msgs/Clock``: :func:`encode_clock`
 * ``sensor_msgs/JointState`` state, joints ``winch`` (position ``l_S`` [m], velocity ``dl_S``

@@ -10,16 +10,16 @@ Work items and results are plain data (dicts of str/float/bool/None built from
 worker on another machine needs only this package installed.
 
 Each worker process keeps its loaded plants (``PlantFMU`` instances, one per distinct plant
-parameter set and concurrently running evaluation) in a module-level cache: the FMU is extracted, instantiated and its
-numba kernel compiled once per worker, and every later evaluation is a rewind to t = 0 plus a
-run (:func:`cosim.loop.simulate` with ``plant=``). The local pool warms this cache in
-its initializer; on Dask the cache fills on a worker's first task (or through ``warm``).
+parameter set and concurrently running evaluation) in the process's plant pool,
+:data:`cosim.plants.POOL`: the FMU is extracted, instantiated and its numba kernel compiled once
+per worker, and every later evaluation is a rewind to t = 0 plus a run
+(:func:`cosim.loop.simulate` with ``plant=``). The local pool warms it in its initializer; on
+Dask it fills on a worker's first task (or through ``warm``).
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
 import ctypes
-import json
 import math
 import multiprocessing as mp
 import os
@@ -27,17 +27,13 @@ import signal
 import sys
 import threading
 import time
-from collections import OrderedDict
-from contextlib import contextmanager
 from dataclasses import asdict
 from typing import Any, Callable, Iterable
 
 from cosim.config import RunConfig
 from cosim.loop import simulate
-from cosim.plants import load_plant
+from cosim.plants import POOL
 
-#: at most this many plants (distinct parameter sets) stay loaded per worker thread
-PLANT_CACHE_SIZE = 16
 
 # ----------------------------------------------------------------------------- work items
 def config_to_item(cfg: RunConfig) -> dict:
@@ -54,76 +50,9 @@ def item_to_config(item: dict) -> RunConfig:
     return RunConfig(**item).validate()
 
 
-def _plant_key(cfg: RunConfig) -> str:
-    return json.dumps([cfg.fmu, cfg.scenario, cfg.overrides, cfg.n], sort_keys=True)
-
-
-def _load_plant(cfg: RunConfig):
-    return load_plant(cfg, instance_name="evaluation")
-
-
-class _PlantCache:
-    """Loaded plants of this process, keyed by plant parameters; thread-safe checkout so that
-    each concurrently running evaluation (Dask worker threads) gets its own instance."""
-
-    def __init__(self, size: int = PLANT_CACHE_SIZE):
-        self.size = size
-        self.lock = threading.Lock()
-        self.free: OrderedDict[str, list] = OrderedDict()  # key -> idle plants
-        self.busy = 0
-
-    def count(self) -> int:
-        with self.lock:
-            return sum(len(v) for v in self.free.values()) + self.busy
-
-    @contextmanager
-    def borrow(self, cfg: RunConfig):
-        key = _plant_key(cfg)
-        with self.lock:
-            idle = self.free.get(key)
-            plant = idle.pop() if idle else None
-            if idle is not None:
-                self.free.move_to_end(key)
-            self.busy += 1
-        try:
-            if plant is None:
-                plant = _load_plant(cfg)
-            yield plant
-        except BaseException:
-            # a plant whose run raised may be in any state: drop it
-            if plant is not None:
-                _close_quietly(plant)
-            plant = None
-            raise
-        finally:
-            with self.lock:
-                self.busy -= 1
-                if plant is not None:
-                    self.free.setdefault(key, []).append(plant)
-                    self.free.move_to_end(key)
-                stale = []
-                while sum(len(v) for v in self.free.values()) > self.size:
-                    k, lst = next(iter(self.free.items()))
-                    stale.append(lst.pop(0))
-                    if not lst:
-                        del self.free[k]
-            for p in stale:
-                _close_quietly(p)
-
-
-def _close_quietly(plant) -> None:
-    try:
-        plant.close()
-    except Exception:  # pragma: no cover - closing a stale instance must not fail a run
-        pass
-
-
-_PLANTS = _PlantCache()
-
-
 def loaded_plants() -> int:
     """Number of plants loaded in this worker process (for tests and diagnostics)."""
-    return _PLANTS.count()
+    return POOL.count()
 
 
 def worker_info(_: Any = None) -> dict:
@@ -141,7 +70,7 @@ def evaluate_config(item: dict) -> dict:
     """
     cfg = item_to_config(item)
     t0 = time.perf_counter()
-    with _PLANTS.borrow(cfg) as plant:
+    with POOL.borrow(cfg) as plant:
         res = simulate(cfg, plant=plant)
     diverged = bool(res.diverged)
     J_E, J_L = float(res.J_E), float(res.J_L)
@@ -164,7 +93,7 @@ def preflight(cfg: RunConfig) -> None:
     """Load and close ``cfg``'s plant in this process, so that a missing or invalid FMU or a bad
     plant parameter is one clear error here rather than a dead worker pool.
     Raises ``PlantError``/``ParameterError``/``FileNotFoundError``/``ValueError``."""
-    with _PLANTS.borrow(cfg):  # kept loaded (closing and re-loading FMUs is what we avoid)
+    with POOL.borrow(cfg):  # kept loaded (closing and re-loading FMUs is what we avoid)
         pass
 
 
@@ -191,7 +120,7 @@ def _die_with_parent() -> None:
 
 def _warm(warm_items: list[dict]) -> None:
     for item in warm_items:
-        with _PLANTS.borrow(item_to_config(item)):
+        with POOL.borrow(item_to_config(item)):
             pass
 
 
@@ -202,7 +131,7 @@ def _started(delay: float) -> int:
 
 def warm(item: dict) -> dict:
     """Load the plant of ``item`` in the worker that runs this; returns :func:`worker_info`."""
-    with _PLANTS.borrow(item_to_config(item)):
+    with POOL.borrow(item_to_config(item)):
         pass
     return worker_info()
 

@@ -22,7 +22,7 @@ from dataclasses import asdict
 
 from cosim.config import RunConfig, controller_parameters
 from cosim.loop import run_loop
-from cosim.plants import plant_for
+from cosim.plants import POOL, checkout
 from cosim.transport import InProcess
 from fmu_tether import params as P
 from fmu_tether.layout import O
@@ -65,7 +65,11 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     e = dict(ENTRY_DEFAULTS)
     e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
-    plant = plant_for(cfg, plant)
+    with checkout(cfg, plant) as plant:
+        return _fly(cfg, plant, e, entry, transport, stop_at_release)
+
+
+def _fly(cfg, plant, e, entry, transport, stop_at_release):
     decider = transport.controller.release
 
     def check():
@@ -125,10 +129,10 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
 
 def run_mission_item(item: dict) -> dict:
     """Worker function: one :func:`mission_item` on this worker's cached plants."""
-    from optimisation.executor import _PLANTS, item_to_config
+    from optimisation.executor import item_to_config
 
     cfg = item_to_config(item["config"])
-    with _PLANTS.borrow(cfg) as plant:
+    with POOL.borrow(cfg) as plant:
         out = fly(cfg, plant, entry=item.get("entry"))
     out["tag"] = item.get("tag")
     return out

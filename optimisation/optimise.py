@@ -8,7 +8,7 @@ the optimum lies) and on the scaled objective ``f = J/J(start)``.
 Criteria (time integrals over [0, t_end], computed inside the FMU):
 
 * ``J_L = int (0.5*M_P*(dd/dt)^2 + W_T) dt`` with ``d = |x_P - x_S|`` — the longitudinal
-  criterion (default; DESIGN.md explains why: it keeps only the longitudinal vibration);
+  criterion (default; docs/optimisation.md explains why: it keeps only the longitudinal vibration);
 * ``J_E = int (0.5*M_P*|v_P - Omega x R_P|^2 + W_T) dt`` — the paper's energy criterion taken
   literally (dominated by the swing's own kinetic energy, hence nearly flat in the gains).
 
@@ -17,7 +17,7 @@ Criteria (time integrals over [0, t_end], computed inside the FMU):
 Gradients: finite differences on the fixed-step closed loop, the perturbed runs of one gradient
 evaluated together through the executor (in parallel). The default forward step is 1e-2 in the
 scaled variables (dk1n = 5e-3, dk2n = 1). Why that large: since the plant locates its slack/taut
-switches inside the integration steps (issue 10), the criterion as a function of the gains is
+switches inside the integration steps (docs/model.md, "Slack transitions"), the criterion as a function of the gains is
 rough at about 4e-7 of J (measured on backswing, 50 s: a switch appearing in or leaving a step
 changes the truncation error), up from 1e-9 with fixed sub-steps through the kink. At (k1n, k2n)
 = (-0.3, 60), where the k2 slope is small, forward and central differences then agree to 1.9 % of

@@ -15,18 +15,18 @@ import yaml
 from analysis.plots import plot_overlay
 from cosim.config import RunConfig, controller_parameters, segment_constants
 from cosim.loop import simulate
-from optimisation import optimise as O
+from optimisation import optimise as optim
 
 
 
-def gains_yaml(cfg: RunConfig, result: O.OptimResult | None = None, node: str = "tether_controller") -> str:
+def gains_yaml(cfg: RunConfig, result: optim.OptimResult | None = None, node: str = "tether_controller") -> str:
     """ROS 2 parameter YAML for the controller node with ``cfg``'s law and gains
     (:func:`cosim.config.controller_parameters`, dumped by ``yaml.safe_dump``: every float reads
     back exactly, as a double), after comment lines with the normalised gains and the result."""
     c1, d1 = segment_constants(cfg.plant_values(), cfg.n)
     k1n, k2n = cfg.normalised_gains()
     lines = [f"# tether optimise {cfg.scenario}: gains for the ROS 2 winch controller",
-             f"# usage: tether-controller --ros-args --params-file gains.yaml",
+             "# usage: tether-controller --ros-args --params-file gains.yaml",
              f"# normalised gains: k1/c1 = {k1n!r}, k2/d1 = {k2n!r}",
              f"#   (c1 = EA_T/l0 = {c1!r} N/m, d1 = D_T/l0 = {d1!r} N s/m, n = {cfg.n})"]
     if result is not None:
@@ -38,7 +38,7 @@ def gains_yaml(cfg: RunConfig, result: O.OptimResult | None = None, node: str = 
     return "\n".join(lines) + "\n" + body
 
 
-def write_outputs(outdir: Path, prob: O.Problem, result: O.OptimResult, record: bool = True,
+def write_outputs(outdir: Path, prob: optim.Problem, result: optim.OptimResult, record: bool = True,
                   log=print) -> dict:
     """gains.yaml, history.json and (``record``) the two recordings and the overlay."""
     outdir.mkdir(parents=True, exist_ok=True)

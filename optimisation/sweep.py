@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from cosim.config import RunConfig
-from optimisation import optimise as O
+from optimisation import optimise as optim
 from optimisation.executor import config_to_item, evaluate_config
 
 
@@ -161,7 +161,7 @@ def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
     if b:
         ax.plot(float(b["index"][1]), float(b["index"][0]), marker="*", color="white", mec="black", ms=14, ls="",
                 label="best cell")
-    pts = [((O.PAPER_OPTIMUM[0], O.PAPER_OPTIMUM[1]), dict(marker="o", mfc="none", mec="orange", ms=11, mew=2),
+    pts = [((optim.PAPER_OPTIMUM[0], optim.PAPER_OPTIMUM[1]), dict(marker="o", mfc="none", mec="orange", ms=11, mew=2),
             "paper optimum (-0.275, 101.08)")]
     pts += [((m[0], m[1]), dict(marker="D", color="magenta", ms=7), f"mark ({m[0]:.4g}, {m[1]:.4g})") for m in marks]
     for (a, bb), style, label in pts:

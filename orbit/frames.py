@@ -75,7 +75,7 @@ def parse_epoch(epoch):
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore")  # ERFA's "dubious year" beyond the leap-second table
             t = Time(s, format="isot", scale="utc")
-            t.isot
+            _ = t.isot  # formatting raises for a date ERFA cannot place
     except (ValueError, TypeError):
         raise EntryError(f"epoch {epoch!r} is not an ISO 8601 UTC time (e.g. {DEFAULT_EPOCH})") from None
     return t

@@ -36,6 +36,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from cosim.exitcodes import EXIT_ERROR, EXIT_SIGINT, EXIT_SIGTERM, STATUS_CODES
+
 try:
     import rclpy
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -44,7 +46,7 @@ try:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load
-    raise SystemExit(130) from None
+    raise SystemExit(EXIT_SIGINT) from None
 
 from cosim.config import add_run_arguments, config_from_args, load_config
 from cosim.loop import run_loop
@@ -52,19 +54,17 @@ from cosim.plants import load_plant
 from cosim.recorder import Recorder
 from cosim.transport import Transport, TransportError
 from fmu_tether import params as P
-from fmu_tether.host import exit_process
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import RecordingWriteError
 from control.laws import Command
-from ros_nodes.qos import LeanSpinner, profile
+from ros_nodes.qos import profile
+from ros_nodes.spinner import LeanSpinner
 from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_bridge"
 SOURCE = "tether run"
 
-EXIT_OK, EXIT_ERROR, EXIT_DIVERGED, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 3, 130, 143
-EXIT_CODES = {"ok": EXIT_OK, "diverged": EXIT_DIVERGED, "error": EXIT_ERROR}
 
 
 class BridgeError(TransportError):
@@ -437,7 +437,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         except (RecordingWriteError, OSError) as e:
             say(f"error: recording failed at step {steps}: {e}")
             return EXIT_ERROR
-        rc = EXIT_CODES[res.status]
+        rc = STATUS_CODES[res.status]
         if res.status == "ok":
             dup = bridge.duplicates + bridge.foreign + bridge.strangers
             per = 1e6 / max(res.steps, 1)
@@ -480,9 +480,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def console_main() -> None:
-    """Entry point of ``tether-bridge`` / ``ros2 run tether_sim bridge``: :func:`main`, then
-    :func:`fmu_tether.host.exit_process` (the bridge ran the FMU, see there)."""
-    exit_process(main())
+    """Entry point of ``tether-bridge`` / ``ros2 run tether_sim bridge``: :func:`main`'s exit code."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":

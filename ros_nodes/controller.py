@@ -35,6 +35,8 @@ from __future__ import annotations
 import signal
 import sys
 
+from cosim.exitcodes import EXIT_ERROR, EXIT_OK
+
 try:
     import rclpy
     import rclpy.exceptions
@@ -47,13 +49,14 @@ try:
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load: leave quietly, as on a later signal
-    raise SystemExit(0) from None
+    raise SystemExit(EXIT_OK) from None
 
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from control import laws as C
 from control import deployment as D
-from ros_nodes.qos import LeanSpinner, profile
+from ros_nodes.qos import profile
+from ros_nodes.spinner import LeanSpinner
 from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_controller"
@@ -201,7 +204,7 @@ def _coerce(p: Parameter) -> Parameter:
 def spin_until_signal(node: Node, stop: SignalFlag, poll: float = 0.1) -> None:
     """Serve ``node``'s callbacks until SIGINT/SIGTERM (checked at least every ``poll`` s).
 
-    The subscriptions (joint states first) go through :class:`ros_nodes.qos.LeanSpinner`;
+    The subscriptions (joint states first) go through :class:`ros_nodes.spinner.LeanSpinner`;
     parameter services and events through a SingleThreadedExecutor.
     """
     executor = SingleThreadedExecutor(context=node.context)
@@ -221,11 +224,11 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in extra):
         print("usage: tether-controller [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]\n")
         print(__doc__)
-        return 0
+        return EXIT_OK
     if extra:
         print(f"tether-controller: error: unknown arguments {extra} (parameters go after --ros-args, "
               "e.g. --ros-args -p k2:=250.0)", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     stop = SignalFlag()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -234,11 +237,11 @@ def main(argv: list[str] | None = None) -> int:
             node = TetherController()
         except (ValueError, rclpy.exceptions.ParameterException, TypeError) as e:
             print(f"tether-controller: invalid parameters: {e}", file=sys.stderr)
-            return 1
+            return EXIT_ERROR
         spin_until_signal(node, stop)
         node.get_logger().info(f"shutting down after {node.n_answered} samples"
                                + (f" ({signal.Signals(stop.signum).name})" if stop.signum else ""))
-        return 0
+        return EXIT_OK
     finally:
         if node is not None:
             node.destroy_node()

@@ -2,7 +2,6 @@
 JSON output, figures, and every kind of bad input."""
 import json
 import math
-import shutil
 import subprocess
 import sys
 from pathlib import Path

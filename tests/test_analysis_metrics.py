@@ -151,7 +151,7 @@ def test_deployment_metrics_on_a_synthetic_mission():
     from analysis import metrics as M
 
     t = np.arange(0.0, 300.0 + 1e-9, 0.5)
-    L = np.clip(100.0 + (t - 10.0), 100.0, 200.0)
+    L_dep = np.clip(100.0 + (t - 10.0), 100.0, 200.0)
     dL = np.where((t >= 10.0) & (t < 110.0), 1.0, 0.0)
     th = 0.5 * np.sin(np.pi * t / 200.0)
     T = 5.0 + np.sin(t / 7.0)
@@ -159,12 +159,12 @@ def test_deployment_metrics_on_a_synthetic_mission():
     T[(t >= 50.0) & (t < 52.0)] = -0.0
     T[t > 250.0] = 99.0  # after the release: ignored
     rel = (t >= 250.0).astype(float)
-    d = M.deployment_metrics(t, L, dL, th, T, rel)
+    d = M.deployment_metrics(t, L_dep, dL, th, T, rel)
     assert d["t_payout_start"] == 10.0 and d["t_stop"] == 110.0 and d["deployment_time"] == 100.0
     assert d["L_start"] == 100.0 and d["L_final"] == 200.0
     assert d["theta_max"] == pytest.approx(0.5) and d["t_theta_max"] == 100.0
     assert d["t_vertical"] == pytest.approx(200.0, abs=1e-9)
     assert d["t_release"] == 250.0 and d["T_max"] < 7.0
     assert d["slack_episodes"] == 2 and d["slack_time"] == pytest.approx(7.0)
-    never = M.deployment_metrics(t, L * 0 + 100.0, dL * 0, th, T)
+    never = M.deployment_metrics(t, L_dep * 0 + 100.0, dL * 0, th, T)
     assert math.isnan(never["deployment_time"]) and math.isnan(never["t_vertical"])

@@ -1,4 +1,4 @@
-"""The caches (issues 8 and 9): the FMU's numba kernels load from the cache in a fresh
+"""The caches: the FMU's numba kernels load from the cache in a fresh
 process; corrupt, planted or foreign entries are deleted and recompiled, never unpickled; a
 cache folder that others can write is not used; a damaged or foreign cached FMU is rebuilt.
 
@@ -30,7 +30,7 @@ N = 20
 # dispatcher of the bundled package that was used: [cache hits, cache misses, cache path].
 PROBE = textwrap.dedent("""
     import json, sys
-    from fmu_tether.host import PlantFMU, ensure_fmu, exit_process
+    from fmu_tether.host import PlantFMU, ensure_fmu
     with PlantFMU(ensure_fmu(int(sys.argv[1]))) as p:
         assert p.step(1.0, 0.01)
         p.outputs()
@@ -43,7 +43,6 @@ PROBE = textwrap.dedent("""
                     stats[name.split(".")[1] + "." + fn] = [sum(s.cache_hits.values()),
                                                            sum(s.cache_misses.values()), s.cache_path]
     print(json.dumps(stats))
-    exit_process(0)
 """)
 
 

@@ -5,12 +5,11 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim import loop as C
+from cosim import loop as cosim_loop
 from cosim import plants
 from cosim.config import RunConfig
 
@@ -38,34 +37,34 @@ def plant():
 
 def test_rewind_reproduces_a_fresh_plant_and_gains_matter(plant):
     cfg = backswing()
-    r1 = C.simulate(cfg, plant=plant)
-    r2 = C.simulate(cfg, plant=plant)  # rewound by set_state
+    r1 = cosim_loop.simulate(cfg, plant=plant)
+    r2 = cosim_loop.simulate(cfg, plant=plant)  # rewound by set_state
     assert not r1.diverged and r1.steps == 3000 and r1.t_end == pytest.approx(30.0)
     assert r1.J_E == r2.J_E and r1.J_L == r2.J_L
-    r3 = C.simulate(backswing(k1n=PAPER_OPT[0], k2n=PAPER_OPT[1]), plant=plant)
+    r3 = cosim_loop.simulate(backswing(k1n=PAPER_OPT[0], k2n=PAPER_OPT[1]), plant=plant)
     assert r3.J_L != r1.J_L and max(abs(r3.F_min), r3.F_max) > max(abs(r1.F_min), r1.F_max)
     fresh = plants.load_plant(cfg)
     try:
-        r4 = C.simulate(cfg, plant=fresh)
+        r4 = cosim_loop.simulate(cfg, plant=fresh)
     finally:
         fresh.close()
     assert r4.J_E == r1.J_E and r4.J_L == r1.J_L
     # sampled outputs end at t_N with the FMU's criteria
-    r5 = C.simulate(cfg, plant=plant, sample_every=100)
+    r5 = cosim_loop.simulate(cfg, plant=plant, sample_every=100)
     assert r5.samples["t"][-1] == pytest.approx(30.0) and r5.samples["J_E"][-1] == r1.J_E
     assert len(r5.samples["t"]) == 31 and np.all(np.diff(r5.samples["J_E"]) > 0)
 
 
 def test_plant_with_other_parameters_is_refused(plant):
     with pytest.raises(ValueError, match="other plant parameters"):
-        C.simulate(RunConfig(scenario="backswing", n=20, t_end=1.0, overrides={"D_T": 100.0}), plant=plant)
+        cosim_loop.simulate(RunConfig(scenario="backswing", n=20, t_end=1.0, overrides={"D_T": 100.0}), plant=plant)
     from fmu_tether.host import PlantFMU
 
     with PlantFMU(plants.fmu_path(backswing()), "backswing", {"M_P": 200.0}) as other:  # not loaded by closedloop
         with pytest.raises(ValueError, match="other plant parameters"):
-            C.simulate(backswing(t_end=1.0), plant=other)
+            cosim_loop.simulate(backswing(t_end=1.0), plant=other)
     with pytest.raises(ValueError, match="record_every"):
-        C.simulate(backswing(t_end=1.0), plant=plant, record_every=0)
+        cosim_loop.simulate(backswing(t_end=1.0), plant=plant, record_every=0)
 
 
 def test_divergence_is_reported_not_raised(tmp_path):
@@ -73,7 +72,7 @@ def test_divergence_is_reported_not_raised(tmp_path):
     cfg = RunConfig(scenario="backswing", n=20, t_end=100.0, step=0.5, overrides={"max_step": 0.5})
     cfg = cfg.with_normalised_gains(0.0, 10.0)
     rec = tmp_path / "div.mcap"
-    res = C.simulate(cfg, record=rec)
+    res = cosim_loop.simulate(cfg, record=rec)
     assert res.diverged and res.J_E == math.inf and res.J_L == math.inf
     assert res.diverged_at is not None and 0.0 < res.diverged_at < 100.0
     assert res.steps == round(res.diverged_at / 0.5) and "diverged" in res.message
@@ -94,7 +93,7 @@ def test_recording_format_and_criteria(plant, tmp_path):
 
     cfg = backswing(t_end=40.0, beads_every=50)
     path = tmp_path / "sim.mcap"
-    res = C.simulate(cfg, record=path, plant=plant)
+    res = cosim_loop.simulate(cfg, record=path, plant=plant)
     assert not res.diverged and res.recording == str(path)
     N = 4000
     with AnyReader([path]) as rd:
@@ -132,15 +131,14 @@ def test_recording_format_and_criteria(plant, tmp_path):
     assert json.loads(md["outcome"])["J_E"] == res.J_E
 
 
-def test_parity_with_the_live_ros_run(tmp_path):
+def test_parity_with_the_live_ros_run(tmp_path, free_domain):
     """tether run (bridge + controller over DDS) and tether simulate: identical recordings."""
-    from cosim.live import free_domain_id
     from msgs_conv.reader import read_recording
 
     live, sim = tmp_path / "live.mcap", tmp_path / "sim.mcap"
     args = ["backswing", "--t-end", "20", "--k1n", "-0.275", "--k2n", "101.08", "--no-progress"]
     # a domain no other DDS participant on this machine uses (concurrent test sessions)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=free_domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     p = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", *args, "-o", str(live)], env=env,
                        capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr

@@ -1,4 +1,4 @@
-"""Plain interpreter exits of processes that ran the FMU (issue 8): no ``exit_process``.
+"""Plain interpreter exits of processes that ran the FMU (docs/fmu.md, the exit-time abort).
 
 A process that ran TetherPlant.fmu used to abort at exit ("corrupted double-linked list") after
 finishing its work: a use-after-free in pythonfmu's runtime library at exit, compensated by
@@ -37,7 +37,7 @@ SCRIPT = textwrap.dedent("""
     pin = [m for k, m in sys.modules.items() if k.endswith(".pythonfmu_exit")][0]
     assert list(pin._DONE.values()) == [True], pin._DONE  # the compensation is in place
     print("finished", out[0])
-""")  # ends like any script: no exit_process
+""")  # ends like any script
 
 
 def _fmpy() -> str:

@@ -1,4 +1,4 @@
-"""Actuator power bookkeeping of the real TetherPlant.fmu with ``slack = false`` (issue 8).
+"""Actuator power bookkeeping of the real TetherPlant.fmu with ``slack = false``.
 
 With slack off a segment may push, and the winch force F_act acts on segment 0 whatever the
 sign of its total force. Held constant over a step (zero-order hold), the actuator's work is
@@ -20,7 +20,8 @@ N = 20
 def test_actuator_work_with_compressed_segment_0_and_slack_off():
     # 2e-3 compression on top of the equilibrium stretch: segment 0 pushes (about -60 N),
     # more than the winch's pull F_act, so its total force stays negative.
-    F = lambda t: 20.0 + 10.0 * math.sin(0.7 * t)  # N
+    def F(t):
+        return 20.0 + 10.0 * math.sin(0.7 * t)  # N
     h = 0.1
     _, t, rec, _ = run_plant(N, "backswing", {"slack": False, "strain_0": -2.0e-3}, t_end=10.0, h=h, F=F)
     T_S, l_S = rec[:, O["T_S"]], rec[:, O["l_S"]]

@@ -156,7 +156,7 @@ def test_brake_deployer_follows_the_rigid_rod_with_a_friction_brake_and_sticks()
     with PlantFMU(ensure_fmu(N), "deployment", over) as plant:
         Om = plant.orbital_rate
         rows = [plant.scalars()]
-        for k in range(700):
+        for _k in range(700):
             assert plant.step(F_b, 1.0)
             rows.append(plant.scalars())
     rec = np.array(rows)
@@ -212,7 +212,7 @@ def test_energy_balance_closes_through_a_damped_deployment_and_snap():
 def test_raw_fmi_bad_string_parameters_name_them(tmp_path):
     """Through the raw FMI API (the host's checks bypassed): a bad deployer or release rule is an
     FMI error (fmi2Fatal from exitInitializationMode) whose message names the parameter."""
-    from test_fmu_host import RAW
+    from test_fmu_plantfmu import RAW
 
     cases = {"deployer": ["string", "deployer", "motor"], "release_rule": ["string", "release_rule", "soon"],
              "good": ["string", "release_rule", "vertical"]}

@@ -144,7 +144,6 @@ SCRIPT = textwrap.dedent(r"""
         f.fmi2FreeInstance(f.component)
         res["log"] = log
     print(json.dumps(res), flush=True)
-    os._exit(0)  # skip the C-level exit handlers (the known exit-time abort, docs/fmu.md)
 """)
 
 

@@ -62,7 +62,8 @@ def test_energy_conserved_without_damping_and_input():
 
 
 def test_energy_balance_with_damping_and_winch_force():
-    F = lambda t: 50.0 * math.sin(0.05 * t)  # N, through the FMU input F_act
+    def F(t):
+        return 50.0 * math.sin(0.05 * t)  # N, through the FMU input F_act
     Om, t, rec, _ = run_plant(N_SK, "stationkeeping", None, t_end=float(int(T_SK)), h=1.0, F=F)
     E, W_act, W_diss = rec[:, O["E_mech"]], rec[:, O["W_act"]], rec[:, O["W_diss"]]
     peak_W_T = rec[:, O["W_T"]].max()

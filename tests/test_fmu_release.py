@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from fmu_helpers import O
-from fmu_tether import params as P
 from fmu_tether.host import PlantFMU, ensure_fmu
 from orbit.constants import MU_EARTH as MU
 from orbit.constants import R_EARTH as R_E

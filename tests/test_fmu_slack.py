@@ -1,9 +1,9 @@
-"""Slack transitions (issue 10): the segments' slack/taut switches located inside the RK4 steps.
+"""Slack transitions: the segments' slack/taut switches located inside the RK4 steps.
 
 * ``swing3d`` with D_T = 0 (slack episodes, the capsule tumbles), one orbit through the real FMU:
   the energy balance closes within 5e-3 of the peak W_T at the automatic step.
 * Through slack episodes the state converges at RK4's order (>= 3 between two step sizes;
-  the kernel before event location, :mod:`fmu_tether.kernel_legacy`, does not: order < 2.5).
+  the kernel before event location, ``kernel_legacy`` of a pinned revision, does not: order < 2.5).
 * What a slack segment carries: nothing while l <= l0, ``max(0, c (l - l0) + d ldot)`` while
   l > l0 (checked on the FMU's segment-0 outputs against that law, computed here), W_diss
   never decreases, and the balance closes with damping (the law's jump at l = l0).
@@ -11,17 +11,19 @@
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fmu_helpers import O, run_plant
 from fmu_tether import dynamics as dyn
-from fmu_tether import kernel_legacy as leg
 from fmu_tether import layout as L
 from fmu_tether import params as P
 from fmu_tether.model import TetherModel
 
+ROOT = Path(__file__).resolve().parents[1]
 N = 20
 SW = P.resolve("swing3d", None, N)
 T_SW = P.orbital_period(SW, N)
@@ -40,38 +42,59 @@ def test_undamped_slack_energy_balance_one_orbit():
     assert np.max(np.abs(W_diss)) < 1e-9 * peak_W_T  # D_T = 0: nothing dissipates
 
 
-def _first_slack_state():
-    """(model, state) 1 s before the first slack switch of swing3d with D_T = 0."""
+@pytest.fixture(scope="module")
+def first_slack():
+    """(model, state) 1 s before the first slack switch of swing3d with D_T = 0, and the
+    reference solution over the next T_WINDOW (through the tether's first slack wave) with 2560
+    sub-steps of the kernel with event location."""
     m = TetherModel(P.resolve("swing3d", {"D_T": 0.0, "max_step": 0.05}, N), N)
     for _ in range(200):
         y = m.y.copy()
         assert m.advance(1.0, 0.0)
         if m.y[L.off_dsc(N) + L.DSC_SNAPPED] > 0.5:
-            return m, y
+            ref, n_ev = _run(dyn.rk4_advance, m, y, 2560)
+            assert n_ev >= 10  # the window holds slack switches
+            return m, y, ref
     raise AssertionError("no slack switch in 200 s")
 
 
-def test_slack_transitions_converge_at_rk4_order():
-    m, y0 = _first_slack_state()
-    n, p, u = N, m.p, np.zeros(L.N_INPUT)
-    T = 4.0  # s, through the tether's first slack wave
+T_WINDOW = 4.0  # s
 
-    def run(adv, nsub):
-        y, buf = y0.copy(), dyn.make_buffers(n)
-        assert adv(y, p, u, n, T, nsub, buf, 0.0) == 0
-        return y[:L.off_q_s(n)], buf[dyn.ROW_STATS, 0]
 
-    ref, n_ev = run(dyn.rk4_advance, 2560)
-    assert n_ev >= 10  # the window holds slack switches
-    errs = {}
-    for name, adv in (("events", dyn.rk4_advance), ("legacy", leg.rk4_advance_legacy)):
-        e1 = np.max(np.abs(run(adv, 80)[0] - ref))  # 0.05 s (the automatic step is 0.048 s)
-        e2 = np.max(np.abs(run(adv, 160)[0] - ref))
-        errs[name] = (e1, e2, math.log2(e1 / e2))
-    e1, e2, order = errs["events"]
-    assert order >= 3.0, errs
-    assert errs["legacy"][2] < 2.5, errs  # without event location the kink costs the order
-    assert e2 < 0.1 * errs["legacy"][1], errs
+def _run(adv, m, y0, nsub):
+    y, buf = y0.copy(), dyn.make_buffers(N)
+    assert adv(y, m.p, np.zeros(L.N_INPUT), N, T_WINDOW, nsub, buf, 0.0) == 0
+    return y[:L.off_q_s(N)], buf[dyn.ROW_STATS, 0]
+
+
+def _errors(adv, first_slack):
+    """Errors at 80 and 160 sub-steps (0.05 s: the automatic step is 0.048 s) and the order."""
+    m, y0, ref = first_slack
+    e1 = np.max(np.abs(_run(adv, m, y0, 80)[0] - ref))
+    e2 = np.max(np.abs(_run(adv, m, y0, 160)[0] - ref))
+    return e1, e2, math.log2(e1 / e2)
+
+
+def test_slack_transitions_converge_at_rk4_order(first_slack):
+    e1, e2, order = _errors(dyn.rk4_advance, first_slack)
+    assert order >= 3.0, (e1, e2, order)
+
+
+def test_the_kernel_without_event_location_loses_the_order(first_slack):
+    """The check above can fail: the kernel before event location (``kernel_legacy`` of a pinned
+    revision, bench/baseline.py) converges at order < 2.5 through the same slack wave, with
+    errors ten times larger."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from baseline import BaselineUnavailable, legacy_kernel
+
+    try:
+        leg = legacy_kernel()
+    except BaselineUnavailable as e:
+        pytest.skip(str(e))
+    ev = _errors(dyn.rk4_advance, first_slack)
+    old = _errors(leg.rk4_advance_legacy, first_slack)
+    assert old[2] < 2.5, (ev, old)  # without event location the kink costs the order
+    assert ev[1] < 0.1 * old[1], (ev, old)
 
 
 def test_slack_segment_carries_nothing_and_dissipation_never_decreases():

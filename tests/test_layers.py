@@ -119,3 +119,26 @@ def test_the_launcher_and_the_laws_do_not_load_rclpy():
     pure laws run without ROS."""
     assert _imported("cosim.live", ("rclpy",)) == []
     assert _imported("control.laws", ("rclpy",)) == []
+
+
+def test_exit_codes_have_one_home():
+    """The exit codes are defined once (cosim/exitcodes.py); the commands and nodes return the
+    named codes, never a number."""
+    bad = []
+    for pkg in ("tether_cli", "ros_nodes", "cosim"):
+        for path in sorted((ROOT / pkg).glob("*.py")):
+            if path.name == "exitcodes.py":
+                continue
+            for node in ast.walk(ast.parse(path.read_text(), str(path))):
+                if isinstance(node, ast.Assign) and any(isinstance(t, (ast.Name, ast.Tuple)) and any(
+                        n.id.startswith("EXIT_") for n in ast.walk(t) if isinstance(n, ast.Name)) for t in node.targets):
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} defines an exit code")
+                code = None
+                if isinstance(node, ast.Return) and isinstance(node.value, ast.Constant):
+                    code = node.value.value
+                elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", ""))
+                      in ("exit", "SystemExit") and node.args and isinstance(node.args[0], ast.Constant)):
+                    code = node.args[0].value
+                if type(code) is int and pkg != "cosim":
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} exits with the number {code}")
+    assert not bad, "\n".join(bad)

@@ -6,20 +6,18 @@ the paper's 800 s so that the whole module runs in well under a minute on 2 core
 bound with k2/d1 inside the box (about 25), which the grid check below confirms.
 """
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from proc_helpers import PGRP, pids_where
 import yaml
 
-from optimisation import optimise as O
+from optimisation import optimise as optim
 from optimisation.executor import config_to_item, evaluate_config, make_executor
 from cosim.config import RunConfig
 
@@ -60,7 +58,7 @@ def local2():
 
 def test_optimiser_moves_converges_and_reports(opt):
     r = opt["res"]
-    (a1, b1), (a2, b2) = O.DEFAULT_BOUNDS
+    (a1, b1), (a2, b2) = optim.DEFAULT_BOUNDS
     assert r["success"], r["message"]
     assert a1 <= r["k1n"] <= b1 and a2 <= r["k2n"] <= b2
     # it moved from (0, 10) and improved the criterion
@@ -107,7 +105,7 @@ def test_outputs_recordings_and_overlay(opt):
 def test_grid_around_the_optimum_confirms_a_local_minimum(opt, base, local2):
     r = opt["res"]
     k0 = (r["k1n"], r["k2n"])
-    (a1, b1), (a2, b2) = O.DEFAULT_BOUNDS
+    (a1, b1), (a2, b2) = optim.DEFAULT_BOUNDS
     pts = []
     for d1 in (-0.02, 0.0, 0.02):
         for d2 in (-2.0, 0.0, 2.0):
@@ -124,8 +122,8 @@ def test_grid_around_the_optimum_confirms_a_local_minimum(opt, base, local2):
 
 
 def test_slsqp_gradient_agrees_with_central_differences(base, local2):
-    prob = O.Problem(base)
-    obj = O.Objective(prob, local2)
+    prob = optim.Problem(base)
+    obj = optim.Objective(prob, local2)
     obj.start()
     for k in [(0.0, 10.0), (-0.3, 60.0)]:
         x = prob.to_x(k)
@@ -143,7 +141,7 @@ def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with make_executor(scheduler=cluster.scheduler_address, warm=base) as ex:
             assert ex.workers == 2
-            r = O.optimise(O.Problem(base), ex, progress=False)
+            r = optim.optimise(optim.Problem(base), ex, progress=False)
             pids = {x["pid"] for x in ex.map(__import__("optimisation.executor").executor.worker_info, range(4))}
     loc = opt["res"]
     assert (r.k1n, r.k2n, r.J_opt, r.iterations) == (loc["k1n"], loc["k2n"], loc["J_opt"], loc["iterations"])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from optimisation import optimise as O
+from optimisation import optimise as optim
 from optimisation.results import gains_yaml
 from optimisation.sweep import parse_axis
 from optimisation.executor import item_to_config, make_executor
@@ -73,7 +73,7 @@ def test_slsqp_finds_the_minimum_of_a_smooth_objective(serial):
     lines = []
     # the synthetic objectives here are smooth: the fine step 1e-3 (the default 1e-2 is for the
     # plant criterion, which is rough at ~4e-7 of J, optimisation.optimise docstring)
-    r = O.optimise(O.Problem(BASE, fd_step=1e-3), serial, evaluate=smooth, log=lines.append)
+    r = optim.optimise(optim.Problem(BASE, fd_step=1e-3), serial, evaluate=smooth, log=lines.append)
     assert r.success
     assert abs(r.k1n - K_MIN[0]) < 2e-3 and abs(r.k2n - K_MIN[1]) < 0.5
     J0 = 1000.0 * (1.0 + 0.3 ** 2 + 0.7 ** 2)
@@ -90,29 +90,29 @@ def test_slsqp_finds_the_minimum_of_a_smooth_objective(serial):
 
 
 def test_criterion_choice_is_used(serial):
-    r = O.optimise(O.Problem(BASE, criterion="J_E", fd_step=1e-3), serial, evaluate=smooth, progress=False)
+    r = optim.optimise(optim.Problem(BASE, criterion="J_E", fd_step=1e-3), serial, evaluate=smooth, progress=False)
     assert r.criterion == "J_E" and r.J_start == pytest.approx(2000.0 * (1 + 0.09 + 0.49))
 
 
 def test_diverged_candidates_are_penalised_not_fatal(serial):
-    r = O.optimise(O.Problem(BASE, start=(0.0, 10.0)), serial, evaluate=unstable_beyond_300, progress=False)
+    r = optim.optimise(optim.Problem(BASE, start=(0.0, 10.0)), serial, evaluate=unstable_beyond_300, progress=False)
     assert math.isfinite(r.J_opt) and r.k2n <= 300.0
     assert r.k2n > 250.0  # it went as far as the stable region allows
-    obj = O.Objective(O.Problem(BASE), serial, evaluate=unstable_beyond_300)
+    obj = optim.Objective(optim.Problem(BASE), serial, evaluate=unstable_beyond_300)
     obj.start()
     early = obj.f_cases([(0.0, 900.0)])[0, 0]
     late = obj.f_cases([(0.0, 310.0)])[0, 0]
-    assert O.DIVERGED_F <= late < early < 2 * O.DIVERGED_F  # finite, and worse the earlier it diverged
+    assert optim.DIVERGED_F <= late < early < 2 * optim.DIVERGED_F  # finite, and worse the earlier it diverged
 
 
 def test_a_diverging_start_is_a_clear_error(serial):
     with pytest.raises(ValueError, match="start gains .* diverge"):
-        O.optimise(O.Problem(BASE, start=(0.0, 500.0)), serial, evaluate=unstable_beyond_300, progress=False)
+        optim.optimise(optim.Problem(BASE, start=(0.0, 500.0)), serial, evaluate=unstable_beyond_300, progress=False)
 
 
 def test_forward_difference_gradient_and_bounds(serial):
-    p = O.Problem(BASE, fd_step=1e-3)
-    obj = O.Objective(p, serial, evaluate=smooth)
+    p = optim.Problem(BASE, fd_step=1e-3)
+    obj = optim.Objective(p, serial, evaluate=smooth)
     obj.start()
     J0 = obj.J0[0]
     for k in [(0.0, 10.0), (-0.5, 500.0)]:
@@ -129,9 +129,9 @@ def test_forward_difference_gradient_and_bounds(serial):
 
 def test_robust_minimises_the_worst_case():
     base = RunConfig(scenario="backswing", t_end=10.0)
-    cases = [O.Case("light", {"M_P": 0.8 * 170}), O.Case("nominal"), O.Case("heavy", {"M_P": 1.2 * 170})]
+    cases = [optim.Case("light", {"M_P": 0.8 * 170}), optim.Case("nominal"), optim.Case("heavy", {"M_P": 1.2 * 170})]
     with make_executor(workers=2) as ex:  # the perturbed runs go through a real process pool
-        r = O.optimise(O.Problem(base, cases=cases, fd_step=1e-3), ex, evaluate=per_mass, progress=False)
+        r = optim.optimise(optim.Problem(base, cases=cases, fd_step=1e-3), ex, evaluate=per_mass, progress=False)
     assert r.robust and len(r.case_ratios) == 3
     # brute force: the worst case of J_i/J_i(start) on a fine grid
     J0 = [1000.0 * (1 + 0.04 + ((10.0 - 60.0 * m) / 50.0) ** 2) for m in (0.8, 1.0, 1.2)]
@@ -155,7 +155,7 @@ def test_robust_minimises_the_worst_case():
 ])
 def test_bad_problems_are_rejected(kw, word):
     with pytest.raises(ValueError, match=word):
-        O.Problem(**{"base": BASE, **kw}).check()
+        optim.Problem(**{"base": BASE, **kw}).check()
 
 
 def test_executor_preserves_order_and_propagates_errors():

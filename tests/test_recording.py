@@ -163,7 +163,7 @@ def test_mcap_reader_and_ros2_decoder(rec_path):
         assert topics[T.BEADS]["message_count"] == K // BEADS_EVERY
         assert topics[T.CLOCK]["topic_metadata"]["offered_qos_profiles"][0]["depth"] == 1
         n = 0
-        for schema, channel, message, ros in reader.iter_decoded_messages(
+        for _schema, channel, message, ros in reader.iter_decoded_messages(
                 topics=[T.JOINT_STATES, T.EFFORT_COMMAND]):
             assert message.log_time == message.publish_time
             k = message.sequence - 1
@@ -516,14 +516,14 @@ def test_file_is_byte_identical_to_mcap_writer(tmp_path, chunk_size, compression
     assert bag["duration"]["nanoseconds"] == t1 - t0
     assert bag["files"][0]["message_count"] == bag["message_count"] == len(msgs)
     rec = read_recording(p)
-    # shuffled log times are out-of-order samples: not one complete run (issue 9)
+    # shuffled log times are out-of-order samples: not one complete run
     assert rec.complete == (not shuffle or not rec.out_of_order) and rec.metadata["status"] == "completed"
     assert bool(rec.out_of_order) == (shuffle and any(rec.out_of_order.values()))
 
 
 def test_empty_recordings_are_byte_identical_to_mcap_writer(tmp_path):
     p = tmp_path / "empty.mcap"
-    with RecordingWriter(p, {"scenario": "none"}, topics=[T.CLOCK, T.JOINT_STATES]) as w:
+    with RecordingWriter(p, {"scenario": "none"}, topics=[T.CLOCK, T.JOINT_STATES]):
         pass  # no messages, no update_metadata: no chunk at all
     assert p.read_bytes() == _replay_with_mcap_writer(p, DEFAULT_CHUNK_SIZE, "zstd", [])
     rec = read_recording(p)

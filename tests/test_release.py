@@ -13,7 +13,7 @@ from cosim.loop import simulate
 from fmu_tether.layout import O
 from control.laws import WinchController
 from control.release import ReleaseDecider
-from orbit import release as AR
+from orbit import release as estimates
 from orbit.constants import MU_EARTH as MU
 from orbit.constants import R_EARTH as R_E
 
@@ -110,7 +110,7 @@ def test_static_release_perigee_is_vis_viva_and_about_7L_below():
     L = cfg.plant_values()["L_T"]
     drop = (h_S - per) / L
     assert 6.5 < drop < 7.3, drop
-    est = AR.static_release(L, h_orbit=cfg.plant_values()["h_orbit"])
+    est = estimates.static_release(L, h_orbit=cfg.plant_values()["h_orbit"])
     assert per == pytest.approx(est.perigee_alt, abs=2e3)  # elastic stretch + tether mass: ~0.5 km
 
 
@@ -128,8 +128,8 @@ def test_dynamic_release_at_the_vertical_lower_than_static_and_rigid_rod():
     v = [s[k][i] for k in ("vx_P", "vy_P", "vz_P")]
     assert per == pytest.approx(_vis_viva_perigee(r, v), abs=1.0)
     vals = cfg.plant_values()
-    static = AR.static_release(vals["L_T"], h_orbit=vals["h_orbit"])
-    est = AR.dynamic_release(vals["L_T"], vals["theta_0"], h_orbit=vals["h_orbit"])
+    static = estimates.static_release(vals["L_T"], h_orbit=vals["h_orbit"])
+    est = estimates.dynamic_release(vals["L_T"], vals["theta_0"], h_orbit=vals["h_orbit"])
     assert per < static.perigee_alt - 50e3
     assert per == pytest.approx(est.perigee_alt, abs=1.5e3), (per, est.perigee_alt)
 

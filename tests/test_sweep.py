@@ -1,7 +1,6 @@
 """``tether sweep``: grid evaluation on the real closed loop, CSV/JSON grid, heat-map figure."""
 import csv
 import json
-import math
 import subprocess
 import sys
 

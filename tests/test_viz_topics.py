@@ -3,7 +3,7 @@ rclpy, and a recording made by ``tether simulate`` read back with rosbags and mc
 
 Independent references: rosbags' ``serialize_cdr`` (its own CDR writer and message definitions)
 must produce our bytes exactly; rclpy deserializes the MarkerArray; the frames are checked against
-geometry computed here from the FMU's documented frame definitions (DESIGN.md), and the marker
+geometry computed here from the FMU's documented frame definitions (docs/visualisation.md, docs/model.md), and the marker
 points against the separate /tether/beads and /tether/payload/pose topics of the same recording.
 """
 from __future__ import annotations
@@ -145,7 +145,7 @@ def test_new_topics_decode_with_rosbags_and_mcap(rec):
     seen = defaultdict(list)
     with open(rec, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for schema, ch, m, dec in reader.iter_decoded_messages(topics=[T.TF, T.TF_STATIC, T.MARKERS]):
+        for _schema, ch, m, dec in reader.iter_decoded_messages(topics=[T.TF, T.TF_STATIC, T.MARKERS]):
             seen[ch.topic].append((m.log_time, dec))
             if ch.topic == T.TF_STATIC:
                 assert yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["durability"] == \
@@ -235,7 +235,7 @@ def test_shipped_foxglove_layout_is_current_and_resolves():
     three_d = panels["3D!tether"]
     assert three_d["followTf"] == T.FRAME_ORBITAL and three_d["topics"][T.MARKERS]["visible"]
     labels = {}
-    for pid, cfg in panels.items():
+    for _pid, cfg in panels.items():
         for s in cfg.get("paths", []):
             topic = re.match(r"(/[^.]+)\.", s["value"]).group(1)
             assert topic in T.TOPIC_TYPES, s["value"]

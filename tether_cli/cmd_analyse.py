@@ -14,6 +14,7 @@ from pathlib import Path
 
 from analysis import plots
 from analysis.report import AnalysisError, format_summary, jsonable, load_run, summarise
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,20 +29,20 @@ def run(args: argparse.Namespace) -> int:
     labels = args.labels or []
     if labels and len(labels) != len(args.recordings):
         print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.plots:
         try:
             check_output_dir(args.plots, "--plots folder")
         except OutputError as e:
             print(f"tether analyse: error: {e}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     runs = []
     for i, path in enumerate(args.recordings):
         try:
             r = load_run(path, labels[i] if labels else None)
         except AnalysisError as e:
             print(f"tether analyse: error: {e}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
         for w in r.warnings:
             print(f"tether analyse: warning: {w}", file=sys.stderr)
         runs.append(r)
@@ -66,4 +67,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     except BrokenPipeError:  # e.g. piped into head
         sys.stderr.close()
-    return 0
+    return EXIT_OK

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 
 def _size(text: str) -> tuple[float, float]:
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.dpi < 10:
         print(f"tether animate: error: --dpi must be >= 10 (got {args.dpi})", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     t0 = time.perf_counter()
     try:
         data = A.load(args.recording, args.t_start, args.t_end, args.every)
@@ -48,13 +49,13 @@ def run(args: argparse.Namespace) -> int:
             info = A.save_still(data, args.still, args.output, dpi=args.dpi, size=args.size)
             print(f"still t = {info['t']:.1f} s -> {info['output']} ({info['width']}x{info['height']} px, "
                   f"{info['bytes'] / 1024:.0f} kB)")
-            return 0
+            return EXIT_OK
         info = A.animate(data, args.output, fps=args.fps, dpi=args.dpi, size=args.size,
                          progress=not args.no_progress)
     except A.AnimationError as e:
         print(f"tether animate: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(f"{info['frames']} frames ({info['width']}x{info['height']} px, {info['duration_s']:.1f} s "
           f"at {args.fps:g} fps) -> {info['output']} ({info['bytes'] / 1024:.0f} kB) in "
           f"{time.perf_counter() - t0:.1f} s")
-    return 0
+    return EXIT_OK

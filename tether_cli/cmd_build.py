@@ -6,6 +6,7 @@ import sys
 
 from fmu_tether.build import build_fmu, fmu_guid
 from fmu_tether.params import ParameterError
+from cosim.exitcodes import EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,10 +25,10 @@ def run(args: argparse.Namespace) -> int:
         path = build_fmu(args.n, args.output)
     except ParameterError as exc:
         print(f"tether build-fmu: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except OSError as exc:
         print(f"tether build-fmu: cannot write to {args.output}: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     print(f"wrote {path} (n = {args.n}, GUID {fmu_guid(args.n)})")
     if args.validate:
         from fmpy.validation import validate_fmu  # only with --validate: loads the XML schema machinery
@@ -36,6 +37,6 @@ def run(args: argparse.Namespace) -> int:
         for problem in problems:
             print(f"  problem: {problem}", file=sys.stderr)
         if problems:
-            return 1
+            return EXIT_ERROR
         print("fmpy validate: no problems found")
-    return 0
+    return EXIT_OK

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from tether_cli.outputs import OutputError, check_output_dir
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 OUTPUTS_TOPIC = "/tether/plant/outputs"
 
@@ -49,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _err(msg: str) -> int:
     print(f"tether entry: error: {msg}", file=sys.stderr)
-    return 2
+    return EXIT_USAGE
 
 
 def _read_recording(path: str):
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     except BrokenPipeError:
         sys.stderr.close()
-    return 0
+    return EXIT_OK
 
 
 def main(argv=None) -> int:

@@ -10,6 +10,7 @@ import sys
 
 from cosim.config import add_run_arguments, config_from_args
 from tether_cli.outputs import check_output_dir
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 
 def _epilog() -> str:
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError) as e:
         print(f"tether montecarlo: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                                 progress=(lambda d, n: bar.update(d - bar.n)) if bar is not None else None)
     except ValueError as e:
         print(f"tether montecarlo: error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         if bar is not None:
             bar.close()
@@ -88,4 +89,4 @@ def run(args: argparse.Namespace) -> int:
     print(MC.format_summary(doc))
     for p in paths:
         print(f"wrote {p}")
-    return 0
+    return EXIT_OK

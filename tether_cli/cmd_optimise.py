@@ -13,20 +13,21 @@ import sys
 from pathlib import Path
 
 from cosim.config import add_run_arguments, config_from_args
-from optimisation import optimise as O
+from optimisation import optimise as optim
 from optimisation.executor import make_executor, preflight
 from optimisation.results import write_outputs
 from tether_cli.outputs import OutputError, check_output_dir
+from cosim.exitcodes import EXIT_ERROR, EXIT_MISSED, EXIT_OK, EXIT_USAGE
 
 EPILOG = f"""criteria (time integrals over [0, t_end], computed inside the FMU):
-  J_L = {O.CRITERIA['J_L']}   (default)
-  J_E = {O.CRITERIA['J_E']}
+  J_L = {optim.CRITERIA['J_L']}   (default)
+  J_E = {optim.CRITERIA['J_E']}
   W_T = 0.5*(EA_T/L_T)*dl_P^2 with dl_P the total tether stretch. J_E taken literally is dominated
-  by the kinetic energy of the swing itself and is nearly flat in the gains (see DESIGN.md), so J_L
+  by the kinetic energy of the swing itself and is nearly flat in the gains (docs/optimisation.md), so J_L
   is the default.
 SLSQP works on x = (k1/c1 / S1, k2/d1 / S2) (--scale, default 0.5 100) and on J/J(start); gradients
-by finite differences (--fd-step in x, default {O.DEFAULT_FD_STEP:g}), the perturbed runs in parallel.
-A diverged candidate is penalised ({O.DIVERGED_F:g} x the start's criterion and more the earlier it
+by finite differences (--fd-step in x, default {optim.DEFAULT_FD_STEP:g}), the perturbed runs in parallel.
+A diverged candidate is penalised ({optim.DIVERGED_F:g} x the start's criterion and more the earlier it
 diverged), never fatal. --robust: minimise the worst case of J_i/J_i(start) over 8 perturbed
 scenarios (theta_0 +-0.1 rad, strain_0 x0.5/x1.5, M_P +-20 %, step x2).
 example: tether optimise backswing --workers 2 -o out/opt
@@ -41,18 +42,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         if a.dest in ('k1', 'k2', 'k1n', 'k2n'):
             a.help = argparse.SUPPRESS
     o = p.add_argument_group("optimisation")
-    o.add_argument("--criterion", choices=sorted(O.CRITERIA), default="J_L", help="criterion to minimise (default J_L)")
-    o.add_argument("--start", nargs=2, type=float, metavar=("K1N", "K2N"), default=list(O.DEFAULT_START),
+    o.add_argument("--criterion", choices=sorted(optim.CRITERIA), default="J_L", help="criterion to minimise (default J_L)")
+    o.add_argument("--start", nargs=2, type=float, metavar=("K1N", "K2N"), default=list(optim.DEFAULT_START),
                    help="start gains k1/c1 k2/d1 (default 0 10, the paper's)")
     o.add_argument("--bounds", nargs=4, type=float, metavar=("K1N_LO", "K1N_HI", "K2N_LO", "K2N_HI"),
-                   default=[*O.DEFAULT_BOUNDS[0], *O.DEFAULT_BOUNDS[1]],
+                   default=[*optim.DEFAULT_BOUNDS[0], *optim.DEFAULT_BOUNDS[1]],
                    help="box for k1/c1 and k2/d1 (default -0.5 10 0 1000, the paper's)")
-    o.add_argument("--scale", nargs=2, type=float, metavar=("S1", "S2"), default=list(O.DEFAULT_SCALE),
+    o.add_argument("--scale", nargs=2, type=float, metavar=("S1", "S2"), default=list(optim.DEFAULT_SCALE),
                    help="design-variable scale: x = (k1/c1/S1, k2/d1/S2) (default 0.5 100)")
     o.add_argument("--fd", choices=("forward", "central"), default="forward",
                    help="finite-difference gradient (default forward: 2 runs per gradient; central: 4)")
-    o.add_argument("--fd-step", type=float, default=O.DEFAULT_FD_STEP,
-                   help=f"finite-difference step in the scaled variables (default {O.DEFAULT_FD_STEP:g})")
+    o.add_argument("--fd-step", type=float, default=optim.DEFAULT_FD_STEP,
+                   help=f"finite-difference step in the scaled variables (default {optim.DEFAULT_FD_STEP:g})")
     o.add_argument("--maxiter", type=int, default=40, help="SLSQP iteration limit (default 40)")
     o.add_argument("--ftol", type=float, default=1e-7, help="SLSQP tolerance on the scaled criterion (default 1e-7)")
     o.add_argument("--robust", action="store_true",
@@ -77,16 +78,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no per-iteration lines")
 
 
-def problem_from_args(args) -> O.Problem:
+def problem_from_args(args) -> optim.Problem:
     for flag in ("k1", "k2", "k1n", "k2n"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag} is not used by optimise: give the start gains with --start K1N K2N")
     base = config_from_args(args)
     b = args.bounds
-    prob = O.Problem(base=base, criterion=args.criterion, start=tuple(args.start), bounds=((b[0], b[1]), (b[2], b[3])),
+    prob = optim.Problem(base=base, criterion=args.criterion, start=tuple(args.start), bounds=((b[0], b[1]), (b[2], b[3])),
                      scale=tuple(args.scale), fd_step=args.fd_step, fd=args.fd, maxiter=args.maxiter, ftol=args.ftol)
     if args.robust:
-        prob.cases = O.robust_cases(base)
+        prob.cases = optim.robust_cases(base)
     if args.maxiter < 1:
         raise ValueError("--maxiter must be >= 1")
     return prob.check()
@@ -102,7 +103,7 @@ def run_aim(args) -> int:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError, OSError) as e:  # OutputError is a ValueError
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
     def show(h):
         if not args.quiet:
@@ -116,13 +117,13 @@ def run_aim(args) -> int:
         res = prob.solve()
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         ex.close()
     print(A.format_result(res))
     (outdir / "aim.json").write_text(json.dumps(res, indent=1))
     print(f"  aim.json  {outdir / 'aim.json'}")
-    return 0 if res["hit"] else 3
+    return EXIT_OK if res["hit"] else EXIT_MISSED
 
 
 def run(args) -> int:
@@ -132,35 +133,35 @@ def run(args) -> int:
         prob = problem_from_args(args)
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     outdir = Path(args.output or f"optimise_{args.scenario}")
     try:
         check_output_dir(outdir, "-o folder")
     except OutputError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     try:
         preflight(prob.base)
     except (ValueError, OSError, RuntimeError) as e:  # ParameterError, PlantError, missing FMU
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     try:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler,
                            warm=[c.config(prob.base, *prob.start) for c in prob.cases[:1]])
     except (RuntimeError, ValueError, OSError) as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     print(f"tether optimise {args.scenario}: criterion {prob.criterion}, start {prob.start}, "
           f"{len(prob.cases)} scenario(s), t_end {prob.base.horizon():g} s, step {prob.base.step:g} s, "
           f"on {ex.describe()}", flush=True)
     try:
-        result = O.optimise(prob, ex, progress=not args.quiet)
+        result = optim.optimise(prob, ex, progress=not args.quiet)
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except (RuntimeError, OSError) as e:  # a worker died, the cluster went away, an FMU error
         print(f"tether optimise: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     finally:
         ex.close()
     print(result.summary())
@@ -174,4 +175,4 @@ def run(args) -> int:
                   f"ratio optimised/initial = {r1[c] / r0[c]:.6f}")
     for k, v in paths.items():
         print(f"  {k:9s} {v}")
-    return 0
+    return EXIT_OK

@@ -13,6 +13,7 @@ import sys
 from cosim.config import add_run_arguments, config_from_args
 from cosim.live import run_live
 from tether_cli.outputs import check_output_file
+from cosim.exitcodes import EXIT_ERROR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -46,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
                        controller_log_level=args.controller_log_level, domain=args.domain)
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     h = cfg.step
     print(f"tether run: {res.message}: {res.steps}/{res.n_steps} steps of {h:g} s "
           f"({res.steps * h:g} s simulated) in {res.wall:.1f} s wall"

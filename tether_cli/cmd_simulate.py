@@ -14,14 +14,13 @@ import sys
 from pathlib import Path
 
 from cosim.config import add_run_arguments, config_from_args
+from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 from cosim.loop import simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
 from msgs_conv.writer import RecordingWriteError
 from tether_cli.outputs import OutputError, check_output_file
-
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,7 +39,8 @@ def _fmt_summary(cfg, res) -> str:
     lines = [
         f"scenario      {cfg.scenario}  (n = {cfg.n} beads, step {cfg.step:g} s, t_end {cfg.horizon():g} s)",
         f"controller    law {cfg.law}, k1 = {g['k1']:.6g} N/m, k2 = {g['k2']:.6g} N s/m "
-        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s",
+        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s" if math.isfinite(k2n) else
+        f"(k1/c1 = {k1n:.6g}; D_T = 0, so no k2/d1), tau = {cfg.tau:g} s",
         f"run           {res.message}",
         f"wall          {res.wall:.3f} s ({1e6 * res.wall / max(res.steps, 1):.1f} us/step, "
         f"{res.t_end / res.wall if res.wall > 0 else math.inf:.0f}x real time)",

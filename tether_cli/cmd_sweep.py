@@ -16,15 +16,16 @@ import numpy as np
 
 from cosim.config import add_run_arguments, config_from_args
 from fmu_tether import params as P
-from optimisation import optimise as O
+from optimisation import optimise as optim
 from optimisation.executor import make_executor, preflight
 from optimisation.sweep import best_cell, parse_axis, plot_heatmap, sweep_with_progress, write_grid
 from tether_cli.outputs import OutputError, check_output_dir
+from cosim.exitcodes import EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = (f"criteria: J_L = {O.CRITERIA['J_L']}\n          J_E = {O.CRITERIA['J_E']}\n"
+    p.epilog = (f"criteria: J_L = {optim.CRITERIA['J_L']}\n          J_E = {optim.CRITERIA['J_E']}\n"
                 "example: tether sweep backswing --k1n -0.5:0.5:5 --k2n 0:400:9 --workers 2 -o out/sweep")
     add_run_arguments(p)
     for a in p._actions:  # the gains are the design variables here: hide the single-value options
@@ -39,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--k2n", dest="grid_k2n", required=True, metavar="A:B:N", help="grid of k2/d1")
     s.add_argument("--scenarios", nargs="+", default=[], choices=sorted(P.SCENARIOS), metavar="SCENARIO",
                    help="further scenarios to sweep with the same options (one grid and figure each)")
-    s.add_argument("--criterion", choices=sorted(O.CRITERIA), default="J_L", help="criterion of the heat-map (default J_L)")
+    s.add_argument("--criterion", choices=sorted(optim.CRITERIA), default="J_L", help="criterion of the heat-map (default J_L)")
     s.add_argument("--mark", nargs=2, type=float, metavar=("K1N", "K2N"), action="append", default=[],
                    help="mark a point on the heat-map (repeatable), e.g. the optimiser's result")
     x = p.add_mutually_exclusive_group()
@@ -67,31 +68,31 @@ def run(args) -> int:
                 raise ValueError("the sweep varies the longitudinal law's k1, k2: use --law longitudinal")
     except ValueError as e:
         print(f"tether sweep: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     outdir = Path(args.output or f"sweep_{args.scenario}")
     try:
         check_output_dir(outdir, "-o folder")
     except OutputError as e:
         print(f"tether sweep: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     n_runs = len(configs) * k1n.size * k2n.size
     try:
         for cfg in configs.values():
             preflight(cfg)
     except (ValueError, OSError, RuntimeError) as e:  # ParameterError, PlantError, missing FMU
         print(f"tether sweep: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     try:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler, warm=list(configs.values()))
     except (RuntimeError, ValueError, OSError) as e:
         print(f"tether sweep: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     print(f"tether sweep: {n_runs} closed-loop runs on {ex.describe()}", flush=True)
     try:
         grids = sweep_with_progress(configs, k1n, k2n, ex)
     except (RuntimeError, OSError) as e:  # a worker died, the cluster went away, an FMU error
         print(f"tether sweep: evaluation failed: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
+        return EXIT_ERROR
     finally:
         ex.close()
     for name, g in grids.items():
@@ -106,4 +107,4 @@ def run(args) -> int:
         print(f"{name}: {best}; {nd} diverged of {k1n.size * k2n.size}")
         for f in [*files, png]:
             print(f"  {f}")
-    return 0
+    return EXIT_OK

@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from cosim.exitcodes import EXIT_OK, EXIT_SIGINT, EXIT_USAGE
+
 #: sub-command -> (module, one-line help)
 COMMANDS = {
     "build-fmu": ("tether_cli.cmd_build", "build TetherPlant.fmu (FMI 2.0 co-simulation)"),
@@ -46,22 +48,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
-        return 2
+        return EXIT_USAGE
     module = importlib.import_module(COMMANDS[args.command][0])
     try:
-        return int(module.run(args) or 0)
+        return int(module.run(args) or EXIT_OK)
     except KeyboardInterrupt:
         print("tether: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_SIGINT
 
 
 def console_main() -> None:
-    """Entry point of the ``tether`` script: :func:`main`, then
-    :func:`fmu_tether.host.exit_process` (a process that ran the FMU must skip the C-level exit
-    handlers, see there)."""
-    from fmu_tether.host import exit_process  # here: `tether --help` must not load numpy/fmpy
-
-    exit_process(main())
+    """Entry point of the ``tether`` script: :func:`main`'s exit code."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 Simulation Platform's C++ co-simulation library), compared step by step with fmpy.
 
 libcosim's ``setup()`` enters Initialization Mode, reads the outputs, and only then writes the
-start values: before issue 12 a start value for any fixed parameter (``scenario``,
+start values: before the FMU accepted them there (docs/fmu.md) a start value for any fixed parameter (``scenario``,
 ``theta_0``) ended the process (fmi2Fatal "fixed after initialisation", then
 ``terminate called after throwing an instance of 'cosim::error'``). Each host runs in its own
 subprocess (the FMU embeds Python; libcosim loads its own copy of the FMU's binary).
@@ -51,7 +51,6 @@ LIBCOSIM = textwrap.dedent(r"""
     params = obs.last_real_values(idx, [vr[k] for k in sorted(case["reals"])] + [vr["L_T"], vr["phi_0"]])
     scen = obs.last_string_values(idx, [vr["scenario"]])
     print(json.dumps(dict(rec=rec, params=params, scenario=[s.decode() if isinstance(s, bytes) else s for s in scen])), flush=True)
-    os._exit(0)  # skip the C-level exit handlers (the known exit-time abort, docs/fmu.md)
 """)
 
 FMPY = textwrap.dedent(r"""
@@ -96,7 +95,6 @@ FMPY = textwrap.dedent(r"""
                        stop_time=steps * h, output_interval=h, output=names)
     sim = np.column_stack([res[n] for n in names]).tolist()
     print(json.dumps(dict(low=low, cosim_points=cosim_points, fmpy_points=fmpy_points, sim=sim, time=res["time"].tolist())), flush=True)
-    os._exit(0)  # skip the C-level exit handlers (the known exit-time abort, docs/fmu.md)
 """)
 
 LIBCOSIM_BAD = textwrap.dedent(r"""

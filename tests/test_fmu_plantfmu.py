@@ -35,7 +35,7 @@ def test_interface(fmu20):
         assert plant.output_names == L.output_names(20)
         assert plant.orbital_rate == eq.Omega and plant.l_S_eq == eq.seg_len[0]
         assert plant.time == 0.0
-        for k in range(1, 51):
+        for _k in range(1, 51):
             assert plant.step(0.5, H)
         assert plant.time_ns == 50 * 10_000_000
         out = plant.outputs()
