@@ -138,7 +138,7 @@ class _UnbufferedSink:
                     raise
                 if not stat.S_ISREG(os.fstat(fd).st_mode):
                     os.close(fd)
-                    raise RecordingWriteError(f"{path} is not a regular file: move it away")
+                    raise RecordingWriteError(f"{path} is not a regular file: move it away") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as e:

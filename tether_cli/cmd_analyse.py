@@ -16,6 +16,7 @@ from tether_cli.outputs import OutputError, check_output_dir
 
 from analysis import plots
 from analysis.report import AnalysisError, format_summary, jsonable, load_run, summarise
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,20 +32,20 @@ def run(args: argparse.Namespace) -> int:
     labels = args.labels or []
     if labels and len(labels) != len(args.recordings):
         print(f"tether analyse: error: --labels needs {len(args.recordings)} labels", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.plots:
         try:
             check_output_dir(args.plots, "--plots folder")
         except OutputError as e:
             print(f"tether analyse: error: {e}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     runs = []
     for i, path in enumerate(args.recordings):
         try:
             r = load_run(path, labels[i] if labels else None)
         except AnalysisError as e:
             print(f"tether analyse: error: {e}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
         for w in r.warnings:
             print(f"tether analyse: warning: {w}", file=sys.stderr)
         runs.append(r)
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         except (UnsafeOutputError, OSError) as e:
             msg = str(e) if isinstance(e, UnsafeOutputError) else f"cannot write a figure: {e.strerror or e}"
             print(f"tether analyse: error: {msg}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     try:
         if args.json:
             doc = {"recordings": summaries, "figures": figures}
@@ -85,4 +86,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     except BrokenPipeError:  # e.g. piped into head
         sys.stderr.close()
-    return 0
+    return EXIT_OK
