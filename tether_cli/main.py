@@ -27,11 +27,11 @@ COMMANDS = {
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``tether CMD: error: ... (tether CMD --help)``, exit 2
+    """argparse with one-line errors: ``tether CMD: error: ... (tether CMD --help)``, EXIT_USAGE
     (the usage block stays in ``--help``)."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
