@@ -49,6 +49,7 @@ def test_gif_of_the_reference_backswing(tmp_path, capsys):
     assert ImageChops.difference(first, last).getbbox() is not None  # the tether moved
 
 
+@pytest.mark.proc  # ffmpeg
 def test_mp4_frames_and_size(tmp_path):
     import imageio_ffmpeg
 
