@@ -12,6 +12,7 @@ exit 1. Children are killed if they do not stop within a grace period.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import random
@@ -29,6 +30,7 @@ import yaml
 from tqdm import tqdm
 
 from cosim.config import RunConfig, controller_parameters, write_config
+from msgs_conv.cdr import RUN_KEY_ENV, RUN_KEY_LEN
 
 #: Fast DDS ports of domain d: 7400 + 250*d .. +249 (discovery and user traffic, RTPS spec)
 _PB, _DG = 7400, 250
@@ -88,6 +90,45 @@ def write_controller_yaml(cfg: RunConfig, path, run_token: str | None = None) ->
         params["run_token"] = run_token
     path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": params}}, sort_keys=False))
     return path
+
+
+class _StartupFiles:
+    """Files for the children: memfd files (``path(name)`` = ``/proc/self/fd/N``, the same N in a
+    child given ``pass_fds=fds_of(path)``), or, without memfd, files in a temporary folder."""
+
+    def __init__(self, stack: contextlib.ExitStack):
+        self.fds: dict[str, int] = {}
+        self.folder = None
+        self._stack = stack
+        self._memfd = hasattr(os, "memfd_create") and Path("/proc/self/fd").is_dir()
+        stack.callback(self.close)
+
+    def path(self, name: str) -> str:
+        if self._memfd:
+            try:
+                fd = os.memfd_create(name)
+            except OSError:
+                self._memfd = False
+            else:
+                path = f"/proc/self/fd/{fd}"
+                self.fds[path] = fd
+                return path
+        if self.folder is None:
+            self.folder = self._stack.enter_context(
+                tempfile.TemporaryDirectory(prefix="tether_run_", ignore_cleanup_errors=True))
+        return str(Path(self.folder) / name)
+
+    def fds_of(self, path) -> tuple[int, ...]:
+        fd = self.fds.get(str(path))
+        return () if fd is None else (fd,)
+
+    def close(self) -> None:
+        for fd in self.fds.values():
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.fds = {p: -1 for p in self.fds}
 
 
 @dataclass
@@ -179,26 +220,33 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
         d = env["ROS_DOMAIN_ID"]
         print(f"tether run: on free ROS_DOMAIN_ID={d} (see the nodes: ROS_DOMAIN_ID={d} ros2 node list)",
               file=err, flush=True)
-    # the bridge removes this folder once the controller has matched (both files read) and when
-    # it ends, so a launcher killed by SIGKILL leaves nothing behind
-    with tempfile.TemporaryDirectory(prefix="tether_run_", ignore_cleanup_errors=True) as tmp:
-        token = "r" + secrets.token_hex(4)[:7]  # pairs bridge and controller; a letter first: never a YAML number
-        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml", token)
-        config = write_config(cfg, Path(tmp) / "run.json")
+    # the two start-up files (the controller's params, the run's JSON) live in memory (memfd): a child
+    # reads its own as /proc/self/fd/N; nothing is on disk, so a launcher killed at any moment leaves
+    # nothing behind. Without memfd (not Linux): a temporary folder that the bridge removes once the
+    # controller matched and when it ends (a launcher killed before that leaves it)
+    token = "r" + secrets.token_hex(4)[:7]  # pairs bridge and controller; a letter first: never a YAML number
+    env[RUN_KEY_ENV] = secrets.token_hex(RUN_KEY_LEN)  # the run's secret: tags samples and answers
+    with contextlib.ExitStack() as stack:
+        files = _StartupFiles(stack)
+        params = write_controller_yaml(cfg, files.path("controller.yaml"), token)
+        config = write_config(cfg, files.path("run.json"))
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
                    "--log-level", controller_log_level]
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
-                  "--remove-when-matched", tmp, "--run-token", token]
+                  "--run-token", token]
+        if files.folder is not None:
+            br_cmd += ["--remove-when-matched", files.folder]
         br_cmd += (["-o", output] + (["--overwrite"] if overwrite else [])) if output is not None else ["--no-record"]
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 old[s] = signal.signal(s, on_signal)
             ctl = subprocess.Popen(ctl_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL,
-                                   preexec_fn=die_with_parent)
+                                   preexec_fn=die_with_parent, pass_fds=files.fds_of(params))
             br = subprocess.Popen(br_cmd, env=env, start_new_session=True, stdin=subprocess.DEVNULL,
-                                  preexec_fn=die_with_parent,
+                                  preexec_fn=die_with_parent, pass_fds=files.fds_of(config),
                                   stdout=subprocess.PIPE, text=True, bufsize=1)
+            files.close()  # the children hold their own copies
             lines: queue.Queue = queue.Queue()
 
             def reader():
@@ -239,6 +287,8 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
             rc = br.wait()
             if message and rc in (EXIT_SIGTERM, -signal.SIGTERM):
                 rc = EXIT_ERROR
+            if not message and not signals_seen and rc == EXIT_ERROR and ctl.poll() is not None and ctl.returncode < 0:
+                message = f"failed: the controller was killed by {signal.Signals(-ctl.returncode).name} during the run"
             if signals_seen:
                 rc = EXIT_SIGINT if signals_seen[0] == signal.SIGINT else EXIT_SIGTERM
         finally:

@@ -56,6 +56,7 @@ is ``(sec, nanosec) = divmod(stamp_ns, 10**9)`` (:func:`ns_to_msg_time`).
 """
 from __future__ import annotations
 
+import hmac
 import math
 import struct
 from dataclasses import dataclass, field
@@ -732,3 +733,57 @@ def strip_run_token(buf, token: bytes):
     if len(buf) < 28 or buf[12:16] != _TOKEN_FRAME_LEN or buf[16:24] != token or buf[24] != 0:
         return None
     return b"".join((buf[:12], _EMPTY_FRAME, buf[28:]))
+
+
+# ------------------------------------------------------------------ run keys (keyed tags)
+#: bytes of a run key (a per-run secret shared by one bridge and its controller, never sent)
+RUN_KEY_LEN = 32
+#: environment variable that hands the run key (hex) to the two nodes of `tether run`
+RUN_KEY_ENV = "TETHER_RUN_KEY"
+#: hex characters of the keyed tag that follows the run token in ``header.frame_id``
+RUN_TAG_HEX = 32
+#: what a tag signs: a joint-state sample (bridge -> controller) or a command (controller -> bridge)
+TAG_SAMPLE, TAG_COMMAND = b"S", b"C"
+_TAGGED_FRAME_LEN = struct.pack("<I", RUN_TOKEN_LEN + RUN_TAG_HEX + 1)
+_TAGGED_END = 16 + RUN_TOKEN_LEN + RUN_TAG_HEX + 4  # the body after a tagged frame_id (NUL + 3 padding)
+
+
+def check_run_key(key_hex: str) -> bytes:
+    """The bytes of a run key given as 2 * RUN_KEY_LEN hex digits (ValueError else)."""
+    try:
+        key = bytes.fromhex(key_hex) if isinstance(key_hex, str) else b""
+    except ValueError:
+        key = b""
+    if len(key) != RUN_KEY_LEN:
+        raise ValueError(f"a run key is {2 * RUN_KEY_LEN} hex digits ({RUN_KEY_LEN} random bytes)")
+    return key
+
+
+def run_tag(key: bytes, kind: bytes, plain) -> bytes:
+    """The keyed tag of a message as encoded (frame_id ""): HMAC-SHA256 over ``kind`` + the
+    message, truncated to 16 bytes, as RUN_TAG_HEX ASCII hex digits."""
+    return hmac.digest(key, kind + bytes(plain), "sha256")[:RUN_TAG_HEX // 2].hex().encode("ascii")
+
+
+def with_run_tag(buf: bytes, token: bytes, key: bytes, kind: bytes) -> bytes:
+    """A stamped message whose ``frame_id`` is "" with ``frame_id`` = the run token followed by
+    :func:`run_tag` of the message: the token says which run the message belongs to (a label,
+    public), the tag that the holder of the run's key wrote it. The body moves by 40 bytes (its
+    8-byte alignment is kept)."""
+    return b"".join((buf[:12], _TAGGED_FRAME_LEN, token, run_tag(key, kind, buf), b"\x00\x00\x00\x00", buf[20:]))
+
+
+def open_run_tag(buf, token: bytes, key: bytes, kind: bytes):
+    """Classify a received message against this run's token and key: ``("stranger", None)``
+    unless its ``frame_id`` starts with ``token`` (another run's, or anybody's message),
+    ``("forged", None)`` if it carries the token without a valid tag of ``kind`` (copied token,
+    wrong key, altered body), else ``("own", message as encoded with frame_id "")``."""
+    if len(buf) < 24 or buf[16:24] != token or buf[12:16] not in (_TOKEN_FRAME_LEN, _TAGGED_FRAME_LEN):
+        return "stranger", None
+    if buf[12:16] != _TAGGED_FRAME_LEN or len(buf) < _TAGGED_END or buf[_TAGGED_END - 4] != 0:
+        return "forged", None
+    plain = b"".join((buf[:12], _EMPTY_FRAME, buf[_TAGGED_END:]))
+    tag = bytes(buf[24:24 + RUN_TAG_HEX])
+    if not hmac.compare_digest(tag, run_tag(key, kind, plain)):
+        return "forged", None
+    return "own", plain

@@ -57,7 +57,8 @@ from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import RecordingWriteError
 from ros_nodes.control import Command
-from ros_nodes.qos import LeanSpinner, profile
+from ros_nodes.pairing import AnswerGate, CommandTaker, hidden_from_executors, publishers_of, run_key_from_env
+from ros_nodes.qos import profile
 from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_bridge"
@@ -86,6 +87,7 @@ class BridgeOptions:
     resend: float = 1.0  # s, re-publish an unanswered sample after this long (duplicates are harmless)
     overwrite: bool = False  # replace an existing recording
     run_token: str | None = None  # pairs the bridge with its controller (header.frame_id)
+    run_key: bytes | None = None  # the run's secret (TETHER_RUN_KEY): tags samples, checks answers
     remove_when_matched: str | None = None
     service_every: float = 0.05  # s of wall time between servicing the node's services during the run  # a folder (tether run's temp files) removed once matched
 
@@ -117,9 +119,14 @@ class _Signals(SignalFlag):
 class TetherBridge:
     """The bridge's ROS side: raw publishers of every topic, the command subscription."""
 
-    def __init__(self, context=None, describe: dict | None = None, token: str | None = None):
+    def __init__(self, context=None, describe: dict | None = None, token: str | None = None,
+                 key: bytes | None = None):
         self.T = T
         self.token = cdr.check_run_token(token) if token else None
+        if key is not None and self.token is None:
+            raise ValueError("a run key needs a run token (--run-token)")
+        self.key = key
+        self.fatal = None  # the reason that ends the run (a foreign answer), set by _on_command
         self.strangers = 0  # commands without this run's token (another run's controller, junk)
         self.warned_stranger = False
         self._decode = cdr.decode_command
@@ -143,13 +150,19 @@ class TetherBridge:
                 self.recorded_only.append(topic)
                 continue
             self.pubs[topic] = self.node.create_publisher(cls, topic, profile(topic), **kw)
+        # commands are taken only by the CommandTaker (with their publisher's GID), never by the executor
         self.sub = self.node.create_subscription(
             _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.EFFORT_COMMAND, self._on_command,
-            profile(T.EFFORT_COMMAND), raw=True,
+            profile(T.EFFORT_COMMAND), raw=True, callback_group=hidden_from_executors(),
             event_callbacks=SubscriptionEventCallbacks(matched=self._on_sub_matched))
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
-        self.spinner = LeanSpinner(self.node, [self.sub])
+        self.spinner = CommandTaker(self.node, self.sub, self._on_command)
+        self.cmd_topic = self.sub.topic_name  # as resolved (namespace, remapping)
+        self.domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        self._names: dict[bytes, str] = {}
+        self.gate = AnswerGate(keyed=key is not None, topic=self.cmd_topic, domain=self.domain,
+                               names=self._node_of)
         self.want = None  # stamp [ns] of the sample waiting for its command
         self.reply = None  # (Command, bytes) of the command for `want`
         self.duplicates = 0  # extra answers to the awaited stamp
@@ -166,18 +179,41 @@ class TetherBridge:
     def _on_sub_matched(self, info) -> None:
         self.sub_matched = info.current_count
 
-    def _on_command(self, data: bytes) -> None:
-        if self.token is not None:
-            own = cdr.strip_run_token(data, self.token)
-            if own is None:  # not from this run's controller: never enters the loop or the recording
-                self.strangers += 1
-                if not self.warned_stranger:
-                    self.warned_stranger = True
-                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
-                    self.warn(f"warning: commands without this run's token on {self.T.EFFORT_COMMAND} "
-                              f"(ROS_DOMAIN_ID={domain}): another controller or run is there; ignored")
+    def _node_of(self, gid: bytes) -> str:
+        if not self._names.get(gid):
+            self._names.update(publishers_of(self.node, self.cmd_topic))
+        return self._names.get(gid, "")
+
+    def _publisher_counts(self) -> int:
+        """Publishers of the command topic: the larger of the graph's and the matched count."""
+        return max(self.node.count_publishers(self.cmd_topic), self.sub.get_publisher_count())
+
+    def _on_command(self, data: bytes, gid: bytes | None = None) -> None:
+        """One received command (``gid``: its publisher's) -- see :mod:`ros_nodes.pairing`."""
+        if self.fatal is not None:
+            return  # the run ends: nothing more is used
+        if self.key is None:  # without a key the bridge must be alone with its controller: every answer
+            self.fatal = self.gate.publishers(self._publisher_counts(), "at an answer") or self.gate.check(gid)
+            if self.fatal is not None:
                 return
-            data = own  # the controller's answer as it encoded it (frame_id "")
+            own = data if self.token is None else cdr.strip_run_token(data, self.token)
+        else:
+            status, own = cdr.open_run_tag(data, self.token, self.key, cdr.TAG_COMMAND)
+            if status == "forged":  # this run's token without its key: a node answering for the controller
+                self.fatal = self.gate.forged(gid)
+                return
+            if status == "own":  # the first tagged answer's publisher is the controller, and only it
+                self.fatal = self.gate.check(gid)
+                if self.fatal is not None:
+                    return
+        if own is None:  # not from this run's controller: never enters the loop or the recording
+            self.strangers += 1
+            if not self.warned_stranger:
+                self.warned_stranger = True
+                self.warn(f"warning: commands without this run's token on {self.cmd_topic} "
+                          f"(ROS_DOMAIN_ID={self.domain}): another controller or run is there; ignored")
+            return
+        data = own  # the controller's answer as it encoded it (frame_id "")
         try:
             stamp, F, v_reel, release = self._decode(data)
         except ValueError as e:
@@ -211,13 +247,25 @@ class TetherBridge:
                     f"(subscribers of {self.T.JOINT_STATES}: {self.pub_matched}, publishers of "
                     f"{self.T.EFFORT_COMMAND}: {self.sub_matched}); is tether-controller running?")
             self.executor.spin_once(timeout_sec=0.05)  # matched events are executor waitables
-        settle = time.monotonic() + 0.3  # let a second controller, if any, show up too
-        while time.monotonic() < settle:
-            self.executor.spin_once(timeout_sec=0.05)
-        if self.sub_matched > 1:  # a stranger may only publish junk: the loop tells them apart
-            domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            self.warn(f"warning: {self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}; "
-                      "commands for samples the bridge does not await are ignored")
+        if self.key is None:  # alone with one controller: the graph lists exactly its publisher
+            while True:
+                pubs = publishers_of(self.node, self.cmd_topic)
+                n = max(len(pubs), self.sub.get_publisher_count(), self.sub_matched)
+                fatal = self.gate.publishers(n, "at the start")
+                if fatal is not None:
+                    raise BridgeError(fatal)
+                if len(pubs) == 1:
+                    self._names.update(pubs)
+                    self.gate.pinned = next(iter(pubs))
+                    break
+                signals.check()
+                if time.monotonic() - t0 > timeout:
+                    raise BridgeError(f"the graph lists no publisher of {self.cmd_topic} within {timeout:g} s "
+                                      f"on ROS_DOMAIN_ID={self.domain}, though one matched")
+                self.executor.spin_once(timeout_sec=0.02)
+        elif self.sub_matched > 1:  # another run or a stranger: only tagged answers are used
+            self.warn(f"warning: {self.sub_matched} publishers of {self.cmd_topic} on ROS_DOMAIN_ID={self.domain}; "
+                      "only this run's controller's tagged answers are used")
         return time.monotonic() - t0
 
     def warn(self, msg: str) -> None:
@@ -232,6 +280,7 @@ class TetherBridge:
         try:
             self.executor.shutdown(timeout_sec=0.0)
         finally:
+            self.spinner.close()
             self.node.destroy_node()
 
 
@@ -244,10 +293,15 @@ class DdsTransport(Transport):
         self.bridge = bridge
         self.signals = signals
         self.timeout, self.resend = float(opts.timeout), float(opts.resend)
+        # the first answer may take as long as discovery: what matched may be another run's nodes
+        self.first_timeout = max(self.timeout, float(opts.discovery_timeout))
         self.pub = {t: p.publish for t, p in bridge.pubs.items()}
         pub_js = self.pub[T.JOINT_STATES]
-        token = bridge.token
-        self.pub_js = pub_js if token is None else (lambda data: pub_js(cdr.with_run_token(data, token)))
+        token, key = bridge.token, bridge.key
+        if key is not None:
+            self.pub_js = lambda data: pub_js(cdr.with_run_tag(data, token, key, cdr.TAG_SAMPLE))
+        else:
+            self.pub_js = pub_js if token is None else (lambda data: pub_js(cdr.with_run_token(data, token)))
         self.resends = 0
         self.k = 0  # samples answered
         self.service_every = float(opts.service_every)  # s of wall time between services
@@ -273,14 +327,18 @@ class DdsTransport(Transport):
         spin = bridge.spin
         while bridge.reply is None:
             spin(0.1)
+            if bridge.fatal is not None:  # a foreign answer: the run ends before it is used
+                raise BridgeError(bridge.fatal)
             if bridge.reply is not None:
                 break
             self.signals.check()
             now = time.monotonic()
-            if now - t_wait > self.timeout:
+            limit = self.timeout if self.k else self.first_timeout
+            if now - t_wait > limit:
                 extra = f"; {bridge.bad} malformed commands ({bridge.last_bad})" if bridge.bad else ""
+                what = "the controller stopped answering" if self.k else "no controller answered"
                 raise BridgeError(f"no effort command for the sample at t = {stamp * 1e-9:.6g} s (step {self.k}) "
-                                  f"within {self.timeout:g} s: the controller stopped answering{extra}")
+                                  f"within {limit:g} s: {what}{extra}")
             if now > t_resend:
                 pub_js(js)
                 self.resends += 1
@@ -294,6 +352,8 @@ class DdsTransport(Transport):
         if time.monotonic() >= self._next_service:
             bridge.service()  # parameters, type description, QoS events: ~20 Hz of wall time
             self._next_service = time.monotonic() + self.service_every
+        if bridge.fatal is not None:
+            raise BridgeError(bridge.fatal)
         return bridge.reply[0]
 
     def message(self, stamp: int, cmd) -> bytes:
@@ -346,13 +406,17 @@ def config_and_options(argv: list[str]):
         raise ValueError("--timeout and --discovery-timeout must be > 0 s")
     if args.run_token:
         cdr.check_run_token(args.run_token)
+    key = run_key_from_env()
+    if key is not None and not args.run_token:
+        raise ValueError("TETHER_RUN_KEY is set: give the run's --run-token too (or unset it)")
     out = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
     if out is not None and Path(out).exists() and not args.overwrite:
         raise ValueError(f"{out} exists; choose another -o/--output or pass --overwrite")
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, remove_when_matched=args.remove_when_matched)
+                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, run_key=key,
+                              remove_when_matched=args.remove_when_matched)
 
 
 def describe(cfg, opts: BridgeOptions) -> dict:
@@ -384,8 +448,11 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
     def say(msg: str) -> None:
         print(f"tether-bridge: {msg}", file=err, flush=True)
-        if bridge is not None:  # and to /rosout
-            (bridge.node.get_logger().error if msg.startswith("error") else bridge.node.get_logger().info)(msg)
+        if bridge is not None:  # and to /rosout; one call site per severity (rclpy refuses a change)
+            if msg.startswith("error"):
+                bridge.node.get_logger().error(msg)
+            else:
+                bridge.node.get_logger().info(msg)
 
     def closing(status: str, message: str) -> None:
         if rec is not None:
@@ -403,7 +470,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         # our messages go to stderr (say) and /rosout (the node's logger), not twice to stderr
         ros_args = list(ros_args or ["tether-bridge"]) + ["--ros-args", "--disable-stdout-logs"]
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts), token=opts.run_token)
+        bridge = TetherBridge(context=ctx, describe=describe(cfg, opts), token=opts.run_token, key=opts.run_key)
         N = cfg.n_steps()
         last = [0.0]
 

@@ -19,7 +19,9 @@ the deployment law's (:mod:`ros_nodes.deployment`): ``deployer`` (winch | brake)
 ``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays), and the release's
 ``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s];
 ``run_token`` (read-only: set by ``tether run``, answer only samples whose ``header.frame_id``
-carries it).
+carries it). With a run key in the environment (``TETHER_RUN_KEY``, 64 hex digits, set by
+``tether run``; never a parameter, never sent) the samples must also carry the bridge's keyed
+tag (others are not answered) and the answers carry the controller's (:mod:`ros_nodes.pairing`).
 
 Release: decided per sample by :class:`ros_nodes.release.ReleaseDecider` from the joints
 ``chord_pitch`` and ``spool`` (latched, joint ``release`` of the answer); by hand with
@@ -53,6 +55,7 @@ from msgs_conv import cdr
 from msgs_conv import topics as T
 from ros_nodes import control as C
 from ros_nodes import deployment as D
+from ros_nodes.pairing import RUN_KEY_ENV, run_key_from_env
 from ros_nodes.qos import LeanSpinner, profile
 from ros_nodes.signals import SignalFlag
 
@@ -103,7 +106,14 @@ class TetherController(Node):
             name="run_token", type=ParameterType.PARAMETER_STRING, read_only=True,
             description="pairs the node with one bridge: 8 letters/digits, or empty (answer every sample)")).value
         self._token = cdr.check_run_token(token) if token else None
+        # run key (tether run, in the environment; never a parameter, never sent): samples must carry
+        # its tag, answers carry one, so nobody who only read the token can answer or be answered
+        self._key = run_key_from_env()
+        if self._key is not None and self._token is None:
+            raise ValueError(f"{RUN_KEY_ENV} is set but run_token is empty: set both or neither")
         self.n_foreign = 0  # samples without this run's token: ignored
+        self.n_forged = 0  # samples with the token but without a valid tag (keyed): ignored
+        self._newest = -1  # stamp [ns] of the newest answered sample (keyed: older ones are replays)
         values = {n: self._initial(n) for n in C.PARAM_NAMES}
         self.ctrl = C.WinchController(**values)  # ValueError: e.g. tau = 0 from a YAML file
         self.add_pre_set_parameters_callback(self._coerce_ints)
@@ -163,14 +173,30 @@ class TetherController(Node):
 
     # ---- the control step
     def _on_sample(self, data: bytes) -> None:
-        token = self._token
-        if token is not None:
+        token, key = self._token, self._key
+        if key is not None:
+            status, data = cdr.open_run_tag(data, token, key, cdr.TAG_SAMPLE)
+            if status == "stranger":
+                self.n_foreign += 1
+                return
+            if status == "forged":  # the run's token without its bridge's tag: not answered
+                self.n_forged += 1
+                if self.n_forged == 1:
+                    self.get_logger().error("a joint-state sample carrying this run's token without the "
+                                            "bridge's tag: not answered (another node is on the domain)")
+                return
+        elif token is not None:
             data = cdr.strip_run_token(data, token)
             if data is None:  # another run's sample, or a stranger's
                 self.n_foreign += 1
                 return
         try:
             stamp_ns, pos, vel, _ = cdr.decode_joint_states(data)
+            if key is not None:
+                if stamp_ns < self._newest:  # a replay of an older sample of this run: not answered
+                    self.n_forged += 1
+                    return
+                self._newest = stamp_ns
             cmd = self.ctrl.command(C.stamp_to_time(stamp_ns), float(pos[0]), float(vel[0]), float(pos[1]),
                                     float(vel[1]), float(pos[2]), float(vel[2]), float(pos[3]), float(vel[3]),
                                     float(pos[4]))
@@ -178,7 +204,10 @@ class TetherController(Node):
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
         answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
-        self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
+        if key is not None:
+            self._pub.publish(cdr.with_run_tag(answer, token, key, cdr.TAG_COMMAND))
+        else:
+            self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
 
 

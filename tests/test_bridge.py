@@ -140,26 +140,29 @@ def test_sigterm_finishes_the_recording(tmp_path):
 
 
 def test_two_controllers_on_the_domain_are_refused(tmp_path):
+    """Two controllers up (the graph shows both) and a bridge started by hand without a run key:
+    refused with one line whatever the discovery order -- at the start if the bridge's graph
+    already lists both, else at the first answer after it discovered the second (checked on
+    every answer); the run is long enough that discovery, not the run's end, comes first."""
+    from graph_helpers import wait_for_graph
+
     ctls = [subprocess.Popen([sys.executable, "-m", "ros_nodes.controller"], stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True, start_new_session=True) for _ in range(2)]
     try:
-        for c in ctls:  # both up: each logs "ready" once its node exists
-            line = ""
-            while "ready" not in line:
-                line = c.stderr.readline()
-                assert line, "controller exited"
-        time.sleep(0.5)
-        # long enough that a controller discovered after the start check is caught by its commands
-        res = subprocess.run(bridge_cmd("backswing", "--t-end", "60", "-o", str(tmp_path / "two.mcap")),
-                             capture_output=True, text=True, timeout=120)
+        wait_for_graph(2)  # both announced on the domain: waiting on the graph, not on a sleep
+        res = subprocess.run(bridge_cmd("backswing", "--t-end", "800", "-o", str(tmp_path / "two.mcap")),
+                             capture_output=True, text=True, timeout=600)
     finally:
         for c in ctls:
             if c.poll() is None:
                 c.send_signal(signal.SIGINT)
             finish(c)
     assert res.returncode == 1, res.stderr
-    # refused at start, or (if the second one was discovered late) by its extra commands
-    assert "another controller is running" in res.stderr or "more than one controller" in res.stderr
+    assert "Traceback" not in res.stderr
+    errors = [ln for ln in res.stderr.splitlines() if "error" in ln]
+    assert len(errors) == 1 and "another controller is running" in errors[0], res.stderr
+    msgs, md = read(tmp_path / "two.mcap")
+    assert md["status"] == "error" and len(msgs.get(T.EFFORT_COMMAND, [])) < 80_000
 
 
 def test_parameter_change_during_a_live_lockstep_acts_at_the_next_sample(tmp_path):
