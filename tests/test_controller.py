@@ -62,7 +62,8 @@ class Probe:
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.got = []
-        self.node.create_subscription(JointState, T.EFFORT_COMMAND, self.got.append, profile(T.EFFORT_COMMAND))
+        self.sub = self.node.create_subscription(JointState, T.EFFORT_COMMAND, self.got.append,
+                                                 profile(T.EFFORT_COMMAND))
         self.pub = self.node.create_publisher(JointState, T.JOINT_STATES, profile(T.JOINT_STATES))
 
     def wait(self, cond, timeout):
@@ -74,8 +75,10 @@ class Probe:
         return True
 
     def wait_matched(self, timeout=20.0):
+        # matched both ways from this side (not merely listed in the graph): a sample published
+        # before the controller's reader matched, or an answer before ours did, would be lost
         assert self.wait(lambda: self.pub.get_subscription_count() > 0
-                         and self.node.count_publishers(T.EFFORT_COMMAND) > 0, timeout), "controller not discovered"
+                         and self.sub.get_publisher_count() > 0, timeout), "controller not discovered"
 
     def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=5.0,
                L_dep=0.0, dL_dep=0.0):

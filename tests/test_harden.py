@@ -83,8 +83,8 @@ def test_stray_command_publisher_is_ignored(tmp_path):
     junk = subprocess.Popen([sys.executable, "-c", JUNK], stdout=subprocess.PIPE, text=True)
     try:
         assert junk.stdout.readline().strip() == "up"
-        import time
-        time.sleep(1.0)  # discovered by then (localhost)
+        from graph_helpers import wait_for_graph
+        wait_for_graph(1, subscribers=0)  # the junk publisher is announced: on the graph, not a sleep
         live = tmp_path / "live.mcap"
         r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
                             "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
@@ -109,14 +109,16 @@ def test_stray_command_publisher_is_ignored(tmp_path):
 
 @pytest.mark.usefixtures("free_domain")
 def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
-    import tempfile
     import time
 
     from proc_helpers import PPID, pids_where
 
-    before = set(Path(tempfile.gettempdir()).glob("tether_run_*"))
+    tmp = tmp_path / "tmp"  # its own $TMPDIR: concurrent runs of other sessions do not count
+    tmp.mkdir()
+    before = set(tmp.glob("tether_run_*"))
     p = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "400",
-                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True)
+                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, TMPDIR=str(tmp)))
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and "matched" not in (line := p.stderr.readline()):
@@ -126,7 +128,7 @@ def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
     finally:
         p.kill()
         p.wait()
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 60  # a wait, not a timed assertion: a loaded machine is slow to exit
     while time.monotonic() < deadline and any(os.path.exists(f"/proc/{c}") and
                                               open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
                                               for c in children):
@@ -134,7 +136,7 @@ def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
     alive = [c for c in children if os.path.exists(f"/proc/{c}")
              and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
     assert alive == []
-    left = set(Path(tempfile.gettempdir()).glob("tether_run_*")) - before
+    left = set(tmp.glob("tether_run_*")) - before
     assert left == set()
     # the bridge finished its recording on the way out
     from msgs_conv.reader import read_recording
@@ -184,7 +186,7 @@ from rclpy.parameter_client import AsyncParameterClient
 rclpy.init()
 node = rclpy.create_node("law_probe")
 def call(fut):
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
     assert fut.done(), "no answer"
     return fut.result()
 out = {}
@@ -530,7 +532,7 @@ node.create_subscription(Log, "/rosout", lambda m: logs.append((m.name, m.msg)),
                          QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                     reliability=ReliabilityPolicy.RELIABLE))
 def call(fut):
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
     assert fut.done(), "no answer"
     return fut.result()
 cl = AsyncParameterClient(node, "/tether_bridge")
@@ -539,10 +541,10 @@ names = sorted(call(cl.list_parameters()).result.names)
 vals = call(cl.get_parameters(["scenario", "law", "step", "k2", "use_sim_time"])).values
 got = [vals[0].string_value, vals[1].string_value, vals[2].double_value, vals[3].double_value, vals[4].bool_value]
 res = call(cl.set_parameters([Parameter("k2", value=1.0)])).results[0]
-deadline = time.monotonic() + 10
+deadline = time.monotonic() + 30  # waits that end when satisfied (a loaded machine is slow)
 while time.monotonic() < deadline and not any(n == "tether_bridge" for n, _ in logs):
     rclpy.spin_once(node, timeout_sec=0.1)
-deadline = time.monotonic() + 10
+deadline = time.monotonic() + 30  # waits that end when satisfied (a loaded machine is slow)
 while time.monotonic() < deadline and not {"tether_bridge", "tether_controller"} <= set(node.get_node_names()):
     rclpy.spin_once(node, timeout_sec=0.1)
 nodes = node.get_node_names()

@@ -211,7 +211,7 @@ def test_ctrl_c_stops_the_optimiser_and_its_workers(tmp_path, workers):
         err = p.stderr.read()
         assert rc == 130 and "interrupted" in err and "Traceback" not in err, err
         t1 = time.monotonic()
-        while _group_alive(p.pid) and time.monotonic() - t1 < 10:
+        while _group_alive(p.pid) and time.monotonic() - t1 < 60:  # a wait that ends when they are gone
             time.sleep(0.2)
         assert not _group_alive(p.pid)  # no stray worker processes
         assert not (tmp_path / "int" / "gains.yaml").exists()
