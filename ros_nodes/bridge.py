@@ -56,7 +56,7 @@ from fmu_tether.host import exit_process
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import RecordingWriteError
-from ros_nodes.control import Command
+from control.laws import Command
 from ros_nodes.pairing import AnswerGate, CommandTaker, hidden_from_executors, publishers_of, run_key_from_env
 from ros_nodes.qos import profile
 from ros_nodes.signals import SignalFlag
