@@ -1,10 +1,13 @@
-"""Strangers on the lock-step's DDS domain: a node that reads the run token from the joint states
-and answers with it, a second controller that shows up while the bridge steps, a second holder
-of the run key. Real rclpy processes over DDS; the outcome is decided by the graph and by the
-sender of every answer, never by how long anything took (see docs/ros.md, "Strangers on the
-domain")."""
-from __future__ import annotations
+"""Strangers on the lock-step: a stray publisher on the command topic is ignored, ``kill -9`` of
+``tether run`` leaves no child and no temporary folder, every run picks its own free domain,
+the bridge serves its parameters, the graph and /rosout during the lock-step, and two runs on one
+domain are each driven by their own controller.
 
+Also (the pairing of bridge and controller, docs/ros.md "Strangers on the domain"): a node that
+reads the run token from the joint states and answers with it, a second controller that shows
+up while the bridge steps, a second holder of the run key. Real rclpy processes over DDS; the
+outcome is decided by the graph and by the sender of every answer, never by how long anything
+took."""
 import os
 import signal
 import subprocess
@@ -13,12 +16,230 @@ from pathlib import Path
 
 import pytest
 
+from graph_helpers import wait_for_graph
 from msgs_conv import cdr
 from msgs_conv import topics as T
-from graph_helpers import wait_for_graph
 from ros_nodes.pairing import AnswerGate
 
-pytestmark = pytest.mark.usefixtures("free_domain")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ---------------------------------------------------------------- strangers on the lock-step
+JUNK = r'''
+import sys, time, rclpy
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node("stray_junk")
+pub = node.create_publisher(JointState, "/tether/winch/effort_command", 10)
+print("up", flush=True)
+k = 0
+while True:
+    m = JointState()
+    if k % 2:  # stamp 0, no joints (malformed for the bridge)
+        pass
+    else:  # a well-formed command, stamped off the sample grid
+        m.header.stamp.nanosec = 1 + k
+        m.name, m.position, m.velocity, m.effort = ["winch"], [0.0], [0.0], [9999.0]
+    pub.publish(m)
+    k += 1
+    time.sleep(0.02)
+'''
+
+
+def _criteria(text):
+    return {ln.split()[0]: ln.split()[2] for ln in text.splitlines() if ln.startswith(("J_E", "J_L"))}
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_stray_command_publisher_is_ignored(tmp_path):
+    junk = subprocess.Popen([sys.executable, "-c", JUNK], stdout=subprocess.PIPE, text=True)
+    try:
+        assert junk.stdout.readline().strip() == "up"
+        wait_for_graph(1, subscribers=0)  # the junk publisher is announced: on the graph, not a sleep
+        live = tmp_path / "live.mcap"
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
+                            "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
+        assert r.returncode == 0, r.stderr
+    finally:
+        junk.kill()
+        junk.wait()
+    off = tmp_path / "off.mcap"
+    s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "60",
+                        "--no-progress", "-o", str(off)], capture_output=True, text=True, timeout=240)
+    assert s.returncode == 0, s.stderr
+    from msgs_conv import topics as T
+    from msgs_conv.reader import read_recording
+
+    ra, rb = read_recording(live), read_recording(off)
+    for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS):  # every command and criterion, bit for bit
+        ma, mb = ra.messages(topic), rb.messages(topic)
+        assert len(ma) == len(mb) == (6000 if topic == T.EFFORT_COMMAND else 6001)
+        assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], topic
+    assert "ignored" in r.stderr  # the junk was counted
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
+    import time
+
+    from proc_helpers import PPID, pids_where
+
+    tmp = tmp_path / "tmp"  # its own $TMPDIR: concurrent runs of other sessions do not count
+    tmp.mkdir()
+    before = set(tmp.glob("tether_run_*"))
+    p = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "400",
+                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, TMPDIR=str(tmp)))
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and "matched" not in (line := p.stderr.readline()):
+            assert line, "tether run ended before the controller matched"
+        children = pids_where(PPID, p.pid, zombies=False)
+        assert len(children) == 2, children
+    finally:
+        p.kill()
+        p.wait()
+    deadline = time.monotonic() + 60  # a wait, not a timed assertion: a loaded machine is slow to exit
+    while time.monotonic() < deadline and any(os.path.exists(f"/proc/{c}") and
+                                              open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+                                              for c in children):
+        time.sleep(0.2)
+    alive = [c for c in children if os.path.exists(f"/proc/{c}")
+             and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert alive == []
+    left = set(tmp.glob("tether_run_*")) - before
+    assert left == set()
+    # the bridge finished its recording on the way out
+    from msgs_conv.reader import read_recording
+    assert read_recording(tmp_path / "k.mcap").metadata_value("status") == "interrupted"
+
+
+def test_run_prints_its_free_domain_and_takes_domain_option(tmp_path, free_domain):
+
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    cmd = [sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "0.05", "--no-progress",
+           "--no-record"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    import re
+    m = re.search(r"ROS_DOMAIN_ID=(\d+) ros2 node list", r.stderr)
+    assert m, r.stderr
+    assert f"matched on ROS_DOMAIN_ID={m.group(1)} " in r.stderr
+    d = int(free_domain)  # this worker's free domain (a choice of the library's own is checked above)
+    r = subprocess.run(cmd + ["--domain", str(d)], env=dict(env, ROS_DOMAIN_ID="0"), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert f"matched on ROS_DOMAIN_ID={d} " in r.stderr and "ros2 node list" not in r.stderr
+
+
+BRIDGE_PROBE = r'''
+import sys, time, rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy
+from rcl_interfaces.msg import Log
+rclpy.init()
+node = rclpy.create_node("bridge_probe")
+logs = []
+node.create_subscription(Log, "/rosout", lambda m: logs.append((m.name, m.msg)),
+                         QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                    reliability=ReliabilityPolicy.RELIABLE))
+def call(fut):
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
+    assert fut.done(), "no answer"
+    return fut.result()
+cl = AsyncParameterClient(node, "/tether_bridge")
+assert cl.wait_for_services(timeout_sec=20), "no parameter services"
+names = sorted(call(cl.list_parameters()).result.names)
+vals = call(cl.get_parameters(["scenario", "law", "step", "k2", "use_sim_time"])).values
+got = [vals[0].string_value, vals[1].string_value, vals[2].double_value, vals[3].double_value, vals[4].bool_value]
+res = call(cl.set_parameters([Parameter("k2", value=1.0)])).results[0]
+deadline = time.monotonic() + 30  # a wait that ends when satisfied (a loaded machine is slow)
+while time.monotonic() < deadline and not any(n == "tether_bridge" for n, _ in logs):
+    rclpy.spin_once(node, timeout_sec=0.1)
+deadline = time.monotonic() + 30  # a wait that ends when satisfied (a loaded machine is slow)
+while time.monotonic() < deadline and not {"tether_bridge", "tether_controller"} <= set(node.get_node_names()):
+    rclpy.spin_once(node, timeout_sec=0.1)
+nodes = node.get_node_names()
+topics = [t for t, _ in node.get_topic_names_and_types()]
+print(repr({"names": names, "got": got, "set_ok": res.successful, "reason": res.reason, "nodes": nodes,
+            "topics": topics, "logs": [m for n, m in logs if n == "tether_bridge"]}))
+'''
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_bridge_serves_parameters_graph_and_rosout_during_the_lockstep(tmp_path):
+    import ast
+
+    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "200",
+                            "--k2n", "101.08", "--no-progress", "--no-record"], stderr=subprocess.PIPE, text=True)
+    try:
+        while "matched" not in (line := run.stderr.readline()):
+            assert line, "tether run ended before the controller matched"
+        r = subprocess.run([sys.executable, "-c", BRIDGE_PROBE], capture_output=True, text=True, timeout=120)
+        assert run.poll() is None, "the run ended before the probe finished: the probe saw no lock-step"
+        assert r.returncode == 0, r.stderr
+        rest = run.communicate(timeout=300)[1]
+        assert run.returncode == 0, rest
+    finally:
+        run.kill()
+        run.wait()
+    out = ast.literal_eval(r.stdout.strip().splitlines()[-1])
+    assert {"scenario", "law", "step", "k1", "k2", "tau", "recording", "use_sim_time"} <= set(out["names"])
+    scen, law, step, k2, sim_time = out["got"]
+    assert (scen, law, step) == ("backswing", "longitudinal", 0.01) and k2 > 0
+    assert out["set_ok"] is False and "read-only" in out["reason"].lower().replace("read only", "read-only")
+    assert {"tether_bridge", "tether_controller"} <= set(out["nodes"]), out["nodes"]
+    assert "/tether/winch/joint_states" in out["topics"] and "/tether/winch/effort_command" in out["topics"]
+    assert any("matched" in m for m in out["logs"]), out["logs"]
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
+    from msgs_conv import topics as T
+    from msgs_conv.reader import read_recording
+
+    domain = os.environ["ROS_DOMAIN_ID"]
+    cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
+    t_end = {"a": "300", "b": "20"}  # b runs while a steps (a: ~15 s of lock-step)
+    base = [sys.executable, "-m", "tether_cli.main"]
+
+    def start(n):
+        return subprocess.Popen(base + ["run", "backswing", "--t-end", t_end[n], "--no-progress", "--domain", domain,
+                                        "-o", str(tmp_path / f"{n}_live.mcap"), *cases[n]],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    procs, errs = {"a": start("a")}, {}
+    try:
+        head = ""
+        while "matched" not in (line := procs["a"].stderr.readline()):
+            assert line, "run a ended before its controller matched"
+            head += line
+        head += line
+        procs["b"] = start("b")
+        for n, p in procs.items():
+            errs[n] = (head if n == "a" else "") + p.communicate(timeout=300)[1]
+            assert p.returncode == 0, errs[n]
+        assert "completed" in errs["a"]
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()
+    for n, g in cases.items():
+        off = tmp_path / f"{n}_off.mcap"
+        s = subprocess.run(base + ["simulate", "backswing", "--t-end", t_end[n], "--no-progress", "-o", str(off), *g],
+                           capture_output=True, text=True, timeout=300)
+        assert s.returncode == 0, s.stderr
+        live, ref = read_recording(tmp_path / f"{n}_live.mcap"), read_recording(off)
+        assert live.complete
+        for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS, T.JOINT_STATES):
+            ma, mb = live.messages(topic), ref.messages(topic)
+            assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], (n, topic)
+    # b ran within a: b saw a's commands and said so once (a too, if b stepped while a did)
+    assert errs["b"].count("without this run's token") == 1, errs["b"]
+    assert all(e.count("without this run's token") <= 1 for e in errs.values()), errs
+
 
 #: reads header.frame_id of every joint-state sample and answers with it: F = 1e4 N, release
 SPOOFER = r'''
@@ -49,7 +270,7 @@ except KeyboardInterrupt:
 print(f"answered {n[0]}", flush=True)
 '''
 
-def _stop(p, sig=signal.SIGINT):
+def _stop_proc(p, sig=signal.SIGINT):
     if p.poll() is None:
         p.send_signal(sig)
     try:
@@ -122,6 +343,7 @@ def test_answer_gate_pins_one_publisher():
 
 # ---------------------------------------------------------------- a spoofer that sniffs the token
 @pytest.mark.parametrize("mode", ["frame", "token"])
+@pytest.mark.usefixtures("free_domain")
 def test_spoofer_copying_the_frame_id_ends_the_run_before_any_spoofed_command(tmp_path, mode):
     """A real rclpy node answers every joint-state sample with its header.frame_id (token and
     tag, or the token alone) and F = 1e4 N, release: ``tether run`` ends with one error line,
@@ -137,7 +359,7 @@ def test_spoofer_copying_the_frame_id_ends_the_run_before_any_spoofed_command(tm
                             "--no-progress", "-o", str(live), "--domain", os.environ["ROS_DOMAIN_ID"]],
                            capture_output=True, text=True, timeout=600)
     finally:
-        out, _ = _stop(spoofer)
+        out, _ = _stop_proc(spoofer)
     answered = int(out.split()[-1])
     assert answered > 0, out  # the spoofer did answer this run's samples
     assert r.returncode == 1, r.stderr
@@ -161,6 +383,7 @@ def test_spoofer_copying_the_frame_id_ends_the_run_before_any_spoofed_command(tm
 
 
 # ---------------------------------------------------------------- second controllers
+@pytest.mark.usefixtures("free_domain")
 def test_second_controller_appearing_while_the_bridge_steps_ends_the_run(tmp_path):
     """A bridge started by hand (no run key) with one controller steps; a second controller
     started meanwhile ends the run as soon as the bridge's graph or one of its answers shows
@@ -182,7 +405,7 @@ def test_second_controller_appearing_while_the_bridge_steps_ends_the_run(tmp_pat
     finally:
         for p in (br, first, second):
             if p is not None:
-                _stop(p)
+                _stop_proc(p)
     assert br.returncode == 1, err
     assert "Traceback" not in err
     errors = _error_lines(err)
@@ -191,6 +414,7 @@ def test_second_controller_appearing_while_the_bridge_steps_ends_the_run(tmp_pat
     assert recording.metadata_value("status") == "error" and 0 < len(cmds) < 80_000
 
 
+@pytest.mark.usefixtures("free_domain")
 def test_second_holder_of_the_run_key_ends_the_run(tmp_path):
     """Bridge and two controllers by hand with the same run token and key (a user error):
     tagged answers from a second publisher end the run (exit 1, one line)."""
@@ -204,13 +428,14 @@ def test_second_holder_of_the_run_key_ends_the_run(tmp_path):
                            text=True, timeout=600, env=env)
     finally:
         for c in ctls:
-            _stop(c)
+            _stop_proc(c)
     assert r.returncode == 1, r.stderr
     errors = _error_lines(r.stderr)
     assert len(errors) == 1 and "second publisher holds this run's key" in errors[0], r.stderr
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.usefixtures("free_domain")
 def test_run_key_without_token_is_refused(tmp_path):
     env = dict(os.environ, TETHER_RUN_KEY=os.urandom(cdr.RUN_KEY_LEN).hex())
     r = subprocess.run([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "1", "-o",
