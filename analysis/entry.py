@@ -85,7 +85,7 @@ __all__ = [
     "ExponentialAtmosphere", "MsisAtmosphere", "TableAtmosphere", "NoAtmosphere", "make_atmosphere",
     "propagate", "Trajectory", "orbit_summary", "lifetime_estimate", "mean_elements", "EntryInterface", "Landing",
     "EntryReport", "EntryResult", "entry_from_state", "ReleaseCase", "release_from_outputs",
-    "format_report", "plot_entry",
+    "format_report", "plot_entry", "entry_figures", "entry_case", "read_release_recording", "parse_state",
 ]
 
 
@@ -909,14 +909,13 @@ def format_report(rep: EntryReport) -> str:
     return "\n".join(lines)
 
 
-def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
-    """``<stem>_ground_track.png`` (longitude/latitude, the entry interface and landing marked) and
-    ``<stem>_altitude.png`` (geodetic altitude vs time) in ``outdir``; returns the paths."""
+def entry_figures(result: EntryResult) -> list:
+    """The figures of :func:`plot_entry` as ``[(suffix, Figure)]`` (``ground_track``: longitude /
+    latitude with the entry interface and landing marked; ``altitude``: geodetic altitude vs
+    time), drawn with matplotlib's object API (no pyplot state: safe in notebooks and workers)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
     tr, rep = result.trajectory, result.report
     lon = np.array(tr.lon, float)
     jumps = np.flatnonzero(np.abs(np.diff(lon)) > 180.0)
@@ -937,8 +936,6 @@ def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
     ax.set_title("capsule ground track (WGS84)")
     ax.grid(True, lw=0.3)
     ax.legend(loc="lower left", fontsize=8)
-    p1 = out / f"{stem}_ground_track.png"
-    fig.savefig(p1, dpi=110)
     fig2 = Figure(figsize=(9, 4.2))
     FigureCanvasAgg(fig2)
     ax2 = fig2.add_subplot(1, 1, 1)
@@ -951,6 +948,100 @@ def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
     ax2.set_title("capsule altitude profile")
     ax2.grid(True, lw=0.3)
     ax2.legend(fontsize=8)
-    p2 = out / f"{stem}_altitude.png"
-    fig2.savefig(p2, dpi=110)
-    return [p1, p2]
+    return [("ground_track", fig), ("altitude", fig2)]
+
+
+def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
+    """``<stem>_ground_track.png`` and ``<stem>_altitude.png`` (:func:`entry_figures`) in
+    ``outdir``; returns the paths."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for suffix, fig in entry_figures(result):
+        p = out / f"{stem}_{suffix}.png"
+        fig.savefig(p, dpi=110)
+        paths.append(p)
+    return paths
+
+
+# ---------------------------------------------------------------------------- the tether entry command's case
+OUTPUTS_TOPIC = "/tether/plant/outputs"
+
+
+def read_release_recording(path) -> tuple[dict, dict]:
+    """(plant outputs ``{name: array}``, plant parameters) of a recording, via the project's reader
+    (the placement ``incl_orbit``, ``raan_orbit``, ``u0_orbit``, ``epoch`` from its metadata where the
+    parameters lack them); :class:`EntryError` naming the file otherwise."""
+    import json
+
+    from msgs_conv.reader import RecordingError, read_recording
+
+    p = Path(path)
+    if not p.is_file():
+        raise EntryError(f"{p}: no such file")
+    try:
+        rec = read_recording(p)
+        outputs = rec.series(OUTPUTS_TOPIC)
+    except (RecordingError, KeyError, OSError, ValueError, EOFError) as e:
+        raise EntryError(f"{p}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    md = dict(rec.metadata or {})
+    params = {}
+    try:
+        params.update(json.loads(md.get("plant_params", "{}")))
+    except (TypeError, ValueError):
+        pass
+    for k in ("incl_orbit", "raan_orbit", "u0_orbit", "epoch"):
+        if k in md:
+            params.setdefault(k, md[k])
+    return outputs, params
+
+
+def parse_state(state) -> tuple[list, list]:
+    """``x,y,z,vx,vy,vz`` [m, m/s] (a comma-separated string or six numbers) -> (r, v);
+    :class:`EntryError` unless six finite numbers."""
+    text = state if isinstance(state, str) else ",".join(repr(v) for v in state)
+    try:
+        vals = [float(v) for v in text.replace(" ", "").split(",")]
+    except (TypeError, ValueError):
+        raise EntryError(f"--state {text!r}: six comma-separated numbers x,y,z,vx,vy,vz [m, m/s]") from None
+    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
+        raise EntryError(f"--state {text!r}: six finite comma-separated numbers x,y,z,vx,vy,vz [m, m/s]")
+    return vals[:3], vals[3:]
+
+
+def entry_case(recording=None, *, state=None, t_state: float = 0.0, incl: float | None = None,
+               raan: float | None = None, u0: float | None = None, epoch: str | None = None,
+               beta: float = DEFAULT_BETA, atmosphere: str = "msis-table", f107: float = DEFAULT_F107,
+               f107a: float = DEFAULT_F107A, ap: float = DEFAULT_AP, density_scale: float = 1.0,
+               j2: bool = True, max_days: float = DEFAULT_MAX_DAYS) -> EntryResult:
+    """What ``tether entry`` computes: the capsule's entry and landing from a ``recording`` (the
+    first sample with ``released`` true, the placement from its parameters) or from ``state``
+    (x, y, z, vx, vy, vz in N [m, m/s] at plant time ``t_state`` [s]). ``incl``, ``raan``, ``u0``
+    [deg] and ``epoch`` (ISO 8601 UTC) override the placement; the flight options are those of
+    :func:`entry_from_state`. :class:`EntryError` with the command's one-line message on bad input;
+    the report's ``warnings`` name the placement defaults used."""
+    if (recording is None) == (state is None):
+        raise EntryError("give either a recording REC.mcap or --state x,y,z,vx,vy,vz")
+    if atmosphere not in ATMOSPHERES:
+        raise EntryError(f"atmosphere must be one of {', '.join(ATMOSPHERES)}, not {atmosphere!r}")
+    warns: list[str] = []
+    place = {"incl": DEFAULT_INCL, "raan": DEFAULT_RAAN, "u0": DEFAULT_U0, "epoch": DEFAULT_EPOCH}
+    if recording is not None:
+        outputs, params = read_release_recording(recording)
+        case = release_from_outputs(outputs, params)
+        r, v, t_rel, t_st = case.r_N, case.v_N, case.t_release, case.t_state
+        place.update(incl=case.incl, raan=case.raan, u0=case.u0, epoch=case.epoch)
+        if case.defaults_used:
+            warns.append(f"the recording lacks {', '.join(case.defaults_used)}: using the defaults")
+    else:
+        r, v = parse_state(state)
+        t_rel = t_st = float(t_state)
+    for name, deg in (("incl", incl), ("raan", raan), ("u0", u0)):
+        if deg is not None:
+            place[name] = math.radians(deg)
+    if epoch is not None:
+        place["epoch"] = epoch
+    return entry_from_state(r, v, t_release=t_rel, t_state=t_st, incl=place["incl"], raan=place["raan"],
+                            u0=place["u0"], epoch=place["epoch"], beta=beta, atmosphere=atmosphere,
+                            f107=f107, f107a=f107a, ap=ap, density_scale=density_scale, j2=j2,
+                            max_days=max_days, warnings=warns)

@@ -16,7 +16,7 @@ safe in worker processes), writes a PNG when ``path`` is given, and returns the
 * :func:`plot_deployment` -- a deployment mission: deployed length L(t), the swing angle
   (station-capsule chord from the local vertical), the winch-segment tension, and the capsule's
   path relative to the station in the orbital plane
-* :func:`plot_run` -- the figures that fit a run's scenario, into a directory
+* :func:`run_figures` / :func:`plot_run` -- the figures that fit a run's scenario (as Figures / into a directory)
 """
 from __future__ import annotations
 
@@ -265,28 +265,28 @@ def plot_deployment(run, path=None) -> Figure:
     return _save(fig, path)
 
 
-def plot_run(run, outdir, stem: str | None = None) -> list[Path]:
-    """The figures that fit ``run``'s scenario, as PNGs in ``outdir``; returns their paths.
+def run_figures(run) -> list[tuple[str, Figure]]:
+    """The figures that fit ``run``'s scenario as ``[(suffix, Figure)]`` (what :func:`plot_run`
+    writes): stationkeeping -> ``stationkeeping`` + ``energy``; anything else -> ``swing``
+    (depth, u, w, angles) + ``energy``; a run with a pay-out also ``deployment``."""
+    run = _as_run(run)
+    figs = [("stationkeeping", plot_stationkeeping(run)) if run.scenario == "stationkeeping"
+            else ("swing", plot_swing(run)), ("energy", plot_energy(run))]
+    if is_deployment(run):
+        figs.append(("deployment", plot_deployment(run)))
+    return figs
 
-    stationkeeping -> response + energy; swing3d -> 3-D swing + energy; anything else ->
-    swing (depth, u, w, angles) + energy; a run with a pay-out also the deployment figure."""
+
+def plot_run(run, outdir, stem: str | None = None) -> list[Path]:
+    """The figures of :func:`run_figures` as PNGs ``<stem>_<suffix>.png`` in ``outdir``
+    (``tether analyse --plots``); returns their paths."""
     run = _as_run(run)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     stem = stem or (run.stem if getattr(run, "stem", "") else run.scenario)
     paths = []
-    if run.scenario == "stationkeeping":
-        p = outdir / f"{stem}_stationkeeping.png"
-        plot_stationkeeping(run, p)
-    else:
-        p = outdir / f"{stem}_swing.png"
-        plot_swing(run, p)
-    paths.append(p)
-    p = outdir / f"{stem}_energy.png"
-    plot_energy(run, p)
-    paths.append(p)
-    if is_deployment(run):
-        p = outdir / f"{stem}_deployment.png"
-        plot_deployment(run, p)
+    for suffix, fig in run_figures(run):
+        p = outdir / f"{stem}_{suffix}.png"
+        _save(fig, p)
         paths.append(p)
     return paths

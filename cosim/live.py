@@ -99,6 +99,13 @@ class LiveResult:
     output: str | None
     message: str
 
+    def summary_line(self, step: float) -> str:
+        """The line ``tether run`` prints on stderr at the end (``step``: the run's step [s])."""
+        h = step
+        return (f"tether run: {self.message}: {self.steps}/{self.n_steps} steps of {h:g} s "
+                f"({self.steps * h:g} s simulated) in {self.wall:.1f} s wall"
+                + (f"; recording {self.output}" if self.output else "") + f" [exit {self.rc}]")
+
 
 def die_with_parent() -> None:
     """``preexec_fn`` of the children: SIGTERM when the launcher dies, even by SIGKILL
@@ -146,6 +153,8 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     Returns a LiveResult whose ``rc`` is the bridge's exit code (0 ok, 1 error, 3 diverged,
     130/143 interrupted). Raises ValueError for an invalid configuration before anything starts.
     """
+    if not (timeout > 0 and discovery_timeout > 0):
+        raise ValueError("--timeout and --discovery-timeout must be > 0 s")
     cfg.validate()
     controller_parameters(cfg)  # ValueError for parameters the controller would refuse
     n_steps = cfg.n_steps()

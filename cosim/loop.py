@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -251,3 +252,25 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
     if record is not None:
         res.recording = str(record)
     return res
+
+
+def format_summary(cfg: RunConfig, res: SimResult) -> str:
+    """The summary ``tether simulate`` prints (one screen: the case, the controller, the outcome,
+    the criteria, the recording)."""
+    k1n, k2n = cfg.normalised_gains()
+    g = cfg.gains
+    lines = [
+        f"scenario      {cfg.scenario}  (n = {cfg.n} beads, step {cfg.step:g} s, t_end {cfg.horizon():g} s)",
+        f"controller    law {cfg.law}, k1 = {g['k1']:.6g} N/m, k2 = {g['k2']:.6g} N s/m "
+        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s",
+        f"run           {res.message}",
+        f"wall          {res.wall:.3f} s ({1e6 * res.wall / max(res.steps, 1):.1f} us/step, "
+        f"{res.t_end / res.wall if res.wall > 0 else math.inf:.0f}x real time)",
+        f"J_E [J s]     {res.J_E:.10g}" + ("" if not res.diverged else f"  (at divergence: {res.J_E_partial:.6g})"),
+        f"J_L [J s]     {res.J_L:.10g}" + ("" if not res.diverged else f"  (at divergence: {res.J_L_partial:.6g})"),
+        f"F_act [N]     {res.F_min:.6g} .. {res.F_max:.6g}",
+    ]
+    if res.recording:
+        size = Path(res.recording).stat().st_size if Path(res.recording).exists() else 0
+        lines.append(f"recording     {res.recording} ({size / 1e6:.2f} MB)")
+    return "\n".join(lines)

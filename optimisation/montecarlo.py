@@ -239,13 +239,29 @@ def write_outputs(doc: dict, outdir) -> list[Path]:
     p = out / "montecarlo.json"
     p.write_text(json.dumps(_jsonable(doc), indent=1, allow_nan=False))
     paths.append(p)
-    import matplotlib
+    for name, fig in figures(doc):
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=90)
+        paths.append(p)
+    return paths
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    ok = [r for r in rows if r["status"] == "ok"]
-    fig, ax = plt.subplots(figsize=(6, 4))
+def figures(doc: dict) -> list:
+    """The dispersion figures of a Monte Carlo document as ``[(name, Figure)]``:
+    ``perigee_dispersion`` (histogram of the perigee after the release) and, when runs landed,
+    ``landing_dispersion`` (down-/cross-range scatter with the 1- and 3-sigma ellipses). Drawn
+    with matplotlib's object API (no pyplot state: safe in notebooks and worker processes)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    def new(size):
+        fig = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+        return fig, fig.add_subplot(1, 1, 1)
+
+    out = []
+    ok = [r for r in doc["rows"] if r["status"] == "ok"]
+    fig, ax = new((6, 4))
     ax.hist([r["perigee_alt"] / 1e3 for r in ok], bins=max(5, int(math.sqrt(len(ok)))), color="tab:blue")
     ax.axvline(doc["nominal"]["perigee_alt"] / 1e3, color="k", ls="--", label="nominal")
     ax.set_xlabel("perigee altitude after the release [km]")
@@ -253,16 +269,13 @@ def write_outputs(doc: dict, outdir) -> list[Path]:
     ax.set_title(f"{doc['scenario']}: perigee dispersion ({len(ok)} runs)")
     ax.legend()
     fig.tight_layout()
-    p = out / "perigee_dispersion.png"
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
-    paths.append(p)
+    out.append(("perigee_dispersion", fig))
     land = doc["summary"].get("landing")
     if land is not None:
         pts = np.array([(r["down_range"], r["cross_range"]) for r in ok if r.get("landed")]) / 1e3
         mean = np.array([land["mean_down"], land["mean_cross"]]) / 1e3
         cov = np.array(land["cov"]) / 1e6
-        fig, ax = plt.subplots(figsize=(6, 5))
+        fig, ax = new((6, 5))
         ax.plot(pts[:, 0], pts[:, 1], ".", color="tab:blue", label="landings")
         ax.plot([0], [0], "k+", ms=12, label="nominal")
         for k, ls in ((1, "-"), (3, "--")):
@@ -274,11 +287,8 @@ def write_outputs(doc: dict, outdir) -> list[Path]:
         ax.axis("equal")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        p = out / "landing_dispersion.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
-    return paths
+        out.append(("landing_dispersion", fig))
+    return out
 
 
 def _jsonable(x):

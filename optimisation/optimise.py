@@ -260,6 +260,25 @@ class Objective:
         return f0, G
 
 
+def make_problem(base: RunConfig, *, criterion: str = "J_L", start=DEFAULT_START, bounds=DEFAULT_BOUNDS,
+                 scale=DEFAULT_SCALE, fd_step: float = DEFAULT_FD_STEP, fd: str = "forward", maxiter: int = 40,
+                 ftol: float = 1e-7, robust: bool = False) -> Problem:
+    """The checked :class:`Problem` of ``tether optimise`` (and :func:`tether_sim.optimise`):
+    ``start`` (k1/c1, k2/d1), ``bounds`` ((lo, hi), (lo, hi)) or (lo1, hi1, lo2, hi2) of k1/c1 and
+    k2/d1, ``scale`` (S1, S2), ``robust``: the 8 :func:`robust_cases`. ValueError on bad input."""
+    b = [float(v) for v in np.asarray(bounds, float).reshape(-1)]
+    if len(b) != 4:
+        raise ValueError(f"bounds must be four numbers K1N_LO K1N_HI K2N_LO K2N_HI, not {bounds!r}")
+    prob = Problem(base=base, criterion=criterion, start=tuple(float(v) for v in start),
+                   bounds=((b[0], b[1]), (b[2], b[3])), scale=tuple(float(v) for v in scale), fd_step=fd_step,
+                   fd=fd, maxiter=maxiter, ftol=ftol)
+    if robust:
+        prob.cases = robust_cases(base)
+    if maxiter < 1:
+        raise ValueError("--maxiter must be >= 1")
+    return prob.check()
+
+
 @dataclass
 class OptimResult:
     criterion: str

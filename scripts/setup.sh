@@ -10,5 +10,5 @@ if [ ! -x .venv/bin/python ]; then
     .venv/bin/python -m pip install -q --upgrade pip
 fi
 .venv/bin/python -m pip install -q ".[dev]" 2>&1 | grep -v -e "^WARNING: Location" -e "^$" || true
-.venv/bin/python -c "import fmu_tether, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main" \
+.venv/bin/python -c "import fmu_tether, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main, tether_sim" \
     || { echo "setup: tether-sim did not install" >&2; exit 1; }

@@ -1,5 +1,5 @@
 """``tether entry REC.mcap | --state x,y,z,vx,vy,vz [options]``: fly the released capsule to the
-ground and print the entry interface and the landing point (library: :mod:`analysis.entry`).
+ground and print the entry interface and the landing point (library: :func:`analysis.entry.entry_case`).
 
 From a recording, the release state is the first sample of ``/tether/plant/outputs`` with
 ``released`` true (outputs ``x_P`` ... ``vz_P`` in N) and the orbit placement comes from the
@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 from tether_cli.outputs import OutputError, check_output_dir
-
-OUTPUTS_TOPIC = "/tether/plant/outputs"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,75 +49,21 @@ def _err(msg: str) -> int:
     return 2
 
 
-def _read_recording(path: str):
-    """(outputs dict, params dict) of a recording, via the project's reader."""
-    from msgs_conv.reader import RecordingError, read_recording
-    from analysis.entry import EntryError
-
-    p = Path(path)
-    if not p.is_file():
-        raise EntryError(f"{p}: no such file")
-    try:
-        rec = read_recording(p)
-        outputs = rec.series(OUTPUTS_TOPIC)
-    except (RecordingError, KeyError, OSError, ValueError, EOFError) as e:
-        raise EntryError(f"{p}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
-    md = dict(rec.metadata or {})
-    params = {}
-    try:
-        params.update(json.loads(md.get("plant_params", "{}")))
-    except (TypeError, ValueError):
-        pass
-    for k in ("incl_orbit", "raan_orbit", "u0_orbit", "epoch"):
-        if k in md:
-            params.setdefault(k, md[k])
-    return outputs, params
-
-
-def _parse_state(text: str):
-    from analysis.entry import EntryError
-
-    try:
-        vals = [float(v) for v in text.replace(" ", "").split(",")]
-    except ValueError:
-        raise EntryError(f"--state {text!r}: six comma-separated numbers x,y,z,vx,vy,vz [m, m/s]") from None
-    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
-        raise EntryError(f"--state {text!r}: six finite comma-separated numbers x,y,z,vx,vy,vz [m, m/s]")
-    return vals[:3], vals[3:]
-
-
 def run(args: argparse.Namespace) -> int:
     from analysis import entry as E
 
-    if (args.recording is None) == (args.state is None):
+    if (args.recording is None) == (args.state is None):  # before the --plots folder is made
         return _err("give either a recording REC.mcap or --state x,y,z,vx,vy,vz")
     if args.plots:
         try:
             check_output_dir(args.plots, "--plots folder")
         except OutputError as e:
             return _err(str(e))
-    warns: list[str] = []
     try:
-        place = {"incl": E.DEFAULT_INCL, "raan": E.DEFAULT_RAAN, "u0": E.DEFAULT_U0, "epoch": E.DEFAULT_EPOCH}
-        if args.recording:
-            outputs, params = _read_recording(args.recording)
-            case = E.release_from_outputs(outputs, params)
-            r, v, t_rel, t_state = case.r_N, case.v_N, case.t_release, case.t_state
-            place.update(incl=case.incl, raan=case.raan, u0=case.u0, epoch=case.epoch)
-            if case.defaults_used:
-                warns.append(f"the recording lacks {', '.join(case.defaults_used)}: using the defaults")
-        else:
-            r, v = _parse_state(args.state)
-            t_rel = t_state = args.t_state
-        for name in ("incl", "raan", "u0"):
-            if getattr(args, name) is not None:
-                place[name] = math.radians(getattr(args, name))
-        if args.epoch is not None:
-            place["epoch"] = args.epoch
-        res = E.entry_from_state(r, v, t_release=t_rel, t_state=t_state, incl=place["incl"], raan=place["raan"],
-                                 u0=place["u0"], epoch=place["epoch"], beta=args.beta, atmosphere=args.atmosphere,
-                                 f107=args.f107, f107a=args.f107a, ap=args.ap, density_scale=args.density_scale,
-                                 j2=not args.no_j2, max_days=args.max_days, warnings=warns)
+        res = E.entry_case(args.recording, state=args.state, t_state=args.t_state, incl=args.incl,
+                           raan=args.raan, u0=args.u0, epoch=args.epoch, beta=args.beta,
+                           atmosphere=args.atmosphere, f107=args.f107, f107a=args.f107a, ap=args.ap,
+                           density_scale=args.density_scale, j2=not args.no_j2, max_days=args.max_days)
     except E.EntryError as e:
         return _err(str(e))
     figures = []

@@ -81,15 +81,9 @@ def problem_from_args(args) -> O.Problem:
     for flag in ("k1", "k2", "k1n", "k2n"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag} is not used by optimise: give the start gains with --start K1N K2N")
-    base = config_from_args(args)
-    b = args.bounds
-    prob = O.Problem(base=base, criterion=args.criterion, start=tuple(args.start), bounds=((b[0], b[1]), (b[2], b[3])),
-                     scale=tuple(args.scale), fd_step=args.fd_step, fd=args.fd, maxiter=args.maxiter, ftol=args.ftol)
-    if args.robust:
-        prob.cases = O.robust_cases(base)
-    if args.maxiter < 1:
-        raise ValueError("--maxiter must be >= 1")
-    return prob.check()
+    return O.make_problem(config_from_args(args), criterion=args.criterion, start=args.start, bounds=args.bounds,
+                          scale=args.scale, fd_step=args.fd_step, fd=args.fd, maxiter=args.maxiter, ftol=args.ftol,
+                          robust=args.robust)
 
 
 def run_aim(args) -> int:

@@ -36,8 +36,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
-        if not (args.timeout > 0 and args.discovery_timeout > 0):
-            raise ValueError("--timeout and --discovery-timeout must be > 0 s")
         output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
         if output is not None:
             check_output_file(output, args.overwrite, "recording")
@@ -47,8 +45,5 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
         return 1
-    h = cfg.step
-    print(f"tether run: {res.message}: {res.steps}/{res.n_steps} steps of {h:g} s "
-          f"({res.steps * h:g} s simulated) in {res.wall:.1f} s wall"
-          + (f"; recording {res.output}" if res.output else "") + f" [exit {res.rc}]", file=sys.stderr)
+    print(res.summary_line(cfg.step), file=sys.stderr)
     return res.rc

@@ -9,12 +9,10 @@ holds the run up to the last good step).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-from pathlib import Path
 
 from cosim.config import add_run_arguments, config_from_args
-from cosim.loop import simulate
+from cosim.loop import format_summary, simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
@@ -32,26 +30,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="record the state topics every K steps (default 1 = every step, as tether run); "
                         "larger K makes small recordings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _fmt_summary(cfg, res) -> str:
-    k1n, k2n = cfg.normalised_gains()
-    g = cfg.gains
-    lines = [
-        f"scenario      {cfg.scenario}  (n = {cfg.n} beads, step {cfg.step:g} s, t_end {cfg.horizon():g} s)",
-        f"controller    law {cfg.law}, k1 = {g['k1']:.6g} N/m, k2 = {g['k2']:.6g} N s/m "
-        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s",
-        f"run           {res.message}",
-        f"wall          {res.wall:.3f} s ({1e6 * res.wall / max(res.steps, 1):.1f} us/step, "
-        f"{res.t_end / res.wall if res.wall > 0 else math.inf:.0f}x real time)",
-        f"J_E [J s]     {res.J_E:.10g}" + ("" if not res.diverged else f"  (at divergence: {res.J_E_partial:.6g})"),
-        f"J_L [J s]     {res.J_L:.10g}" + ("" if not res.diverged else f"  (at divergence: {res.J_L_partial:.6g})"),
-        f"F_act [N]     {res.F_min:.6g} .. {res.F_max:.6g}",
-    ]
-    if res.recording:
-        size = Path(res.recording).stat().st_size if Path(res.recording).exists() else 0
-        lines.append(f"recording     {res.recording} ({size / 1e6:.2f} MB)")
-    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         return err(str(e).splitlines()[0] if str(e) else type(e).__name__)
     finally:
         clear_cache()  # free the FMU instance now, not during interpreter shutdown
-    print(_fmt_summary(cfg, res))
+    print(format_summary(cfg, res))
     if res.diverged:
         print(f"tether simulate: the run diverged at t = {res.diverged_at:g} s", file=sys.stderr)
         return EXIT_DIVERGED
