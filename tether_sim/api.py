@@ -16,11 +16,15 @@ import os
 import shutil
 import warnings as _warnings
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from tether_sim.errors import NotAvailableError, RunError, TetherError, UsageError
 from tether_sim.results import (Aim, Entry, MonteCarlo, Optimisation, Recorded, Report, Run,
                                 temporary_recording)
+
+if TYPE_CHECKING:  # pragma: no cover - for the type hints only
+    from cosim.config import RunConfig
+
 
 
 class TetherWarning(UserWarning):
@@ -87,12 +91,18 @@ def _gains(gains) -> dict:
     return {"k1n": float(g[0]), "k2n": float(g[1])}
 
 
-def config(scenario, *, set=None, law: str | None = None, gains=None, t_end: float | None = None,
-           step: float | None = None, _command: str = "simulate", _code: int = 2, **options):
+def config(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None,
+           law: str | None = None, gains: Mapping[str, float] | tuple[float, float] | None = None,
+           t_end: float | None = None, step: float | None = None, **options) -> RunConfig:
     """The validated :class:`cosim.config.RunConfig` of a run, built by the command's
     :func:`cosim.config.config_from_args` from the same options as :func:`simulate` (a
     ``RunConfig`` is validated and returned, with ``t_end``/``step`` replaced if given).
     :class:`UsageError` with the command's message on bad input."""
+    return _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, **options)
+
+
+def _config(scenario, *, set=None, law=None, gains=None, t_end=None, step=None, _command: str = "simulate",
+            _code: int = 2, **options) -> RunConfig:
     from cosim.config import RunConfig, config_from_args
 
     if isinstance(scenario, RunConfig):
@@ -157,7 +167,7 @@ def _live_view(live):
     return live
 
 
-def simulate(scenario, *, set: Mapping[str, Any] | Sequence[str] | None = None, law: str | None = None,
+def simulate(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None, law: str | None = None,
              gains: Mapping[str, float] | tuple[float, float] | None = None, t_end: float | None = None,
              step: float | None = None, record: str | os.PathLike | bool | None = None, live: Any = None,
              record_every: int = 1, overwrite: bool = False, progress: bool = False, **options) -> Run:
@@ -207,7 +217,7 @@ def simulate(scenario, *, set: Mapping[str, Any] | Sequence[str] | None = None, 
     from msgs_conv.writer import RecordingWriteError
 
     cmd = "simulate"
-    cfg = config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, **options)
+    cfg = _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, **options)
     if live is not None and live is not False:
         live = _live_view(live)
     if not (isinstance(record_every, int) and record_every >= 1):
@@ -234,7 +244,9 @@ def _drop(tmp):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def run_live(scenario, *, set=None, law: str | None = None, gains=None, t_end: float | None = None,
+def run_live(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None,
+             law: str | None = None, gains: Mapping[str, float] | tuple[float, float] | None = None,
+             t_end: float | None = None,
              step: float | None = None, record: str | os.PathLike | bool | None = None, overwrite: bool = False,
              timeout: float = 5.0, discovery_timeout: float = 30.0, domain: int | None = None,
              controller_log_level: str = "warn", progress: bool = False, **options) -> Run:
@@ -252,7 +264,8 @@ def run_live(scenario, *, set=None, law: str | None = None, gains=None, t_end: f
     from cosim.live import run_live as _run_live
 
     cmd, code = "run", 1
-    cfg = config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, _command=cmd, _code=code, **options)
+    cfg = _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, _command=cmd, _code=code,
+                  **options)
     path, tmp = _record_place(record, cfg.scenario, overwrite, cmd, code)
     try:
         res = _run_live(cfg, path, timeout=timeout, discovery_timeout=discovery_timeout, progress=progress,
@@ -337,7 +350,8 @@ def _error(e, command, code, prefix_error=True, cls=None):
     return cls(msg, command=command, exit_code=code, line=line.splitlines()[0] if line else line)
 
 
-def optimise(scenario, *, set=None, law: str | None = None, t_end: float | None = None, step: float | None = None,
+def optimise(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None,
+             law: str | None = None, t_end: float | None = None, step: float | None = None,
              criterion: str = "J_L", start: tuple[float, float] | None = None,
              bounds: Sequence[float] | None = None, scale: tuple[float, float] | None = None, fd: str = "forward",
              fd_step: float | None = None, maxiter: int = 40, ftol: float = 1e-7, robust: bool = False,
@@ -372,7 +386,7 @@ def optimise(scenario, *, set=None, law: str | None = None, t_end: float | None 
                     maxiter=maxiter, workers=workers, scheduler=scheduler, output=output, progress=progress,
                     **options)
     try:
-        base = config(scenario, set=set, law=law, t_end=t_end, step=step, _command=cmd, **options)
+        base = _config(scenario, set=set, law=law, t_end=t_end, step=step, _command=cmd, **options)
         prob = O.make_problem(base, criterion=criterion, start=O.DEFAULT_START if start is None else start,
                               bounds=O.DEFAULT_BOUNDS if bounds is None else bounds,
                               scale=O.DEFAULT_SCALE if scale is None else scale,
@@ -412,7 +426,7 @@ def _aim(scenario, *, target, aim_start, maxiter, workers, scheduler, output, pr
         target = f"perigee={target!r}"
     try:
         tgt = A.parse_target(target)
-        base = config(scenario, _command=cmd, **run)
+        base = _config(scenario, _command=cmd, **run)
         outdir = check_output_dir(Path(output), "-o folder") if output is not None else None
     except TetherError as e:
         raise _error(e, cmd, 2, False) from e.__cause__
@@ -440,7 +454,9 @@ def _aim(scenario, *, target, aim_start, maxiter, workers, scheduler, output, pr
     return Aim(res, files)
 
 
-def montecarlo(scenario, runs: int = 64, *, set=None, law: str | None = None, gains=None,
+def montecarlo(scenario: str | RunConfig, runs: int = 64, *, set: Mapping[str, Any] | Sequence[str] | None = None,
+               law: str | None = None,
+               gains: Mapping[str, float] | tuple[float, float] | None = None,
                t_end: float | None = None, step: float | None = None, seed: int = 0,
                sigmas: Mapping[str, float] | None = None, beta: float = 100.0, atmosphere: str = "msis-table",
                max_days: float = 30.0, workers: int | None = None, scheduler: Any = None,
@@ -462,7 +478,7 @@ def montecarlo(scenario, runs: int = 64, *, set=None, law: str | None = None, ga
 
     cmd = "montecarlo"
     try:
-        cfg = config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, _command=cmd, **options)
+        cfg = _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, _command=cmd, **options)
         sig = MC.sigmas_for(cfg, dict(sigmas or {}))
         if not (isinstance(runs, int) and runs >= 2):
             raise ValueError(f"--runs must be >= 2, not {runs}")
