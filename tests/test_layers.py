@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-UPPER = ("analysis", "optimisation", "tether_cli")
+UPPER = ("analysis", "optimisation", "tether_cli", "tether_sim")
 LOWER = ("fmu_tether", "msgs_conv", "ros_nodes")
 
 PROBE = r"""
@@ -59,6 +59,17 @@ def test_the_probe_sees_an_upward_import():
     imports analysis.report (an import the probe must report)."""
     assert "analysis.report" in _imported("analysis.plots", UPPER)
     assert "cosim.loop" in _imported("tether_cli.cmd_simulate", ("cosim",))
+
+
+def test_only_the_cli_may_import_the_python_api():
+    """tether_sim (the Python API) is the top of the graph, beside the CLI: no library package
+    imports it (it may import them all)."""
+    for pkg in ("analysis", "optimisation"):
+        r = subprocess.run([sys.executable, "-c", PROBE % (("tether_sim",),), *_modules(pkg)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=180)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert json.loads(r.stdout.strip().splitlines()[-1]) == [], pkg
+    assert "tether_sim.api" in _imported("tether_sim", ("tether_sim",))
 
 
 def test_the_launcher_does_not_load_rclpy():
