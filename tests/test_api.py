@@ -87,6 +87,7 @@ def test_run_data_are_the_recording(pair):
     assert df.attrs["units"]["r_P"] == "m" and df.attrs["units"]["J_L"] == "J.s"
     assert run.criteria["J_L"] == float(out["J_L"][-1]) and run.criteria["J_E"] == float(out["J_E"][-1])
     assert f"J_L [J s]     {run.criteria['J_L']:.10g}" in r.stdout  # what the command printed
+    assert str(run).splitlines()[:3] == r.stdout.splitlines()[:3]  # scenario, controller, run lines
     b = rec.series(T.BEADS)
     beads = run.beads
     assert beads.dims == ("t", "bead", "axis") and beads.shape == (len(b["t"]), 20, 3)
@@ -165,15 +166,26 @@ def test_divergence_is_returned_and_check_raises_like_exit_3(tmp_path):
     assert ei.value.exit_code == 3 and ei.value.line == r.stderr.strip().splitlines()[-1]
 
 
-def test_live_is_passed_or_refused_clearly():
+def test_live_is_passed_through_or_refused_clearly(tmp_path):
+    """live= is tether simulate --live where the live view is installed (the run is the same bit for
+    bit, bad options get the command's line), else a NotAvailableError (a NotImplementedError)."""
     try:
         import cosim.liveview  # noqa: F401
     except ImportError:
         with pytest.raises(ts.NotAvailableError, match="live view") as ei:
             ts.simulate("backswing", t_end=1, live=True, record=False)
-        assert isinstance(ei.value, NotImplementedError)
-    else:  # pragma: no cover - where the live view exists it is passed through
-        pytest.skip("live view installed: covered by its own tests")
+        assert isinstance(ei.value, NotImplementedError) and ei.value.exit_code == 2
+        return
+    r = tether("simulate", "backswing", "--t-end", "1", "--pace", "-1", "--no-progress")
+    with pytest.raises(ts.UsageError) as ei:
+        ts.simulate("backswing", t_end=1, live={"pace": -1.0})
+    assert (ei.value.line, ei.value.exit_code) == (r.stderr.strip().splitlines()[-1], r.returncode)
+    seen = ts.simulate("backswing", t_end=2, live="127.0.0.1:0", record=tmp_path / "live.mcap")
+    plain = ts.simulate("backswing", t_end=2, record=tmp_path / "plain.mcap")
+    a, _ = read_mcap(tmp_path / "live.mcap")
+    b, _ = read_mcap(tmp_path / "plain.mcap")
+    assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
+    assert seen.criteria == {k: v for k, v in plain.criteria.items()}
 
 
 def test_config_and_options_are_the_commands():

@@ -158,13 +158,29 @@ def _record_place(record, scenario: str, overwrite: bool, command: str, code: in
 
 
 def _live_view(live):
-    """``live=``: the live view of a running simulation, where this installation has one."""
+    """``live=`` as the command's ``--live`` options: True (``--live``: ws://127.0.0.1:8765),
+    ``"HOST:PORT"``, a dict of ``live``, ``pace``, ``rate``, ``start_paused`` or a
+    ``cosim.liveview.LiveOptions``; the checked options (ValueError with the command's message).
+    :class:`NotAvailableError` where this installation has no live view."""
     try:
-        from cosim import liveview  # noqa: F401  (the --live view of tether simulate)
+        from cosim import liveview as LV
     except ImportError:
         raise NotAvailableError("live=: this installation has no live view (tether simulate --live)",
                                 command="simulate") from None
-    return live
+    if isinstance(live, LV.LiveOptions):
+        opts = live
+    elif live is True:
+        opts = LV.LiveOptions(live="127.0.0.1:8765")
+    elif isinstance(live, str):
+        opts = LV.LiveOptions(live=live)
+    elif isinstance(live, Mapping):
+        d = dict(live)
+        d.setdefault("live", "127.0.0.1:8765" if "pace" not in d else None)
+        opts = LV.LiveOptions(**d)
+    else:
+        raise ValueError(f"live= must be True, 'HOST:PORT', a dict of live/pace/rate/start_paused or "
+                         f"LiveOptions, not {live!r}")
+    return opts.check()
 
 
 def simulate(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None, law: str | None = None,
@@ -194,8 +210,10 @@ def simulate(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str
         a path: the MCAP recording to write (refused if it exists unless ``overwrite``);
         False: no recording (fastest: criteria only).
     live
-        the live view of the run (``tether simulate --live``), where installed; else
-        :class:`NotAvailableError`.
+        the live view of the run (``tether simulate --live``: Foxglove over WebSocket): True
+        (ws://127.0.0.1:8765), ``"HOST:PORT"`` (port 0: a free one), or a dict of ``live``,
+        ``pace`` (X times real time), ``rate`` [Hz], ``start_paused``; where this installation
+        has no live view, :class:`NotAvailableError`.
     record_every
         record the state topics every that many steps (``--record-every``).
     **options
@@ -218,13 +236,23 @@ def simulate(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str
 
     cmd = "simulate"
     cfg = _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, **options)
-    if live is not None and live is not False:
-        live = _live_view(live)
     if not (isinstance(record_every, int) and record_every >= 1):
         raise UsageError("--record-every must be >= 1", command=cmd)
+    opts = None
+    if live is not None and live is not False:
+        try:
+            opts = _live_view(live)
+        except ValueError as e:
+            raise UsageError(str(e), command=cmd) from e
     path, tmp = _record_place(record, cfg.scenario, overwrite, cmd, 2)
-    kw = {"live": live} if live not in (None, False) else {}
+    server = None
     try:
+        kw = {}
+        if opts is not None and opts.active:  # as tether simulate --live: the server, the loop's observer
+            from cosim.liveview import LiveView, start_server
+
+            server = start_server(opts, prog="tether simulate")
+            kw["observer"] = LiveView(server, opts.pace, opts.rate)
         res = loop.simulate(cfg, record=path, progress=progress, record_every=record_every,
                             overwrite=overwrite or tmp is not None, **kw)
     except RecordingWriteError as e:  # disk full, another run on the same path
@@ -236,6 +264,9 @@ def simulate(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str
     except BaseException:
         _drop(tmp)
         raise
+    finally:
+        if server is not None:
+            server.close()
     return Run(cfg, res, path, source=cmd, temporary=tmp)
 
 

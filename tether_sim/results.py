@@ -246,6 +246,14 @@ class Run(Recorded):
 
         return entry(self, **options)
 
+    def __str__(self) -> str:
+        """The summary ``tether simulate`` prints (a live run: the last line of ``tether run``)."""
+        if hasattr(self.result, "J_E"):
+            from cosim.loop import format_summary
+
+            return format_summary(self.config, self.result)
+        return self.result.summary_line(self.config.step)
+
     def __repr__(self) -> str:
         c = self.criteria
         return (f"<Run {self.config.scenario} ({self.source}): {self.status}, t_end {self.config.horizon():g} s, "
