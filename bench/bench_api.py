@@ -8,7 +8,8 @@ Two cases: with a recording (``-o REC.mcap`` / ``record=path``) and without (``r
 the command runs without ``-o``). Prints, per case, the median and the minimum wall time of each
 side and the ratios API/command (median of the per-pair ratios, and min/min); the target is
 <= 1.01. Also printed: the bare :func:`cosim.loop.simulate` alone (no option parsing, no output
-check) and the time of reading ``Run.outputs`` afterwards (not part of the run). The pairs
+check), the fixed cost of a call measured on one-step runs (many repeats: robust under load)
+as a share of the full run, and the time of reading ``Run.outputs`` afterwards (not part of the run). The pairs
 alternate their order, so a load change hits both sides alike; on a loaded machine use more
 repeats.
 """
@@ -29,6 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="backswing")
     ap.add_argument("--t-end", type=float, default=200.0)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--fixed-repeats", type=int, default=200, help="one-step runs for the fixed cost of a call")
     a = ap.parse_args(argv)
 
     import tether_sim as ts
@@ -70,8 +72,10 @@ def main(argv=None) -> int:
         f(False)
     print(f"{a.scenario}, t_end {a.t_end:g} s at 0.01 s ({round(a.t_end / 0.01)} steps), {a.repeats} interleaved "
           f"repeats (the machine may be loaded: the ratios are what counts)")
+    tc_all = {}
     for record in (True, False):
         tc, ta, tb, ratios = [], [], [], []
+        tc_all[record] = tc
         for i in range(a.repeats):
             order = (command, api, bare) if i % 2 == 0 else (bare, api, command)
             got = {}
@@ -87,8 +91,28 @@ def main(argv=None) -> int:
         print(f"{name}: command median {statistics.median(tc):.4f} s (min {min(tc):.4f}), "
               f"API median {statistics.median(ta):.4f} s (min {min(ta):.4f}), "
               f"bare loop.simulate median {statistics.median(tb):.4f} s (min {min(tb):.4f})")
-        print(f"    API/command: median of pair ratios {statistics.median(ratios):.4f}, min/min {min(ta) / min(tc):.4f}; "
-              f"API/bare min/min {min(ta) / min(tb):.4f}")
+        print(f"    API/command: median of pair ratios {statistics.median(ratios):.4f}, "
+              f"min/min {min(ta) / min(tc):.4f}; API/bare min/min {min(ta) / min(tb):.4f}")
+    # the fixed cost of a call (option handling, config, output check, Run object): one-step runs,
+    # many repeats, medians; as a share of the full run's median time this is the API's overhead
+    fixed = {}
+    one = dict(scenario=a.scenario, t_end=0.01)
+    for side in ("command", "api"):
+        ts_ = []
+        for i in range(a.fixed_repeats):
+            t0 = time.perf_counter()
+            if side == "command":
+                args = parser.parse_args(["simulate", a.scenario, "--t-end", "0.01"])
+                loop.simulate(config_from_args(args), record=None, progress=False, record_every=1, overwrite=False)
+            else:
+                ts.simulate(one["scenario"], t_end=one["t_end"], record=False)
+            ts_.append(time.perf_counter() - t0)
+        fixed[side] = statistics.median(ts_)
+    extra = fixed["api"] - fixed["command"]
+    full = statistics.median(tc_all[False])
+    print(f"fixed cost of a call (one-step runs, median of {a.fixed_repeats}): "
+          f"command {fixed['command'] * 1e3:.3f} ms, API {fixed['api'] * 1e3:.3f} ms: the API adds {extra * 1e3:.3f} ms = {extra / full * 100:.3f} % of the "
+          f"{a.t_end:g} s run ({full:.3f} s)")
     t0 = time.perf_counter()
     _, run = api(True)
     t1 = time.perf_counter()

@@ -294,4 +294,5 @@ def test_run_live_is_tether_run_and_equals_simulate(tmp_path):
     assert live.outputs.equals(off.outputs)
     with pytest.raises(ts.UsageError) as ei:
         ts.run_live("backswing", t_end=3, timeout=0, record=False)
-    assert ei.value.exit_code == 1 and ei.value.line == "tether run: error: --timeout and --discovery-timeout must be > 0 s"
+    assert ei.value.exit_code == 1
+    assert ei.value.line == "tether run: error: --timeout and --discovery-timeout must be > 0 s"
