@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     one = dict(scenario=a.scenario, t_end=0.01)
     for side in ("command", "api"):
         ts_ = []
-        for i in range(a.fixed_repeats):
+        for _ in range(a.fixed_repeats):
             t0 = time.perf_counter()
             if side == "command":
                 args = parser.parse_args(["simulate", a.scenario, "--t-end", "0.01"])

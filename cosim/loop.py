@@ -25,8 +25,8 @@ last good state [s], and ``J_E = J_L = +inf``; the values reached are kept in
 ``J_E_partial``/``J_L_partial``. An interruption (KeyboardInterrupt, or whatever exception
 ``check`` raises) finishes the recording with status "interrupted" and propagates.
 
-Re-use: :func:`simulate` takes the plant from :func:`cosim.plants.plant_for` (cached, rewound
-to t = 0 by ``set_state``).
+Re-use: :func:`simulate` borrows the plant from :data:`cosim.plants.POOL` for the run (kept loaded,
+rewound to t = 0 by ``set_state``), or rewinds the plant it is given.
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cosim.config import RunConfig, controller_parameters, step_ns
-from cosim.plants import plant_for
+from cosim.plants import checkout
 from cosim.recorder import Recorder
 from cosim.transport import InProcess, Transport, TransportError
 from fmu_tether.host import PlantError
@@ -233,7 +233,11 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
     if not (isinstance(record_every, int) and record_every >= 1):
         raise ValueError(f"record_every must be an integer >= 1, not {record_every!r}")
     transport = InProcess(controller_parameters(cfg))
-    plant = plant_for(cfg, plant)
+    with checkout(cfg, plant) as plant:
+        return _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite)
+
+
+def _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite):
     N = cfg.n_steps()
     rec = Recorder(record, cfg, plant, SOURCE, record_every, overwrite) if record is not None else None
     bar = None
@@ -262,7 +266,8 @@ def format_summary(cfg: RunConfig, res: SimResult) -> str:
     lines = [
         f"scenario      {cfg.scenario}  (n = {cfg.n} beads, step {cfg.step:g} s, t_end {cfg.horizon():g} s)",
         f"controller    law {cfg.law}, k1 = {g['k1']:.6g} N/m, k2 = {g['k2']:.6g} N s/m "
-        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s",
+        f"(k1/c1 = {k1n:.6g}, k2/d1 = {k2n:.6g}), tau = {cfg.tau:g} s" if math.isfinite(k2n) else
+        f"(k1/c1 = {k1n:.6g}; D_T = 0, so no k2/d1), tau = {cfg.tau:g} s",
         f"run           {res.message}",
         f"wall          {res.wall:.3f} s ({1e6 * res.wall / max(res.steps, 1):.1f} us/step, "
         f"{res.t_end / res.wall if res.wall > 0 else math.inf:.0f}x real time)",

@@ -121,7 +121,7 @@ def test_dataframe_columns_follow_a_set_override(tmp_path):
     soft = ts.simulate("backswing", t_end=5, record=False)
     assert stiff.recording is None and stiff.criteria["J_E"] != soft.criteria["J_E"]
     with pytest.raises(ts.UsageError, match="not recorded"):
-        stiff.outputs
+        _ = stiff.outputs
 
 
 def test_errors_are_the_commands_lines_and_exit_codes(tmp_path):

@@ -39,18 +39,20 @@ def kernel(tmp_path_factory):
     (spec / "kernel.json").write_text(json.dumps({
         "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
         "display_name": "tether-sim (venv)", "language": "python"}))
-    old = os.environ.get("JUPYTER_PATH")
-    os.environ["JUPYTER_PATH"] = str(d) + (os.pathsep + old if old else "")
-    os.environ.setdefault("PYTHONPATH", str(ROOT))
+    old = {k: os.environ.get(k) for k in ("JUPYTER_PATH", "PYTHONPATH")}
+    os.environ["JUPYTER_PATH"] = str(d) + (os.pathsep + old["JUPYTER_PATH"] if old["JUPYTER_PATH"] else "")
+    os.environ.setdefault("PYTHONPATH", str(ROOT))  # the kernel imports this checkout, as the tests do
     try:
         yield "tether-sim"
     finally:
-        if old is None:
-            os.environ.pop("JUPYTER_PATH", None)
-        else:
-            os.environ["JUPYTER_PATH"] = old
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
+@pytest.mark.proc  # the kernel is a process
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_top_to_bottom(path, kernel, tmp_path):
     import nbformat

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from tether_cli.outputs import OutputError, check_output_dir
+from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -46,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _err(msg: str) -> int:
     print(f"tether entry: error: {msg}", file=sys.stderr)
-    return 2
+    return EXIT_USAGE
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     except BrokenPipeError:
         sys.stderr.close()
-    return 0
+    return EXIT_OK
 
 
 def main(argv=None) -> int:

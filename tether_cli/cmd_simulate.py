@@ -12,14 +12,13 @@ import argparse
 import sys
 
 from cosim.config import add_run_arguments, config_from_args
+from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 from cosim.loop import format_summary, simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
 from msgs_conv.writer import RecordingWriteError
 from tether_cli.outputs import OutputError, check_output_file
-
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -17,12 +17,14 @@ the same input. The library's own exception (``ParameterError``, ``OutputError``
 """
 from __future__ import annotations
 
+from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_USAGE
+
 
 class TetherError(Exception):
     """An error of a :mod:`tether_sim` call: ``str(e)`` is the command's one-line message,
     :attr:`line` the whole line it prints on stderr, :attr:`exit_code` its exit code."""
 
-    exit_code: int = 1
+    exit_code: int = EXIT_ERROR
 
     def __init__(self, message: str, *, command: str | None = None, exit_code: int | None = None,
                  line: str | None = None):
@@ -40,19 +42,19 @@ class TetherError(Exception):
 class UsageError(TetherError, ValueError):
     """Bad input (an option, a plant parameter, an output place, an unreadable recording)."""
 
-    exit_code = 2
+    exit_code = EXIT_USAGE
 
 
 class RunError(TetherError, RuntimeError):
     """A run that could not be done (a recording not written, a worker died, a live run failed)."""
 
-    exit_code = 1
+    exit_code = EXIT_ERROR
 
 
 class DivergedError(RunError):
     """The run diverged (:meth:`tether_sim.Run.check`); ``diverged_at`` [s] the last good state."""
 
-    exit_code = 3
+    exit_code = EXIT_DIVERGED
 
     def __init__(self, message: str, *, diverged_at: float | None = None, **kw):
         super().__init__(message, **kw)
@@ -62,7 +64,7 @@ class DivergedError(RunError):
 class NotAvailableError(TetherError, NotImplementedError):
     """A feature this installation does not provide."""
 
-    exit_code = 2
+    exit_code = EXIT_USAGE
 
 
 __all__ = ["TetherError", "UsageError", "RunError", "DivergedError", "NotAvailableError"]
