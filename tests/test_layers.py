@@ -25,7 +25,7 @@ FLOORS = {
     "cosim": 3,
     "analysis": 4, "ros_nodes": 4,
     "optimisation": 5,
-    "tether_cli": 6,
+    "tether_cli": 6, "tether_sim": 6,  # the CLI and the Python API: the top, beside each other
 }
 
 PROBE = r"""
