@@ -16,7 +16,7 @@ safe in worker processes), writes a PNG when ``path`` is given, and returns the
 * :func:`plot_deployment` -- a deployment mission: deployed length L(t), the swing angle
   (station-capsule chord from the local vertical), the winch-segment tension, and the capsule's
   path relative to the station in the orbital plane
-* :func:`plot_run` -- the figures that fit a run's scenario, into a directory
+* :func:`run_figures` / :func:`plot_run` -- the figures that fit a run's scenario (as Figures / into a directory)
 """
 from __future__ import annotations
 
@@ -268,6 +268,18 @@ def plot_deployment(run, path=None) -> Figure:
     a4.grid(alpha=0.3)
     a4.legend(loc="best", fontsize=8)
     return _save(fig, path)
+
+
+def run_figures(run) -> list[tuple[str, Figure]]:
+    """The figures that fit ``run``'s scenario as ``[(suffix, Figure)]`` (what :func:`plot_run`
+    writes): stationkeeping -> ``stationkeeping`` + ``energy``; anything else -> ``swing``
+    (depth, u, w, angles) + ``energy``; a run with a pay-out also ``deployment``."""
+    run = _as_run(run)
+    figs = [("stationkeeping", plot_stationkeeping(run)) if run.scenario == "stationkeeping"
+            else ("swing", plot_swing(run)), ("energy", plot_energy(run))]
+    if is_deployment(run):
+        figs.append(("deployment", plot_deployment(run)))
+    return figs
 
 
 def planned_figures(run, outdir, stem: str | None = None) -> list[tuple[Path, object]]:
