@@ -212,6 +212,7 @@ def test_streamed_reading_gives_the_eager_series(monkeypatch, release_rec):
             b.messages("/tether/beads")
 
 
+@pytest.mark.proc  # the bench's measure() starts the reading process
 def test_streamed_reading_memory_bound(tmp_path):
     """A synthetic ~27 MB (uncompressed) recording read in a fresh process: the streamed peak
     stays within the documented bound (imports + 2 x decoded + batch + chunk, with 30 MB of
