@@ -84,7 +84,7 @@ def case1(repeat: int) -> None:
         out = np.zeros(L.n_outputs(n) + 64)
         for _ in range(steps):
             dyn.rk4_advance(y, m.p, np.zeros(L.N_INPUT), n, 1.0, nsub, buf)
-            dyn.compute_outputs_level(y, m.p, 0.0, n, m.l_S_eq, out, dyn.OUT_ALL)
+            dyn.compute_outputs_work(y, m.p, 0.0, n, m.l_S_eq, out, dyn.OUT_ALL, m.buf[5])
     kernel_outputs()
     t_kout = best_of(kernel_outputs, repeat)
 
@@ -130,7 +130,7 @@ def case2(repeat: int) -> None:
         out = np.zeros(L.n_outputs(n))
         for _ in range(steps):
             m.advance(h, 0.0)
-            dyn.compute_outputs_level(m.y, m.p, m.F_act, n, m.l_S_eq, out, dyn.OUT_SENSORS)
+            dyn.compute_outputs_work(m.y, m.p, m.F_act, n, m.l_S_eq, out, dyn.OUT_SENSORS, m.buf[5])
 
     def bare_kernel():
         m = TetherModel(values, n)

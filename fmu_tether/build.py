@@ -36,7 +36,7 @@ HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "TetherPlant"
 #: model sources bundled into the FMU (the package's __init__ is generated)
 SOURCES = ("layout.py", "params.py", "dynamics.py", "model.py", "slave.py", "numba_cache.py",
-           "pythonfmu_exit.py")
+           "pythonfmu_exit.py", "environment.py")
 FMU_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
 _GUID_NAMESPACE = uuid.UUID("5a0d8f2e-7c1b-4e2a-9d3f-1b6c0e4a7f21")

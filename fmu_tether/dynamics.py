@@ -8,7 +8,9 @@ point); it carries ``T = EA_T*eps + D_T*deps (+ F_act for j = 0)``, clipped at z
 
 Gravity: point-mass Earth; the rigid bodies get the second-order (gravity-gradient)
 potential ``-(mu/2R^3)(tr I - 3 e.I.e)``, its torque *and* its (tiny) force, so that the
-total energy :func:`mechanical_energy` is exactly what the equations conserve.
+total energy :func:`mechanical_energy_work` is exactly what the equations conserve. With
+``gravity = j2`` every body and bead also feels J2; with an atmosphere, drag acts on the
+segments and on both bodies (:func:`deriv`).
 
 State and parameter layouts: :mod:`fmu_tether.layout`.
 """
@@ -19,7 +21,27 @@ import math
 import numba as nb
 import numpy as np
 
-from . import layout as L
+from . import layout as _layout
+
+
+def _compiled_layout(mod):
+    """A module-like copy of :mod:`fmu_tether.layout` (plain data, no compiler) whose offset
+    functions are numba-compiled, so the kernels can call them; numba resolves a module's
+    attributes when it compiles."""
+    import types
+
+    m = types.ModuleType(mod.__name__ + "_njit")
+    for k, v in vars(mod).items():
+        if k.startswith("__"):
+            continue
+        if callable(v) and (k.startswith("off_") or k in ("n_bodies", "state_size")):
+            v = nb.njit(cache=True, inline="always")(v)
+        setattr(m, k, v)
+    return m
+
+
+#: the layout with compiled offset functions (for the kernels; Python may use either)
+L = _compiled_layout(_layout)
 
 # output indices as module constants (numba folds them): O_l_S, O_dl_S, ...
 for _name, _i in L.O.items():
@@ -177,7 +199,7 @@ def _momentum_flux(y, n, Q0, m_b, mu, dy, gS):
     return P_mass
 
 
-#: modes of :func:`deriv_mode`
+#: modes of :func:`deriv`
 MODE_BILATERAL, MODE_STATE, MODE_FROZEN = 0, 1, 2
 #: segment regimes (slack on): slack (l <= l0, carries nothing), pulling (l > l0, T = f > 0),
 #: taut but unloading faster than it can pull (l > l0, f <= 0: carries nothing, keeps W_T)
@@ -185,34 +207,116 @@ REG_SLACK, REG_PULL, REG_UNLOAD = 0, 1, 2
 
 
 @nb.njit(**_JIT)
-def deriv(t, y, p, u, n, dy, work):
-    """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
-    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads; ``work``: scratch, len >= 64. Every
-    segment's regime follows from the state (:func:`deriv_mode`, MODE_STATE); the integrator
-    freezes the regimes inside a step and locates their switches (:func:`rk4_step_events`)."""
-    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
-    deriv_mode(t, y, p, u, n, dy, work, mode, work[64:64], work[64:64], work[64:64])
+def first_segment(y, n):
+    """Index of the first segment still attached: 1 once the tether was cut at the deployer
+    (``DSC_CUT``: segment 0, station to bead 1, carries nothing), else 0."""
+    return 1 if y[L.off_dsc(n) + L.DSC_CUT] > 0.5 else 0
 
 
 @nb.njit(**_JIT)
-def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
+def _j2_accel(x0, x1, x2, r2, r, p):
+    """J2 part of the gravitational acceleration at x [m] (|x|^2 = r2, |x| = r) [m/s^2]:
+    ``-(3 mu J2 R^2 / 2 r^5) ((1 - 5 z^2/r^2) x + 2 z k)``, z = x.k, k the Earth's axis in N."""
+    k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
+    z = x0 * k0 + x1 * k1 + x2 * k2
+    c = -1.5 * p[L.P_MU] * p[L.P_J2R2] / (r2 * r2 * r)
+    a = c * (1.0 - 5.0 * z * z / r2)
+    b = 2.0 * c * z
+    return a * x0 + b * k0, a * x1 + b * k1, a * x2 + b * k2
+
+
+@nb.njit(**_JIT)
+def _j2_potential(x0, x1, x2, p):
+    """J2 part of the gravitational potential per unit mass at x [J/kg]:
+    ``(mu J2 R^2 / 2 r^3) (3 z^2/r^2 - 1)``."""
+    r2 = x0 * x0 + x1 * x1 + x2 * x2
+    r = math.sqrt(r2)
+    z = x0 * p[L.P_KN] + x1 * p[L.P_KN + 1] + x2 * p[L.P_KN + 2]
+    return 0.5 * p[L.P_MU] * p[L.P_J2R2] / (r2 * r) * (3.0 * z * z / r2 - 1.0)
+
+
+@nb.njit(**_JIT)
+def density(x0, x1, x2, r, p):
+    """Air density [kg/m^3] at x [m] (|x| = r) of the tabulated atmosphere: ln(rho) linear in
+    the altitude between the table's nodes, above the last node continued with the top
+    layer's slope, below the first node constant; times ``density_scale``. Altitude above the
+    WGS84 ellipsoid, ``h = r - b / sqrt(1 - e^2 cos^2(lat_c))`` (the ellipsoid's radius at the
+    point's geocentric latitude lat_c; within ~5 m of the geodetic height in low orbit)."""
+    s = (x0 * p[L.P_KN] + x1 * p[L.P_KN + 1] + x2 * p[L.P_KN + 2]) / r
+    h = r - p[L.P_RB] / math.sqrt(1.0 - p[L.P_E2] * (1.0 - s * s))
+    q = (h - p[L.P_ATM_H0]) / p[L.P_ATM_DH]
+    nh = int(p[L.P_ATM_N])
+    t0 = L.P_ATM_TABLE
+    if q <= 0.0:
+        return p[L.P_RHO_SCALE] * math.exp(p[t0])
+    i = int(q)
+    if i >= nh - 1:
+        i = nh - 2
+    w = q - i
+    return p[L.P_RHO_SCALE] * math.exp(p[t0 + i] + w * (p[t0 + i + 1] - p[t0 + i]))
+
+
+@nb.njit(**_JIT)
+def _air_velocity(x0, x1, x2, v0, v1, v2, p):
+    """Velocity [m/s] relative to the co-rotating atmosphere: v - omega_E k x x."""
+    w = p[L.P_OMEGA_E]
+    k0, k1, k2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
+    return v0 - (k1 * x2 - k2 * x1), v1 - (k2 * x0 - k0 * x2), v2 - (k0 * x1 - k1 * x0)
+
+
+@nb.njit(**_JIT)
+def _body_drag(y, n, ib, CdA, p, F):
+    """Flat-plate drag ``-1/2 rho CdA |v_rel| v_rel`` on body ib's CM, added to F [N]; returns
+    its power F.v [W] (<= 0 in a still atmosphere)."""
+    iv = L.off_v(n)
+    b = 3 * ib
+    x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+    v0, v1, v2 = y[iv + b], y[iv + b + 1], y[iv + b + 2]
+    r = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    w0, w1, w2 = _air_velocity(x0, x1, x2, v0, v1, v2, p)
+    c = -0.5 * density(x0, x1, x2, r, p) * CdA * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    F[0] += c * w0
+    F[1] += c * w1
+    F[2] += c * w2
+    return c * (w0 * v0 + w1 * v1 + w2 * v2)
+
+
+@nb.njit(**_JIT)
+def _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l, rho_ab, p):
+    """Cross-flow drag on a segment (a cylinder of diameter d_T, length l [m], unit vector e
+    from A to B, mean density rho_ab [kg/m^3]): ``-1/2 rho Cd_T d_T l |v_n| v_n`` with v_n the
+    component normal to the segment of its midpoint's velocity relative to the air. Returns
+    half of it (each end's share) [N]."""
+    w0, w1, w2 = _air_velocity(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz),
+                               0.5 * (avx + bvx), 0.5 * (avy + bvy), 0.5 * (avz + bvz), p)
+    we = w0 * ex + w1 * ey + w2 * ez
+    n0, n1, n2 = w0 - we * ex, w1 - we * ey, w2 - we * ez
+    c = -0.25 * rho_ab * p[L.P_CDD_T] * l * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    return c * n0, c * n1, c * n2
+
+
+@nb.njit(**_JIT)
+def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
-    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads, with the segments' regimes chosen by
-    ``mode``. ``work``: scratch, len >= 64.
+    ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads, with the segments' regimes chosen by the
+    mode (:func:`deriv_mode`). ``work``: scratch, len >= 64. The one derivative of the model:
+    the plain steps, the stabilised steps and the slack-event steps all call it.
 
     Tension law (slack on): segment j carries ``T_j = max(0, f_j)`` while ``l_j > l0`` and
     nothing while ``l_j <= l0``, ``f_j = c (l_j - l0) + d ldot_rel (+ F_act for j = 0, winch)``.
     So T jumps from 0 to ``d*ldot`` when a slack segment is stretched through l0 (it does not
     pull before it is taut) and has a kink where f_j crosses 0. Three smooth regimes
-    (REG_SLACK, REG_PULL, REG_UNLOAD) and their event function psi_j (>= 0 inside the regime,
-    strain units): SLACK ``-(l - l0)/l0``, PULL ``min((l - l0)/l0, f/EA)``, UNLOAD
-    ``min((l - l0)/l0, -f/EA)``.
+    (REG_SLACK, REG_PULL, REG_UNLOAD) and their event functions (:func:`segment_regimes`).
 
-    Modes: MODE_BILATERAL (slack off: springs also push; with every segment pulling it is also
-    the frozen law), MODE_STATE (regimes from the state, written to ``reg_out`` if it has room;
-    returns 1.0 if every uncut segment pulls), MODE_FROZEN (regimes read from ``reg_in``, the
-    force law continued smoothly across psi = 0). The regimes alone and the event functions:
-    :func:`segment_regimes`. ``psi_out``: unused (kept for the call signature).
+    Modes, by the arguments' types (numba compiles one variant each, without the other modes'
+    branches): ``reg_in`` and ``reg_out`` None: MODE_BILATERAL (slack off: springs also push;
+    with every segment pulling it is also the frozen law); ``reg_out`` an array: MODE_STATE
+    (regimes from the state, written to ``reg_out`` if it has room); ``reg_in`` an array:
+    MODE_FROZEN (regimes read from ``reg_in``, the force law continued smoothly across psi = 0).
+    Returns 1.0 if every uncut segment pulls (its force law's f and c (l - l0) > 0), else 0.0.
+    If ``rec`` has room (3), the smallest raw ``c (l - l0)`` and ``f`` over the uncut segments
+    and the largest relative velocity 1-norm of their ends go into rec[0:3] (for
+    :func:`_taut_step_certain`).
 
     Variable length (Kim & Vadali 1995 style): the deployed length L is a state; n beads,
     segment unstretched length l0 = L/(n+1), bead mass rho_T*L/n. Paid-out tether leaves the
@@ -221,8 +325,14 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     j+1, carried at the upwind body's velocity, so bead j feels ``Q_{j-1}(v_{j-1} - v_j)``
     (pay-out) or ``|Q_j|(v_{j+1} - v_j)`` (reel-in), the station ``|Q_0|(v_1 - v_S)`` when
     reeling in (nothing when paying out: the tether leaves with its velocity). Total linear
-    momentum changes only by gravity. Segment force ``EA*eps + D*deps`` with
+    momentum changes only by gravity (and drag). Segment force ``EA*eps + D*deps`` with
     ``eps = l/l0 - 1``, ``deps = (dl/dt - l*dl0/dt/l0)/l0``.
+
+    Environment (``env``: None, the default, compiles the vacuum point-mass Earth without a
+    trace of the rest; else the parameter vector, with ``gravity`` and ``atmosphere``): J2 on every
+    body's CM and bead (:func:`_j2_accel`); drag of the co-rotating atmosphere on every uncut
+    segment (:func:`_segment_drag`, half on each end; the density the mean of its ends') and
+    on the station and capsule CMs (:func:`_body_drag`); its power integrates into W_aero.
     """
     nb_ = n + 2
     iv = L.off_v(n)
@@ -230,10 +340,16 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     idep, idsc = L.off_dep(n), L.off_dsc(n)
     mu = p[L.P_MU]
     F_act = u[L.U_F_ACT]
-    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
+    EA, D = p[L.P_EA], p[L.P_D]
     Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
     brake = p[L.P_DEPLOYER] > 0.5
     released = y[idsc + L.DSC_RELEASED] > 0.5
+    j0 = first_segment(y, n)
+    j2 = False
+    atm = False
+    if env is not None:
+        j2 = env[L.P_GRAV] > 0.5
+        atm = env[L.P_ATM] > 0.5
     l0dot = Ldot / (n + 1)
     moving = Ldot != 0.0  # pay-out / reel-in terms (skipped at fixed length: the paper's case)
     inv_l0 = 1.0 / l0
@@ -244,13 +360,13 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     att_P, vatt_P = work[24:27], work[27:30]
     F_S, F_P = work[30:33], work[33:36]  # tether force at the attachment points (N frame)
     tau_S, tau_P = work[36:39], work[39:42]
-    G_S, G_P = work[42:45], work[45:48]  # gravity forces on the rigid bodies
+    G_S, G_P = work[42:45], work[45:48]  # gravity (and drag) forces on the rigid bodies
     for k in range(30, 48):
         work[k] = 0.0
     _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
-    all_pull = True  # MODE_STATE: every (uncut) segment pulling
+    all_pull = True  # every (uncut) segment pulling
     # velocities -> position rates
     for k in range(3 * nb_):
         dy[k] = y[iv + k]
@@ -258,7 +374,7 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
     # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
     # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity
-    # + the momentum flux of the tether passing through it.
+    # + the momentum flux of the tether passing through it (+ drag).
     c_seg = EA / l0
     d_seg = D / l0
     inv_mb = 1.0 / m_b
@@ -266,199 +382,16 @@ def deriv_mode(t, y, p, u, n, dy, work, mode, reg_in, reg_out, psi_out):
     P_act = 0.0
     P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
     P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
+    P_aero = 0.0  # power of the drag forces
     stretch = 0.0
     T_exit = 0.0
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
-    n_seg = n if released else n + 1
-    F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
-    for j in range(n + 1):
-        if j == n:
-            bx, by, bz = att_P[0], att_P[1], att_P[2]
-            bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
-        else:
-            b = 3 * (j + 1)
-            bx, by, bz = y[b], y[b + 1], y[b + 2]
-            bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-        dx, dyy, dz = bx - ax, by - ay, bz - az
-        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-        inv_l = 1.0 / l
-        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
-        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
-        f_el = c_seg * (l - l0)
-        f = f_el + d_seg * (ldot - l * l0rate)
-        if j == 0:
-            f += F_par
-        r = REG_PULL
-        if mode != MODE_BILATERAL:
-            if mode == MODE_FROZEN:
-                r = int(reg_in[j])
-            else:
-                r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
-                if r != REG_PULL and j < n_seg:
-                    all_pull = False
-                if j < reg_out.shape[0]:
-                    reg_out[j] = r
-            if r == REG_SLACK:
-                f = 0.0
-                f_el = 0.0
-            elif r == REG_UNLOAD:
-                f = 0.0
-        if released and j == n:  # the capsule's segment is cut
-            f = 0.0
-            f_el = 0.0
-        else:
-            stretch += l - l0
-        if j == 0:
-            T_exit = f
-        # power bookkeeping: total = elastic (conservative) + actuator + rest
-        p_tot = -f * ldot
-        p_act = 0.0
-        if j == 0 and r == REG_PULL:  # a slack or unloading segment carries no F_act
-            p_act = -F_par * ldot
-        P_act += p_act
-        P_rest += p_tot + f_el * ldot - p_act
-        if moving:
-            P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
-        fx, fy, fz = f * ex, f * ey, f * ez
-        if j == 0:
-            F_S[0] += fx
-            F_S[1] += fy
-            F_S[2] += fz
-        else:
-            b = 3 * j  # bead j: this segment pulls it forward, the previous one back
-            x0, x1, x2 = y[b], y[b + 1], y[b + 2]
-            r2 = x0 * x0 + x1 * x1 + x2 * x2
-            k = -mu / (r2 * math.sqrt(r2))
-            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
-            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
-            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
-        pfx, pfy, pfz = fx, fy, fz
-        ax, ay, az = bx, by, bz
-        avx, avy, avz = bvx, bvy, bvz
-    F_P[0] -= pfx
-    F_P[1] -= pfy
-    F_P[2] -= pfz
-    gS = work[48:51]  # momentum flux into the station (reel-in)
-    gS[0] = gS[1] = gS[2] = 0.0
-    P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
-    if moving:
-        P_mass = _momentum_flux(y, n, rho * Ldot, m_b, mu, dy, gS)
-
-    # rigid bodies
-    M_P = p[L.P_MP]
-    _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
-    _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
-    _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
-    _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
-    bS, bP = iv, iv + 3 * (n + 1)
-    for k in range(3):
-        dy[bS + k] = (F_S[k] + G_S[k] + gS[k]) / M_S
-        dy[bP + k] = (F_P[k] + G_P[k]) / M_P
-    _rigid_rates(y, p, n, iqs, iws, L.P_IS, tau_S, dy)
-    _rigid_rates(y, p, n, iqp, iwp, L.P_IP, tau_P, dy)
-
-    # deployment: winch (dL/dt held at the commanded rate, see rk4_advance) or brake spool
-    dy[idep] = Ldot
-    dy[idep + 1] = 0.0
-    if brake:
-        # spool of effective mass m_spool: m_spool d2L/dt2 = T_exit - F_brake while slipping;
-        # it sticks (rate 0) while T_exit <= F_brake and never turns backwards
-        F_b = F_act if F_act > 0.0 else 0.0
-        a = (T_exit - F_b) / p[L.P_MSPOOL]
-        if Ldot <= 0.0 and a < 0.0:
-            a = 0.0
-        if Ld >= p[L.P_LMAX] and a > 0.0:
-            a = 0.0
-        dy[idep + 1] = a
-    for k in range(L.N_DSC):
-        dy[idsc + k] = 0.0
-
-    # integrals: criteria and energy bookkeeping
-    Om = p[L.P_OMEGA]
-    ixP = 3 * (n + 1)
-    XP0, XP1 = y[ixP], y[ixP + 1]
-    VP0, VP1, VP2 = y[iv + ixP], y[iv + ixP + 1], y[iv + ixP + 2]
-    # v_P - Omega e_Z x X_P
-    rv0 = VP0 + Om * XP1
-    rv1 = VP1 - Om * XP0
-    E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
-    W_T = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
-    dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
-    dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
-    d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
-    ddot = (dd0 * dv0 + dd1 * dv1 + dd2 * dv2) / d
-    dy[ii + L.INT_J_E] = E_kin_rel + W_T
-    dy[ii + L.INT_J_L] = 0.5 * M_P * ddot * ddot + W_T
-    dy[ii + L.INT_W_ACT] = P_act
-    dy[ii + L.INT_W_DISS] = -P_rest
-    dy[ii + L.INT_W_REEL] = P_l0
-    dy[ii + L.INT_E_PAID] = P_mass
-    return 1.0 if all_pull else 0.0
-
-
-@nb.njit(**_JIT)
-def _normalise_quaternions(y, n):
-    for iq in (L.off_q_s(n), L.off_q_p(n)):
-        s = math.sqrt(y[iq] ** 2 + y[iq + 1] ** 2 + y[iq + 2] ** 2 + y[iq + 3] ** 2)
-        for k in range(4):
-            y[iq + k] /= s
-
-
-@nb.njit(**_JIT)
-def _deriv_taut(t, y, p, u, n, dy, work, rec):
-    """:func:`deriv_mode` with every segment pulling (REG_PULL, or the bilateral law of
-    slack off): the arithmetic of the kernel before event location, without the regime
-    branches (the taut tether's fast path). If ``rec`` has room (3), the smallest raw
-    ``c (l - l0)`` and ``f`` over the uncut segments and the largest relative velocity 1-norm
-    of their ends go into rec[0:3] (for :func:`_deriv_state` and :func:`_taut_step_certain`)."""
-    nb_ = n + 2
-    iv = L.off_v(n)
-    iqs, iws, iqp, iwp, ii = L.off_q_s(n), L.off_w_s(n), L.off_q_p(n), L.off_w_p(n), L.off_int(n)
-    idep, idsc = L.off_dep(n), L.off_dsc(n)
-    mu = p[L.P_MU]
-    F_act = u[L.U_F_ACT]
-    EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
-    Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
-    brake = p[L.P_DEPLOYER] > 0.5
-    released = y[idsc + L.DSC_RELEASED] > 0.5
-    l0dot = Ldot / (n + 1)
-    moving = Ldot != 0.0  # pay-out / reel-in terms (skipped at fixed length: the paper's case)
-    inv_l0 = 1.0 / l0
-    l0rate = l0dot * inv_l0
-    R_S = work[0:9].reshape(3, 3)
-    R_P = work[9:18].reshape(3, 3)
-    att_S, vatt_S = work[18:21], work[21:24]
-    att_P, vatt_P = work[24:27], work[27:30]
-    F_S, F_P = work[30:33], work[33:36]  # tether force at the attachment points (N frame)
-    tau_S, tau_P = work[36:39], work[39:42]
-    G_S, G_P = work[42:45], work[45:48]  # gravity forces on the rigid bodies
-    for k in range(30, 48):
-        work[k] = 0.0
-    _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
-    _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
-
-    # velocities -> position rates
-    for k in range(3 * nb_):
-        dy[k] = y[iv + k]
-
-    # tether segments and beads in one pass (n >= 1). Segment j runs from point A (station
-    # attachment for j = 0, else bead j) to point B (bead j+1, or the payload attachment for
-    # j = n) and pulls A towards B with F_j = f_j e_j; bead j feels F_j - F_{j-1} + gravity
-    # + the momentum flux of the tether passing through it.
-    c_seg = EA / l0
-    d_seg = D / l0
-    inv_mb = 1.0 / m_b
-    rho = p[L.P_RHO]
-    P_act = 0.0
-    P_rest = 0.0  # non-conservative, non-actuator power of the segment forces
-    P_l0 = 0.0  # rate of elastic energy removed by the growth of l0 (work at the exit)
-    stretch = 0.0
-    T_exit = 0.0
-    ax, ay, az = att_S[0], att_S[1], att_S[2]
-    avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
-    pfx, pfy, pfz = 0.0, 0.0, 0.0
+    pdx, pdy, pdz = 0.0, 0.0, 0.0  # drag share of the previous segment's B end
+    rho_a = 0.0
+    if atm:
+        rho_a = density(ax, ay, az, math.sqrt(ax * ax + ay * ay + az * az), p)
     do_rec = rec.shape[0] >= 3
     min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
     n_seg = n if released else n + 1
@@ -480,7 +413,8 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
         f = f_el + d_seg * (ldot - l * l0rate)
         if j == 0:
             f += F_par
-        if do_rec and j < n_seg:
+        attached = j0 <= j < n_seg
+        if do_rec and attached:
             if f_el < min_fel:
                 min_fel = f_el
             if f < min_f:
@@ -488,7 +422,21 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
             vr = abs(bvx - avx) + abs(bvy - avy) + abs(bvz - avz)
             if vr > max_vr:
                 max_vr = vr
-        if released and j == n:  # the capsule's segment is cut
+        r = REG_PULL
+        if reg_in is not None:
+            r = int(reg_in[j])
+        elif reg_out is not None:
+            r = REG_SLACK if f_el <= 0.0 else (REG_PULL if f > 0.0 else REG_UNLOAD)
+            if r != REG_PULL and attached:
+                all_pull = False
+            if j < reg_out.shape[0]:
+                reg_out[j] = r
+        if r == REG_SLACK:
+            f = 0.0
+            f_el = 0.0
+        elif r == REG_UNLOAD:
+            f = 0.0
+        if not attached:  # the capsule's segment after the release, segment 0 after the cut
             f = 0.0
             f_el = 0.0
         else:
@@ -498,26 +446,51 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
         # power bookkeeping: total = elastic (conservative) + actuator + rest
         p_tot = -f * ldot
         p_act = 0.0
-        if j == 0:
+        if j == 0 and r == REG_PULL and attached:  # a slack, unloading or cut segment carries no F_act
             p_act = -F_par * ldot
         P_act += p_act
         P_rest += p_tot + f_el * ldot - p_act
         if moving:
             P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
         fx, fy, fz = f * ex, f * ey, f * ez
+        hx, hy, hz = 0.0, 0.0, 0.0  # drag share of this segment's ends
+        if atm:
+            rho_b = density(bx, by, bz, math.sqrt(bx * bx + by * by + bz * bz), p)
+            if attached:
+                hx, hy, hz = _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz,
+                                           ex, ey, ez, l, 0.5 * (rho_a + rho_b), p)
+                P_aero += hx * (avx + bvx) + hy * (avy + bvy) + hz * (avz + bvz)
+            rho_a = rho_b
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
             F_S[2] += fz
+            if atm:
+                F_S[0] += hx
+                F_S[1] += hy
+                F_S[2] += hz
         else:
             b = 3 * j  # bead j: this segment pulls it forward, the previous one back
             x0, x1, x2 = y[b], y[b + 1], y[b + 2]
             r2 = x0 * x0 + x1 * x1 + x2 * x2
-            k = -mu / (r2 * math.sqrt(r2))
-            dy[iv + b] = (fx - pfx) * inv_mb + k * x0
-            dy[iv + b + 1] = (fy - pfy) * inv_mb + k * x1
-            dy[iv + b + 2] = (fz - pfz) * inv_mb + k * x2
+            rr = math.sqrt(r2)
+            k = -mu / (r2 * rr)
+            a0, a1, a2 = fx - pfx, fy - pfy, fz - pfz
+            if atm:
+                a0 += hx + pdx
+                a1 += hy + pdy
+                a2 += hz + pdz
+            g0, g1, g2 = k * x0, k * x1, k * x2
+            if j2:
+                q0, q1, q2 = _j2_accel(x0, x1, x2, r2, rr, p)
+                g0 += q0
+                g1 += q1
+                g2 += q2
+            dy[iv + b] = a0 * inv_mb + g0
+            dy[iv + b + 1] = a1 * inv_mb + g1
+            dy[iv + b + 2] = a2 * inv_mb + g2
         pfx, pfy, pfz = fx, fy, fz
+        pdx, pdy, pdz = hx, hy, hz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
     if do_rec:
@@ -525,16 +498,38 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
+    if atm:
+        F_P[0] += pdx
+        F_P[1] += pdy
+        F_P[2] += pdz
     gS = work[48:51]  # momentum flux into the station (reel-in)
     gS[0] = gS[1] = gS[2] = 0.0
     P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
     if moving:
         P_mass = _momentum_flux(y, n, rho * Ldot, m_b, mu, dy, gS)
+        if j2:  # the J2 potential energy the transported mass carries
+            dm_b = rho * Ldot / n
+            for j in range(1, n + 1):
+                P_mass += dm_b * _j2_potential(y[3 * j], y[3 * j + 1], y[3 * j + 2], p)
+            P_mass -= rho * Ldot * _j2_potential(y[0], y[1], y[2], p)
 
     # rigid bodies
     M_P = p[L.P_MP]
     _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
     _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
+    if j2:
+        for (ib, m, G) in ((0, M_S, G_S), (n + 1, M_P, G_P)):
+            x0, x1, x2 = y[3 * ib], y[3 * ib + 1], y[3 * ib + 2]
+            r2 = x0 * x0 + x1 * x1 + x2 * x2
+            q0, q1, q2 = _j2_accel(x0, x1, x2, r2, math.sqrt(r2), p)
+            G[0] += m * q0
+            G[1] += m * q1
+            G[2] += m * q2
+    if atm:
+        if p[L.P_CDA_S] > 0.0:
+            P_aero += _body_drag(y, n, 0, p[L.P_CDA_S], p, G_S)
+        if p[L.P_CDA_P] > 0.0:
+            P_aero += _body_drag(y, n, n + 1, p[L.P_CDA_P], p, G_P)
     _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
     _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
     bS, bP = iv, iv + 3 * (n + 1)
@@ -547,7 +542,7 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
     # deployment: winch (dL/dt held at the commanded rate, see rk4_advance) or brake spool
     dy[idep] = Ldot
     dy[idep + 1] = 0.0
-    if brake:
+    if brake and j0 == 0:
         # spool of effective mass m_spool: m_spool d2L/dt2 = T_exit - F_brake while slipping;
         # it sticks (rate 0) while T_exit <= F_brake and never turns backwards
         F_b = F_act if F_act > 0.0 else 0.0
@@ -569,7 +564,7 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
     rv0 = VP0 + Om * XP1
     rv1 = VP1 - Om * XP0
     E_kin_rel = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + VP2 * VP2)
-    W_T = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
+    W_T = 0.5 * (EA / (l0 * (n_seg - j0))) * stretch * stretch
     dd0, dd1, dd2 = y[ixP] - y[0], y[ixP + 1] - y[1], y[ixP + 2] - y[2]
     dv0, dv1, dv2 = VP0 - y[iv], VP1 - y[iv + 1], VP2 - y[iv + 2]
     d = math.sqrt(dd0 * dd0 + dd1 * dd1 + dd2 * dd2)
@@ -580,21 +575,43 @@ def _deriv_taut(t, y, p, u, n, dy, work, rec):
     dy[ii + L.INT_W_DISS] = -P_rest
     dy[ii + L.INT_W_REEL] = P_l0
     dy[ii + L.INT_E_PAID] = P_mass
+    dy[ii + L.INT_W_AERO] = -P_aero
+    return 1.0 if all_pull else 0.0
+
+
+@nb.njit(**_JIT)
+def deriv_mode(t, y, p, u, n, dy, work, mode, reg, rec, env):
+    """:func:`deriv` in mode MODE_BILATERAL, MODE_FROZEN (regimes from ``reg``) or MODE_STATE
+    (regimes written to ``reg``); ``rec`` as there."""
+    if mode == MODE_BILATERAL:
+        return deriv(t, y, p, u, n, dy, work, None, None, rec, env)
+    if mode == MODE_FROZEN:
+        return deriv(t, y, p, u, n, dy, work, reg, None, rec, env)
+    return deriv(t, y, p, u, n, dy, work, None, reg, rec, env)
+
+
+@nb.njit(**_JIT)
+def _normalise_quaternions(y, n):
+    for iq in (L.off_q_s(n), L.off_q_p(n)):
+        s = math.sqrt(y[iq] ** 2 + y[iq + 1] ** 2 + y[iq + 2] ** 2 + y[iq + 3] ** 2)
+        for k in range(4):
+            y[iq + k] /= s
 
 
 @nb.njit(**_JIT)
 def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
     """The segments' regimes of state y (REG_SLACK, REG_PULL, REG_UNLOAD, as in
-    :func:`deriv_mode`) into ``reg_out``; if ``psi_out`` has room, the event functions psi_j of
+    :func:`deriv`) into ``reg_out``; if ``psi_out`` has room, the event functions psi_j of
     the regimes ``reg_in`` (>= 0 while segment j is in regime reg_in[j]; strain units) into it.
     Returns 1.0 if an uncut segment's regime differs from ``reg_in``, else 0.0. The geometry of
-    :func:`deriv_mode` without the forces: the cheap check after a step."""
+    :func:`deriv` without the forces: the cheap check after a step."""
     iv = L.off_v(n)
     EA, D = p[L.P_EA], p[L.P_D]
     Ld, Ldot, l0, m_b, M_S = deployed(y, p, n)
     brake = p[L.P_DEPLOYER] > 0.5
     released = y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5
     n_seg = n if released else n + 1
+    j0 = first_segment(y, n)
     l0rate = Ldot / (n + 1) / l0
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
@@ -608,7 +625,10 @@ def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
     changed = False
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
-    for j in range(n_seg):
+    if j0 == 1:
+        ax, ay, az = y[3], y[4], y[5]
+        avx, avy, avz = y[iv + 3], y[iv + 4], y[iv + 5]
+    for j in range(j0, n_seg):
         if j == n:
             bx, by, bz = att_P[0], att_P[1], att_P[2]
             bvx, bvy, bvz = vatt_P[0], vatt_P[1], vatt_P[2]
@@ -642,7 +662,7 @@ def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
 
 
 @nb.njit(**_JIT)
-def rk4_step(t, y, p, u, n, dt, buf):
+def rk4_step(t, y, p, u, n, dt, buf, env):
     """One classical RK4 step of length dt [s] from time t, in place, the segments' regimes
     taken from the state at every stage (no event location; :func:`rk4_advance` uses
     :func:`rk4_step_events` with slack on). Returns False if the state became non-finite."""
@@ -650,44 +670,32 @@ def rk4_step(t, y, p, u, n, dt, buf):
     y0 = buf[ROW_Y0]
     for i in range(N):
         y0[i] = y[i]
-    e = buf[ROW_PSI][0:0]
-    if p[L.P_SLACK] > 0.5:
-        deriv_mode(t, y0, p, u, n, buf[0], buf[5], MODE_STATE, e, e, e)
-        return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_STATE)
-    _deriv_taut(t, y0, p, u, n, buf[0], buf[5], e)
-    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], MODE_BILATERAL)
+    e = buf[ROW_REC][0:0]
+    mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
+    deriv_mode(t, y0, p, u, n, buf[0], buf[5], mode, e, e, env)
+    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], mode, 0, env)
 
 
 @nb.njit(**_JIT)
-def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode):
+def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode, env):
     """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) given; the regimes of
-    MODE_FROZEN from buf[ROW_REG]; MODE_BILATERAL runs :func:`_deriv_taut` and records the
-    segment forces of the last stage (state buf[4]) in buf[ROW_REC]. False if y became
-    non-finite."""
+    MODE_FROZEN from buf[ROW_REG]; MODE_BILATERAL records the segment forces of the last
+    stage (state buf[4]) in buf[ROW_REC]. False if y became non-finite."""
     N = y.shape[0]
     k2, k3, k4, yt = buf[1], buf[2], buf[3], buf[4]
     work = buf[5]
     reg = buf[ROW_REG]
     e = reg[0:0]
-    taut = mode == MODE_BILATERAL
+    rec = buf[ROW_REC] if mode == MODE_BILATERAL else e
     for i in range(N):
         yt[i] = y0[i] + 0.5 * dt * k1[i]
-    if taut:
-        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k2, work, e)
-    else:
-        deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg, e, e)
+    deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg if mode == MODE_FROZEN else e, e, env)
     for i in range(N):
         yt[i] = y0[i] + 0.5 * dt * k2[i]
-    if taut:
-        _deriv_taut(t + 0.5 * dt, yt, p, u, n, k3, work, e)
-    else:
-        deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg, e, e)
+    deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg if mode == MODE_FROZEN else e, e, env)
     for i in range(N):
         yt[i] = y0[i] + dt * k3[i]
-    if taut:
-        _deriv_taut(t + dt, yt, p, u, n, k4, work, buf[ROW_REC])
-    else:
-        deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg, e, e)
+    deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg if mode == MODE_FROZEN else e, rec, env)
     ok = True
     for i in range(N):
         y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -716,7 +724,7 @@ def rkc_beta(s):
 
 
 @nb.njit(**_JIT)
-def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
+def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env):
     """y = y0 advanced by one step of dt [s] of the s-stage (s >= 2) damped second-order
     Runge-Kutta-Chebyshev method (RKC2, Sommeijer, Shampine & Verwer 1998, eps = 2/13), k1 =
     f(y0) given: stable on the negative real axis up to :func:`rkc_beta` (~0.65 s^2) with s
@@ -744,7 +752,6 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
     for i in range(N):
         Ya[i] = y0[i]
         Yb[i] = y0[i] + b2 * w1 * dt * k1[i]
-    taut = mode == MODE_BILATERAL
     Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
     for j in range(2, s + 1):
         T = 2.0 * w0 * Tm1 - Tm2
@@ -755,10 +762,7 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
         nu = -bj / bm2
         mut = 2.0 * bj * w1 / bm1
         gat = -am1 * mut
-        if taut:
-            _deriv_taut(t, Yb, p, u, n, F, work, e)
-        else:
-            deriv_mode(t, Yb, p, u, n, F, work, mode, reg, e, e)
+        deriv_mode(t, Yb, p, u, n, F, work, mode, reg if mode == MODE_FROZEN else e, e, env)
         for i in range(N):  # increments form: a state with zero rate stays exactly constant
             y0i = y0[i]
             Yc[i] = y0i + (mu * (Yb[i] - y0i) + nu * (Ya[i] - y0i) + mut * dt * F[i] + gat * dt * k1[i])
@@ -775,24 +779,21 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s):
 
 
 @nb.njit(**_JIT)
-def _stages(t, y0, y, p, u, n, dt, buf, k1, mode):
-    """One step of the method chosen for this call: RK4, or RKC2 with buf[ROW_STATS, 9] stages."""
-    s = int(buf[ROW_STATS, 9])
+def _stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env):
+    """One step of the method chosen for this call: RK4 (s < 2), or RKC2 with s stages."""
     if s >= 2:
-        return _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s)
-    return _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode)
+        return _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env)
+    return _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode, env)
 
 
 #: rows of the scratch buffer (:func:`make_buffers`): 0-3 RK4 stages, 4 stage state, 5 work,
-#: then the event location's: regimes frozen in the step, psi at its start, the step's start
-#: state, regimes and psi at a trial end state, k1 of the next step, a dummy derivative,
-#: counters (0: events located, 1: Illinois iterations, 2: switches past EV_MAX_EVENTS not
-#: located, 3: largest |Psi| an event ended at, 5: exact end checks; 8: the all-pulling flag of the k1 kept;
-#: 9: an input: stages of the RKC2 method for the call, 0 for RK4, see :func:`_stages`;
-#: 10: an input: 1 = no event location (a step beyond RK4's stability limit))
-ROW_REG, ROW_PSI, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_DUMMY, ROW_STATS = 6, 7, 8, 9, 10, 11, 12, 13
-ROW_REC = 14  # the fast path's smallest segment forces and largest relative velocity
-N_BUF_ROWS = 15
+#: then the event location's: regimes frozen in the step, the step's start state, regimes and
+#: psi at a trial end state, k1 of the next step, counters (0: events located, 1: Illinois
+#: iterations, 2: switches past EV_MAX_EVENTS not located, 3: largest |Psi| an event ended at,
+#: 5: exact end checks; 8: the all-pulling flag of the k1 kept), the taut step's smallest
+#: segment forces and largest relative velocity (:func:`_taut_step_certain`)
+ROW_REG, ROW_Y0, ROW_REGC, ROW_PSIC, ROW_K1N, ROW_STATS, ROW_REC = 6, 7, 8, 9, 10, 11, 12
+N_BUF_ROWS = 13
 #: event location: psi tolerance (strain: 2e-11 of l0, 2e-8 m on a 1 km segment: l is a difference
 #: of ECI positions ~7e6 m, so psi carries ~1e-12 of rounding), bracket
 #: width relative to the step, iterations per event, events per step
@@ -813,17 +814,17 @@ def _post_step(y, p, n, brake, L_max):
 
 
 @nb.njit(**_JIT)
-def _psi_min(psi, n_seg):
+def _psi_min(psi, j0, n_seg):
     m = 1.0e300
-    for j in range(n_seg):
+    for j in range(j0, n_seg):
         if psi[j] < m:
             m = psi[j]
     return m
 
 
 @nb.njit(**_JIT)
-def _regimes_changed(reg, regc, n_seg):
-    for j in range(n_seg):
+def _regimes_changed(reg, regc, j0, n_seg):
+    for j in range(j0, n_seg):
         if reg[j] != regc[j]:
             return True
     return False
@@ -835,7 +836,7 @@ def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
     length only): a bound of the change of every segment's ``c (l - l0)`` and ``f`` from the
     last stage state yt to y (triangle inequality: |d(x_B - x_A)| <= 2 sqrt(3) max|dx| plus the
     attachments' rotation, |d ldot| <= |d e| |v_rel| + |d v_rel| with |d e| <= 2 |d(x_B - x_A)|/l)
-    against their smallest values at yt (``rec``, :func:`_deriv_taut`). False: run the exact
+    against their smallest values at yt (``rec``, :func:`deriv`). False: run the exact
     check (:func:`segment_regimes`)."""
     idep = L.off_dep(n)
     if y[idep + 1] != 0.0 or yt[idep + 1] != 0.0 or y[idep] != yt[idep]:
@@ -871,20 +872,21 @@ def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
 
 
 @nb.njit(**_JIT)
-def _deriv_state(t, y, p, u, n, dy, work, reg, rec, n_seg):
-    """dy at y with the regimes of the state (MODE_STATE), written to ``reg``; returns 1.0 if
-    every uncut segment pulls. Tries the taut fast path first (:func:`_deriv_taut`, segment
-    forces recorded in ``rec``) and falls back to :func:`deriv_mode` if a segment does not pull."""
-    _deriv_taut(t, y, p, u, n, dy, work, rec)
+def _deriv_state(t, y, p, u, n, dy, work, reg, rec, env):
+    """dy at y with the regimes of the state (MODE_STATE), written to ``reg``, the segment
+    forces recorded in ``rec``; returns 1.0 if every uncut segment pulls. The taut tether's
+    law first (MODE_BILATERAL: no regime branches, the common case), MODE_STATE only if a
+    segment does not pull."""
+    deriv(t, y, p, u, n, dy, work, None, None, rec, env)
     if rec[0] <= 0.0 or rec[1] <= 0.0:
-        return deriv_mode(t, y, p, u, n, dy, work, MODE_STATE, rec[0:0], reg, rec[0:0])
+        return deriv(t, y, p, u, n, dy, work, None, reg, rec[0:0], env)
     for j in range(n + 1):
         reg[j] = REG_PULL
     return 1.0
 
 
 @nb.njit(**_JIT)
-def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, env):
     """One RK4 step of dt [s] from time t, in place, with the segments' regime switches
     located (slack on). Inside a step every segment keeps the regime of the step's start
     (MODE_FROZEN: the right-hand side is smooth, RK4 keeps its order; with every segment
@@ -898,36 +900,39 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
 
     ``k1_row`` >= 0: buf[k1_row] holds k1 of y, its regimes in buf[ROW_REG] and the all-pulling
     flag in buf[ROW_STATS, 8] (from the previous step's end); -1: none. ``want_k1``: leave k1
-    of the end state for the next step (its evaluation is the check). Returns (status, row):
+    of the end state for the next step (its evaluation is the check). ``s``: stages of the
+    RKC2 method (>= 2) or RK4 (< 2), see :func:`_stages`. Returns (status, row, rest):
     status 0 on failure (non-finite state), 1 on success; row: the buffer row holding k1 of
-    the end state, or -1."""
+    the end state, or -1; rest: the part of dt not done (> 0 if RKC2 met a segment that does
+    not pull)."""
     N = y.shape[0]
     work = buf[5]
     reg, y0 = buf[ROW_REG], buf[ROW_Y0]
-    regc, psic, dummy = buf[ROW_REGC], buf[ROW_PSIC], buf[ROW_DUMMY]
+    regc, psic = buf[ROW_REGC], buf[ROW_PSIC]
     e = reg[0:0]
     n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
+    j0 = first_segment(y, n)
     stats = buf[ROW_STATS]  # counters: events located, Illinois iterations, events not located
     rem = dt
     events = 0
     while True:
         if k1_row < 0:
             k1_row = 0
-            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
         k1 = buf[k1_row]
         smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
-        if smode == MODE_FROZEN and stats[9] >= 2.0:  # RKC only while every segment pulls
+        if smode == MODE_FROZEN and s >= 2:  # RKC only while every segment pulls
             return 1, k1_row, rem
         for i in range(N):
             y0[i] = y[i]
-        if not _stages(t, y0, y, p, u, n, rem, buf, k1, smode):
+        if not _stages(t, y0, y, p, u, n, rem, buf, k1, smode, s, env):
             return 0, -1, 0.0
         _post_step(y, p, n, brake, L_max)
         if want_k1:
             row_n = ROW_K1N if k1_row == 0 else 0
-            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], n_seg)
-            changed = _regimes_changed(reg, regc, n_seg)
-        elif smode == MODE_BILATERAL and stats[9] < 2.0 and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
+            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], env)
+            changed = _regimes_changed(reg, regc, j0, n_seg)
+        elif smode == MODE_BILATERAL and s < 2 and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
             changed = False
         else:
             stats[5] += 1.0
@@ -939,7 +944,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         if changed:
             # psi of the frozen regimes at the end state
             segment_regimes(y, p, u, n, work, reg, regc, psic)
-            fb = _psi_min(psic, n_seg)
+            fb = _psi_min(psic, j0, n_seg)
             changed = fb < 0.0
         if not changed:
             if want_k1:
@@ -952,7 +957,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         stats[0] += 1.0
         # Illinois on Psi over (0, rem): Psi(0) >= 0 (the start's regimes), Psi(rem) = fb < 0
         segment_regimes(y0, p, u, n, work, reg, regc, psic)
-        a, fa = 0.0, max(_psi_min(psic, n_seg), 0.0)
+        a, fa = 0.0, max(_psi_min(psic, j0, n_seg), 0.0)
         b, fb_true = rem, fb
         side = 0
         at_b = True  # y holds the re-stepped state at tau = b
@@ -960,11 +965,11 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
             c = b - fb * (b - a) / (fb - fa)
             if not (a < c < b):
                 c = 0.5 * (a + b)
-            if not _stages(t, y0, y, p, u, n, c, buf, k1, smode):
+            if not _stages(t, y0, y, p, u, n, c, buf, k1, smode, s, env):
                 return 0, -1, 0.0
             _post_step(y, p, n, brake, L_max)
             segment_regimes(y, p, u, n, work, reg, regc, psic)
-            fc = _psi_min(psic, n_seg)
+            fc = _psi_min(psic, j0, n_seg)
             stats[1] += 1.0
             if fc < 0.0:
                 b, fb, fb_true = c, fc, fc
@@ -983,7 +988,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         if -fb_true > stats[3]:
             stats[3] = -fb_true
         if not at_b:
-            if not _stages(t, y0, y, p, u, n, b, buf, k1, smode):
+            if not _stages(t, y0, y, p, u, n, b, buf, k1, smode, s, env):
                 return 0, -1, 0.0
             _post_step(y, p, n, brake, L_max)
         y[L.off_dsc(n) + L.DSC_SNAPPED] = 1.0
@@ -992,36 +997,32 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
         k1_row = -1
         if rem <= EV_T_TOL * dt:
             if want_k1:
-                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], n_seg)
+                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
                 return 1, 0, 0.0
             return 1, -1, 0.0
 
 
 @nb.njit(**_JIT)
-def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
+def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, env):
     """One step of dt [s] with the slack switches located (:func:`_step_events_core`, whose
-    docstring has the details). With RKC2 chosen for the call (buf[ROW_STATS, 9] >= 2) the
+    docstring has the details). With RKC2 chosen for the call (``s`` >= 2 stages) the
     stabilised step runs only while every segment pulls; from a state where one does not (or
     after a switch inside the step) the rest of dt is done in RK4 pieces at RK4's stability
     limit. Returns (status, row): status 0 on failure (non-finite state), 1 on success; row:
     the buffer row holding k1 of the end state, or -1."""
-    stats = buf[ROW_STATS]
-    st, k1_row, rem = _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max)
+    st, k1_row, rem = _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, env)
     if st == 0 or rem <= 0.0:
         return st, k1_row
-    s = stats[9]
-    m = int(math.ceil(rkc_beta(int(s)) / (RKC_SAFETY * 2.0) * rem / dt))
+    m = int(math.ceil(rkc_beta(s) / (RKC_SAFETY * 2.0) * rem / dt))
     if m < 1:
         m = 1
-    stats[9] = 0.0
     h = rem / m
     t1 = t + (dt - rem)
     for i in range(m):
         st, k1_row, _r = _step_events_core(t1 + i * h, y, p, u, n, h, buf, k1_row,
-                                           want_k1 or i < m - 1, brake, L_max)
+                                           want_k1 or i < m - 1, brake, L_max, 0, env)
         if st == 0:
             break
-    stats[9] = s
     if st == 0:
         return 0, -1
     return 1, k1_row if want_k1 else -1
@@ -1030,16 +1031,19 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max):
 @nb.njit(**_JIT)
 def winch_rate(y, p, u, n):
     """The winch's pay-out rate [m/s] for the commanded v_reel: v_reel, or 0 when the spool is
-    empty (L >= L_max, paying out) or the tether is at its shortest (L <= L_min, reeling in)."""
+    empty (L >= L_max, paying out), the tether is at its shortest (L <= L_min, reeling in) or
+    was cut."""
     Ld = y[L.off_dep(n)]
     v = u[L.U_V_REEL]
+    if y[L.off_dsc(n) + L.DSC_CUT] > 0.5:
+        return 0.0
     if (v > 0.0 and Ld >= p[L.P_LMAX]) or (v < 0.0 and Ld <= p[L.P_LMIN]):
         return 0.0
     return v
 
 
 @nb.njit(**_JIT)
-def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
+def _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env):
     """Advance y in place by nsub RK4 steps of h/nsub from time t0 [s] with the inputs u held.
 
     Winch (deployer 0): dL/dt is set to the commanded rate at the start (:func:`winch_rate`);
@@ -1052,13 +1056,21 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
     Slack on: the segments' regime switches (slack / pulling / unloading) are located inside
     the sub-steps (:func:`rk4_step_events`), so RK4 keeps its order through slack episodes.
 
+    ``s_rkc`` >= 2: the sub-steps are stabilised RKC2 steps of that many stages while every
+    segment pulls (:func:`rk4_step_events`, slack on). ``locate`` False: no event location (a
+    step beyond RK4's stability limit: an unstable run must diverge, not be kept finite by
+    the switches that cut its steps into pieces).
+
+    ``env``: None (vacuum, point-mass Earth: compiled without the environment's terms) or the
+    parameter vector p (``gravity``, ``atmosphere`` on), see :func:`deriv`.
+
     ``buf``: scratch of shape (N_BUF_ROWS, len(y)), see :func:`make_buffers`. Returns 0 on
     success, 1 if the state became non-finite (y is then undefined: keep a copy to roll back).
     """
     idep = L.off_dep(n)
     brake = p[L.P_DEPLOYER] > 0.5
     L_max, L_min = p[L.P_LMAX], p[L.P_LMIN]
-    events = p[L.P_SLACK] > 0.5 and buf[ROW_STATS, 10] < 0.5
+    events = p[L.P_SLACK] > 0.5 and locate
     if not brake:
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
@@ -1073,11 +1085,11 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
             if t_hit < dt:
                 if t_hit > 0.0:
                     if events:
-                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, False, brake, L_max)
+                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, False, brake, L_max, s_rkc, env)
                         if st == 0:
                             return 1
                     else:
-                        if not rk4_step(t, y, p, u, n, t_hit, buf):
+                        if not rk4_step(t, y, p, u, n, t_hit, buf, env):
                             return 1
                         _normalise_quaternions(y, n)
                     t += t_hit
@@ -1086,12 +1098,12 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
                 y[idep + 1] = 0.0
                 k1_row = -1
         if events:
-            st, k1_row = rk4_step_events(t, y, p, u, n, rem, buf, k1_row, s < nsub - 1, brake, L_max)
+            st, k1_row = rk4_step_events(t, y, p, u, n, rem, buf, k1_row, s < nsub - 1, brake, L_max, s_rkc, env)
             if st == 0:
                 return 1
             t += rem
             continue
-        if not rk4_step(t, y, p, u, n, rem, buf):
+        if not rk4_step(t, y, p, u, n, rem, buf, env):
             return 1
         t += rem
         _post_step(y, p, n, brake, L_max)
@@ -1099,19 +1111,35 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0):
 
 
 @nb.njit(**_JIT)
-def rk4_try(y, y_new, p, u, n, h, nsub, buf, t0=0.0):
+def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0, s_rkc=0, locate=True, env=None):
+    """Advance y in place by nsub steps of h/nsub from time t0 [s] with the inputs u held
+    (:func:`_advance`, whose docstring has the details; ``env`` None: vacuum, else p)."""
+    if env is None:
+        return _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
+    return _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
+
+
+@nb.njit(**_JIT)
+def rk4_try(y, y_new, p, u, n, h, nsub, buf, t0=0.0, s_rkc=0, locate=True, env=None):
     """:func:`rk4_advance` on a copy: y_new = y advanced by h; y is left untouched.
     Returns 0 on success, 1 if y_new became non-finite (then discard y_new)."""
     for i in range(y.shape[0]):
         y_new[i] = y[i]
-    return rk4_advance(y_new, p, u, n, h, nsub, buf, t0)
+    if env is None:
+        return _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
+    return _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
 
 
 @nb.njit(**_JIT)
-def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0):
+def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0, s_rkc=0, locate=True, env=None):
     """:func:`rk4_try`, then on success the winch sensors of y_new into ``out`` (level
-    OUT_SENSORS of :func:`compute_outputs_level`): one call per communication step."""
-    st = rk4_try(y, y_new, p, u, n, h, nsub, buf, t0)
+    OUT_SENSORS of :func:`compute_outputs_work`): one call per communication step."""
+    for i in range(y.shape[0]):
+        y_new[i] = y[i]
+    if env is None:
+        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
+    else:
+        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
     if st == 0:
         compute_outputs_work(y_new, p, u[L.U_F_ACT], n, l_S_eq, out, OUT_SENSORS, buf[5])
     return st
@@ -1125,21 +1153,19 @@ def make_buffers(n: int) -> np.ndarray:
 
 
 @nb.njit(**_JIT)
-def mechanical_energy(y, p, n):
-    """Total mechanical energy [J]: kinetic (translation + rotation), gravity incl. the
-    rigid bodies' second-order term, and tether elastic energy (taut segments only when slack)."""
-    return mechanical_energy_work(y, p, n, np.zeros(64))
-
-
-@nb.njit(**_JIT)
 def mechanical_energy_work(y, p, n, work):
-    """:func:`mechanical_energy` with caller-provided scratch ``work`` (len >= 64): no allocation."""
+    """Total mechanical energy [J]: kinetic (translation + rotation), gravity incl. the rigid
+    bodies' second-order term (and the J2 term of every body and bead with ``gravity = j2``),
+    and tether elastic energy (attached segments; taut ones only when slack). ``work``:
+    scratch, len >= 64 (no allocation)."""
     nb_ = n + 2
     iv = L.off_v(n)
     mu = p[L.P_MU]
     EA, slack = p[L.P_EA], p[L.P_SLACK]
     _Ld, _Ldot, l0, m_b, M_S = deployed(y, p, n)
     n_seg = n if y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5 else n + 1
+    j0 = first_segment(y, n)
+    j2 = p[L.P_GRAV] > 0.5
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
@@ -1156,6 +1182,8 @@ def mechanical_energy_work(y, p, n, work):
         v2 = y[iv + b] ** 2 + y[iv + b + 1] ** 2 + y[iv + b + 2] ** 2
         r = math.sqrt(y[b] ** 2 + y[b + 1] ** 2 + y[b + 2] ** 2)
         E += 0.5 * m * v2 - mu * m / r
+        if j2:
+            E += m * _j2_potential(y[b], y[b + 1], y[b + 2], p)
     for (iw, iI, R, ib) in ((L.off_w_s(n), L.P_IS, R_S, 0), (L.off_w_p(n), L.P_IP, R_P, n + 1)):
         E += 0.5 * (p[iI] * y[iw] ** 2 + p[iI + 1] * y[iw + 1] ** 2 + p[iI + 2] * y[iw + 2] ** 2)
         ix = 3 * ib
@@ -1167,7 +1195,7 @@ def mechanical_energy_work(y, p, n, work):
         trI = p[iI] + p[iI + 1] + p[iI + 2]
         eIe = p[iI] * b0 * b0 + p[iI + 1] * b1 * b1 + p[iI + 2] * b2 * b2
         E += -mu / (2.0 * r ** 3) * (trI - 3.0 * eIe)
-    for j in range(n_seg):
+    for j in range(j0, n_seg):
         if j == 0:
             a = att_S
         else:
@@ -1184,30 +1212,19 @@ def mechanical_energy_work(y, p, n, work):
     return E
 
 
-@nb.njit(**_JIT)
-def compute_outputs(y, p, F_act, n, l_S_eq, out):
-    """Every FMU output into ``out`` (layout :func:`fmu_tether.layout.output_names`)."""
-    compute_outputs_level(y, p, F_act, n, l_S_eq, out, OUT_ALL)
-
-
-#: levels of :func:`compute_outputs_level`
+#: levels of :func:`compute_outputs_work`
 OUT_SENSORS, OUT_NO_ENERGY, OUT_ALL = 0, 1, 2
 #: the outputs written at level OUT_SENSORS: l_S .. T_S (indices 0 .. N_SENSOR_OUT-1)
 N_SENSOR_OUT = L.O["T_S"] + 1
 
 
 @nb.njit(**_JIT)
-def compute_outputs_level(y, p, F_act, n, l_S_eq, out, level):
-    """Like :func:`compute_outputs`, for lazy callers: ``level`` OUT_SENSORS writes only the
-    winch sensors (outputs 0 .. N_SENSOR_OUT-1), OUT_NO_ENERGY everything but ``E_mech``
-    (the costliest output), OUT_ALL everything. ``out`` may be longer than the output array."""
-    compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, np.zeros(128))
-
-
-@nb.njit(**_JIT)
 def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
-    """:func:`compute_outputs_level` with caller-provided scratch ``work`` (len >= 128): no
-    allocation (the FMU calls this on every step)."""
+    """Every FMU output (layout :func:`fmu_tether.layout.output_names`) into ``out``, for lazy
+    callers by ``level``: OUT_SENSORS writes only the winch sensors (outputs 0 ..
+    N_SENSOR_OUT-1), OUT_NO_ENERGY everything but ``E_mech`` (the costliest output), OUT_ALL
+    everything. ``out`` may be longer than the output array. ``work``: scratch (len >= 128,
+    no allocation: the FMU calls this on every step)."""
     iv = L.off_v(n)
     ii = L.off_int(n)
     EA, D, slack = p[L.P_EA], p[L.P_D], p[L.P_SLACK]
@@ -1215,6 +1232,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     brake = p[L.P_DEPLOYER] > 0.5
     released = y[L.off_dsc(n) + L.DSC_RELEASED] > 0.5
     n_seg = n if released else n + 1
+    j0 = first_segment(y, n)
     for k in range(64):
         work[k] = 0.0
     R_S = work[0:9].reshape(3, 3)
@@ -1268,6 +1286,8 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     phi = math.atan2(sn, rho)
     dphi = (rho * vn - sn * drho) / (rho * rho + sn * sn)
     T_S = segment_force(l, ldot - l * Ldot / ((n + 1) * l0), l0, EA, D, 0.0 if brake else F_act, slack)
+    if j0 == 1:  # cut at the deployer
+        T_S = 0.0
 
     out[O_l_S] = l
     out[O_dl_S] = ldot
@@ -1315,7 +1335,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     rv2 = y[iv + ixP + 2]
     out[O_E_kin_rel] = 0.5 * M_P * (rv0 * rv0 + rv1 * rv1 + rv2 * rv2)
     stretch = 0.0
-    for j in range(n_seg):
+    for j in range(j0, n_seg):
         if j == 0:
             a = att_S
         else:
@@ -1325,7 +1345,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
         else:
             b = y[3 * (j + 1):3 * (j + 1) + 3]
         stretch += math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2) - l0
-    out[O_W_T] = 0.5 * (EA / (l0 * n_seg)) * stretch * stretch
+    out[O_W_T] = 0.5 * (EA / (l0 * (n_seg - j0))) * stretch * stretch
     out[O_dl_P] = stretch
     out[O_J_E] = y[ii + L.INT_J_E]
     out[O_J_L] = y[ii + L.INT_J_L]
@@ -1362,6 +1382,8 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     out[O_vy_S] = VS[1]
     out[O_vz_S] = VS[2]
     out[O_theta_P] = math.atan2(out[O_u_P], out[O_r_P])
+    out[O_W_aero] = y[ii + L.INT_W_AERO]
+    out[O_tether_cut] = float(j0)
 
 
 #: radius of the reference sphere for altitudes [m]
@@ -1434,7 +1456,7 @@ def rkc_choice(p: np.ndarray, n: int, L_dep: float, h: float) -> tuple[float, in
 
 
 #: RK4's stability boundary on the axes (2.785 real, 2.828 imaginary): beyond it (a user
-#: max_step) the slack switches are not located (buf[ROW_STATS, 10], set by the model)
+#: max_step) the slack switches are not located (``locate`` of :func:`rk4_advance`, set by the model)
 RK4_STABILITY_LIMIT = 2.8
 #: RK4's stability boundary is |lambda h| ~ 2.8 on both axes; keep a margin.
 RK4_STEP_FACTOR = 1.0

@@ -11,7 +11,7 @@ import math
 
 import numba as nb
 
-from . import layout as L
+from .dynamics import L  # the layout with compiled offsets
 from .dynamics import (_JIT, _add_torque, _momentum_flux, _normalise_quaternions, _rigid_body,
                        _rigid_gravity, _rigid_rates, deployed, winch_rate)
 

@@ -13,84 +13,74 @@ slice                 content
 ``q_P`` (4)           payload attitude quaternion, body -> N
 ``w_P`` (3)           payload body angular velocity [rad/s]
 ``DEP`` (2)           deployed unstretched tether length L [m] and its rate dL/dt [m/s]
-``INT`` (6)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J],
+``INT`` (7)           integrals: J_E [J s], J_L [J s], W_act [J], W_diss [J],
                       W_reel [J] (work of the tether on the spool: elastic energy given up by pay-out),
-                      E_paid [J] (mechanical energy change by the paid-out tether's mass transport)
-``DSC`` (3)           discrete states (zero derivative, changed only at events): released (0/1),
+                      E_paid [J] (mechanical energy change by the paid-out tether's mass transport),
+                      W_aero [J] (work lost to drag, -integral of the drag forces' power)
+``DSC`` (4)           discrete states (zero derivative, changed only at events): released (0/1),
                       t_release [s] (-1 before the release), snapped (0/1: a segment's
                       slack/taut switch has been located; the automatic step then also
-                      bounds RK4's numerical damping, see ``dynamics.auto_max_step``)
+                      bounds RK4's numerical damping, see ``dynamics.auto_max_step``),
+                      cut (0/1: the tether was cut at the deployer, segment 0 carries nothing)
 ====================  =========================================================
 
-All offsets are plain integer functions of n so numba kernels and Python share them.
+All offsets are plain integer functions of n; this module is plain data (no compiler): the
+numba kernels compile their own copies of the offset functions (``dynamics.L``).
 """
 from __future__ import annotations
 
-import numba as nb
-
 # ---------------------------------------------------------------- state layout
-N_INT = 6
-INT_J_E, INT_J_L, INT_W_ACT, INT_W_DISS, INT_W_REEL, INT_E_PAID = 0, 1, 2, 3, 4, 5
+N_INT = 7
+INT_J_E, INT_J_L, INT_W_ACT, INT_W_DISS, INT_W_REEL, INT_E_PAID, INT_W_AERO = 0, 1, 2, 3, 4, 5, 6
 N_DEP = 2
 DEP_L, DEP_LDOT = 0, 1
-N_DSC = 3
-DSC_RELEASED, DSC_T_RELEASE, DSC_SNAPPED = 0, 1, 2
+N_DSC = 4
+DSC_RELEASED, DSC_T_RELEASE, DSC_SNAPPED, DSC_CUT = 0, 1, 2, 3
 
 
-@nb.njit(cache=True, inline="always")
 def n_bodies(n):
     """Number of point masses: station, n beads, payload."""
     return n + 2
 
 
-@nb.njit(cache=True, inline="always")
 def off_x(n):
     return 0
 
 
-@nb.njit(cache=True, inline="always")
 def off_v(n):
     return 3 * (n + 2)
 
 
-@nb.njit(cache=True, inline="always")
 def off_q_s(n):
     return 6 * (n + 2)
 
 
-@nb.njit(cache=True, inline="always")
 def off_w_s(n):
     return 6 * (n + 2) + 4
 
 
-@nb.njit(cache=True, inline="always")
 def off_q_p(n):
     return 6 * (n + 2) + 7
 
 
-@nb.njit(cache=True, inline="always")
 def off_w_p(n):
     return 6 * (n + 2) + 11
 
 
-@nb.njit(cache=True, inline="always")
 def off_dep(n):
     """Offset of the deployment block: y[off_dep] = L [m], y[off_dep + 1] = dL/dt [m/s]."""
     return 6 * (n + 2) + 14
 
 
-@nb.njit(cache=True, inline="always")
 def off_int(n):
     return 6 * (n + 2) + 14 + N_DEP
 
 
-@nb.njit(cache=True, inline="always")
 def off_dsc(n):
     """Offset of the discrete block (released flag, release time)."""
     return 6 * (n + 2) + 14 + N_DEP + N_INT
 
 
-@nb.njit(cache=True, inline="always")
 def state_size(n):
     return 6 * (n + 2) + 14 + N_DEP + N_INT + N_DSC
 
@@ -115,13 +105,32 @@ PARAM_NAMES = (
     "L_min",     # shortest length the winch reels in to [m]
     "deployer",  # 0.0: winch (dL/dt = v_reel), 1.0: friction-brake spool
     "m_spool",   # brake spool: effective mass of the spool's rotation at the exit radius, J/r^2 [kg]
+    # low-orbit environment (all 0: point-mass Earth in a vacuum, the default)
+    "gravity",   # 0.0: point mass (kepler), 1.0: with J2
+    "J2R2",      # J2 * R_eq^2 [m^2] (J2 of the Earth, R_eq its reference radius)
+    "k_N1", "k_N2", "k_N3",  # the Earth's rotation axis (unit vector) in frame N
+    "atmosphere",  # 0.0: none, 1.0: density table (exponential or msis, tabulated)
+    "omega_E",   # Earth rotation rate [rad/s] (the atmosphere co-rotates about k_N)
+    "density_scale",  # factor on the density [1]
+    "CdD_T",     # tether cross-flow drag: Cd_T * d_T [m]
+    "CdA_S",     # station drag area times drag coefficient [m^2]
+    "CdA_P",     # capsule drag area times drag coefficient [m^2]
+    "R_b",       # ellipsoid polar radius b [m] (geodetic altitude ~ r - b/sqrt(1 - e^2 cos^2 lat_c))
+    "e2",        # ellipsoid eccentricity squared [1]
+    "atm_h0",    # altitude of the table's first node [m]
+    "atm_dh",    # node spacing [m]
+    "atm_n",     # number of nodes; ln(density [kg/m^3]) at the nodes follows the parameters
 )
 P = {name: i for i, name in enumerate(PARAM_NAMES)}
-N_PARAM = len(PARAM_NAMES)
 P_MU, P_MS, P_MP, P_RHO, P_EA, P_D, P_LMAX, P_LT, P_SLACK = range(9)
 P_IS, P_IP, P_AS, P_AP = 9, 12, 15, 18
 P_OMEGA, P_LMIN, P_DEPLOYER, P_MSPOOL = 21, 22, 23, 24
+P_GRAV, P_J2R2, P_KN, P_ATM, P_OMEGA_E, P_RHO_SCALE, P_CDD_T, P_CDA_S, P_CDA_P = 25, 26, 27, 30, 31, 32, 33, 34, 35
+P_RB, P_E2, P_ATM_H0, P_ATM_DH, P_ATM_N = 36, 37, 38, 39, 40
 assert P["Omega"] == P_OMEGA and P["I_S1"] == P_IS and P["a_P1"] == P_AP and P["m_spool"] == P_MSPOOL
+assert P["gravity"] == P_GRAV and P["k_N1"] == P_KN and P["CdA_P"] == P_CDA_P and P["atm_n"] == P_ATM_N
+#: the density table (ln rho at atm_n nodes) follows the named parameters: p[N_PARAM:]
+P_ATM_TABLE = N_PARAM = len(PARAM_NAMES)
 
 #: the kernel's input vector u (held over a communication step)
 INPUT_NAMES = ("F_act", "v_reel")
@@ -178,6 +187,8 @@ SCALAR_OUTPUTS = (
     ("vy_S", "m/s", "station CM velocity in N, Y"),
     ("vz_S", "m/s", "station CM velocity in N, Z"),
     ("theta_P", "rad", "in-plane angle of the station-capsule chord from the local vertical, atan2(u_P, r_P) (positive ahead)"),
+    ("W_aero", "J", "work lost to drag since t = 0 (tether, station, capsule; -integral of the drag forces' power): E_mech - E_mech(0) = W_act + W_reel - W_diss - W_aero + E_paid"),
+    ("tether_cut", "1", "1 after the tether was cut at the deployer (input cut_tether, effective after the release), else 0"),
 )
 SCALAR_NAMES = tuple(s[0] for s in SCALAR_OUTPUTS)
 O = {name: i for i, name in enumerate(SCALAR_NAMES)}

@@ -61,7 +61,17 @@ def initial_state(values: dict, n: int, eq: P.Equilibrium | None = None) -> np.n
     a_P = np.array([0.0, 0.0, values["a_P"]])
     X[-1] = X[-1] - R_P @ a_P  # CM below the attachment point
     Om = np.array([0.0, 0.0, eq.Omega])
-    V = np.cross(Om[None, :], X)
+    if values.get("e_orbit", 0.0) > 0.0:
+        # eccentric orbit: the station on its Kepler orbit at true anomaly nu0 (radial and
+        # transverse velocity), everything else moving rigidly with the station's orbital
+        # frame (rate v_t/r about +Z)
+        from .environment import station_orbit
+
+        _r, v_r, v_t, w = station_orbit(values)
+        Om = np.array([0.0, 0.0, w])
+        V = np.array([v_r, v_t, 0.0])[None, :] + np.cross(Om[None, :], X - X_S[None, :])
+    else:
+        V = np.cross(Om[None, :], X)
     # ejection: the capsule moves down the tether at v_eject, the beads in proportion
     frac = np.concatenate((s / s[-1], [1.0]))[:n + 2]
     frac[-1] = 1.0
@@ -124,6 +134,9 @@ class TetherModel:
         self.eq = P.equilibrium(self.values, n)
         self.p = P.kernel_params(self.values, n, self.eq.Omega)
         self.l_S_eq = float(self.eq.seg_len[0])
+        #: the kernel's environment argument: None (vacuum, point-mass Earth: the kernel compiled
+        #: without those terms) or the parameter vector (gravity = j2 or an atmosphere)
+        self.env = self.p if (self.p[L.P_GRAV] > 0.5 or self.p[L.P_ATM] > 0.5) else None
         ms = self.values["max_step"]
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.buf = dyn.make_buffers(n)
@@ -142,6 +155,7 @@ class TetherModel:
         self.u = np.zeros(L.N_INPUT)  # kernel inputs: F_act [N], v_reel [m/s]
         self.F_act = 0.0
         self.release_cmd = False  # the latched release input
+        self.cut_cmd = False  # the latched cut_tether input (effective once released)
         self.time = 0.0
         self.rule = self.values["release_rule"]
         self._chord = (None, 0.0)  # (time, chord angle) at the last communication point
@@ -152,7 +166,8 @@ class TetherModel:
         return self.eq.Omega
 
     def refresh_outputs(self) -> np.ndarray:
-        dyn.compute_outputs(self.y, self.p, self.F_act, self.n, self.l_S_eq, self.out)
+        dyn.compute_outputs_work(self.y, self.p, self.F_act, self.n, self.l_S_eq, self.out, dyn.OUT_ALL,
+                                 self.buf[5])
         return self.out
 
     # ---- deployment and release
@@ -184,6 +199,21 @@ class TetherModel:
         self.y[i + L.DSC_RELEASED] = 1.0
         self.y[i + L.DSC_T_RELEASE] = self.time if t is None else float(t)
 
+    @property
+    def tether_cut(self) -> bool:
+        """True once the tether was cut at the deployer."""
+        return bool(self.y[L.off_dsc(self.n) + L.DSC_CUT] > 0.5)
+
+    def cut_now(self) -> None:
+        """Cut the tether at the deployer (only after the release: before it the command waits,
+        latched): from then on segment 0 (station to bead 1) carries nothing, the station no
+        longer feels the tether, the beads fly free as a chain, the spool stops."""
+        if self.tether_cut or not self.released:
+            return
+        self.y[L.off_dsc(self.n) + L.DSC_CUT] = 1.0
+        self.y[L.off_dep(self.n) + L.DEP_LDOT] = 0.0
+        self._auto_key = None
+
     def vertical_armed(self) -> bool:
         """Rule ``vertical`` is armed once pay-out has stopped (dL_dep == 0) after a pay-out
         (L differs from its initial value) or with the tether fully deployed (L == L_max)."""
@@ -198,13 +228,13 @@ class TetherModel:
     @max_step.setter
     def max_step(self, value: float) -> None:
         self._max_step = float(value)
-        self.buf[dyn.ROW_STATS, 9] = 0  # RK4 unless the automatic choice says otherwise
+        self._s_rkc = 0  # RK4 unless the automatic choice says otherwise (RKC2 stages)
         # beyond RK4's stability limit (a user max_step) slack switches are not located: an
         # unstable run must still diverge (and be discarded), not be kept finite by the
         # switches that cut its steps into pieces
         L_dep = self.y[self._i_L] if hasattr(self, "y") else self.p[L.P_LT]
         unstable = self._max_step * dyn.highest_rate(self.p, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
-        self.buf[dyn.ROW_STATS, 10] = 1.0 if unstable else 0.0
+        self._locate = not unstable  # slack-event location
         self._h_nsub = (None, 1)
         self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
 
@@ -232,13 +262,13 @@ class TetherModel:
             if s == 0:
                 ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
             self.max_step = ms
-            self.buf[dyn.ROW_STATS, 9] = s
+            self._s_rkc = s
             if s >= 2:  # the stabilised method is stable at this step
-                self.buf[dyn.ROW_STATS, 10] = 0.0
+                self._locate = True
             self._auto_key = key
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
-                v_reel: float | None = None, release: bool | None = None) -> bool:
+                v_reel: float | None = None, release: bool | None = None, cut: bool | None = None) -> bool:
         """Integrate over a communication step h [s] holding F_act [N] and v_reel [m/s]; on
         failure (the state becomes non-finite) the state is left as it was and False is returned.
         With ``sensors_out`` the winch sensors (outputs 0 .. ``dynamics.N_SENSOR_OUT``-1)
@@ -247,7 +277,14 @@ class TetherModel:
         Release: the ``release`` input (latched) releases at the start of the step; rule
         ``time`` splits the step at ``release_time``; rule ``vertical`` is checked at the end
         of the step (a communication point): the chord angle went from > 0 to <= 0 while
-        :meth:`vertical_armed`."""
+        :meth:`vertical_armed`.
+
+        Cut: the ``cut`` input (latched) cuts the tether at the start of the first step that
+        begins after the release (:meth:`cut_now`)."""
+        if cut:
+            self.cut_cmd = True
+        if self.cut_cmd and self.released and not self.tether_cut:
+            self.cut_now()
         if F_act is not None:
             self.F_act = float(F_act)
         if v_reel is not None:
@@ -268,7 +305,7 @@ class TetherModel:
             return True
         if self.release_cmd:
             self.release_now()
-            return self.advance(h, None, sensors_out)
+            return self.advance(h, None, sensors_out, None, None, None)
         rule = self.rule
         if rule == "time" and self.values["release_time"] <= t0 + h:
             t_r = self.values["release_time"]
@@ -316,10 +353,11 @@ class TetherModel:
             self._h_nsub = (h, nsub)
         yt = self._y_try
         if sensors_out is None:
-            st = dyn.rk4_try(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, t0)
+            st = dyn.rk4_try(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, t0, self._s_rkc,
+                             self._locate, self.env)
         else:
             st = dyn.rk4_try_sensors(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, sensors_out,
-                                     self.l_S_eq, t0)
+                                     self.l_S_eq, t0, self._s_rkc, self._locate, self.env)
         if st != 0:
             return False
         self.y, self._y_try = yt, self.y
@@ -348,4 +386,5 @@ class TetherModel:
         # the latched release input belongs to the state: a rewind to before the release
         # un-latches it (release_cmd is only ever true together with the released flag in y)
         self.release_cmd = self.released
+        self.cut_cmd = self.tether_cut
         self.refresh_outputs()

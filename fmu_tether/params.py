@@ -29,7 +29,7 @@ PARAMETERS: dict[str, tuple] = {
     "D_T": (2500.0, "N.s", "tether strain-rate damping (segment force D_T*d(strain)/dt)", (0.0, 1.0e9, False, False)),
     "M_S": (415.0e3, "kg", "space station mass", (0.0, 1.0e12, True, False)),
     "M_P": (170.0, "kg", "payload (reentry capsule) mass", (0.0, 1.0e9, True, False)),
-    "h_orbit": (400.0e3, "m", "station altitude above the 6371 km Earth radius", (0.0, 1.0e8, True, False)),
+    "h_orbit": (400.0e3, "m", "station altitude above the 6371 km Earth radius (its perigee altitude if e_orbit > 0)", (0.0, 1.0e8, True, False)),
     "theta_0": (0.6, "rad", "initial in-plane tether angle from the local vertical (positive ahead)", (-1.4, 1.4, False, False)),
     "phi_0": (0.0, "rad", "initial out-of-plane tether angle from the local vertical", (-1.4, 1.4, False, False)),
     "strain_0": (2.0e-4, "1", "initial extra uniform strain on top of the equilibrium stretch", (-0.5, 0.5, False, False)),
@@ -42,9 +42,20 @@ PARAMETERS: dict[str, tuple] = {
     "J_P_yy": (20.0, "kg.m2", "payload principal inertia about body y", (0.0, 1.0e9, True, False)),
     "J_P_zz": (25.0, "kg.m2", "payload principal inertia about body z (its symmetry axis, towards the tether)", (0.0, 1.0e9, True, False)),
     "a_P": (0.5, "m", "tether attachment point on the payload's body z axis, distance from its CM", (0.0, 100.0, False, False)),
-    "incl_orbit": (math.radians(51.6), "rad", "orbit placement for the analysis (not used by the plant): inclination of frame N's XY plane", (0.0, math.pi, False, False)),
-    "raan_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
-    "u0_orbit": (0.0, "rad", "orbit placement for the analysis (not used by the plant): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "incl_orbit": (math.radians(51.6), "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): inclination of frame N's XY plane to the equator", (0.0, math.pi, False, False)),
+    "raan_orbit": (0.0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "u0_orbit": (0.0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    # low-orbit environment (defaults: point-mass Earth, vacuum, circular orbit)
+    "F107": (150.0, "sfu", "daily solar radio flux F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
+    "F107a": (150.0, "sfu", "81-day mean F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
+    "Ap": (15.0, "1", "daily geomagnetic index Ap for atmosphere = msis", (0.0, 400.0, False, False)),
+    "density_scale": (1.0, "1", "factor on the atmosphere's density", (0.0, 1.0e3, False, False)),
+    "d_T": (0.5e-3, "m", "tether diameter (cross-flow drag)", (0.0, 1.0, False, False)),
+    "Cd_T": (2.2, "1", "tether cross-flow drag coefficient (on the velocity component normal to a segment)", (0.0, 10.0, False, False)),
+    "CdA_S": (0.0, "m2", "station drag coefficient times area (flat-plate drag on its CM); 0 = no drag", (0.0, 1.0e5, False, False)),
+    "CdA_P": (0.0, "m2", "capsule drag coefficient times area (flat-plate drag on its CM); 0 = no drag", (0.0, 1.0e3, False, False)),
+    "e_orbit": (0.0, "1", "eccentricity of the station's orbit (h_orbit is then its perigee altitude)", (0.0, 0.9, False, True)),
+    "nu0_orbit": (0.0, "rad", "true anomaly of the station at t = 0 (e_orbit > 0)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
 }
 BOOL_PARAMETERS: dict[str, tuple] = {
     "slack": (True, "segments carry tension only (a tether cannot push)"),
@@ -53,7 +64,9 @@ BOOL_PARAMETERS: dict[str, tuple] = {
 STRING_PARAMETERS: dict[str, tuple] = {
     "deployer": ("winch", "winch: pay-out at the commanded rate v_reel; brake: friction-brake spool, F_act is the brake tension", ("winch", "brake")),
     "release_rule": ("never", "never / time (at release_time) / vertical (the chord crosses the local vertical swinging back, after pay-out has stopped); the release input releases in every case", ("never", "time", "vertical")),
-    "epoch": ("2026-01-01T00:00:00Z", "orbit placement for the analysis (not used by the plant): UTC epoch of t = 0, ISO 8601", None),
+    "gravity": ("kepler", "kepler: point-mass Earth; j2: with J2 on every body and bead (frame N placed by incl_orbit, raan_orbit, u0_orbit, epoch)", ("kepler", "j2")),
+    "atmosphere": ("none", "none: vacuum; exponential: the entry's piecewise-exponential table; msis: NRLMSIS 2.1 (pymsis) tabulated at initialisation with F107, F107a, Ap (the mean along the initial orbit); density at the WGS84 geodetic altitude, co-rotating", ("none", "exponential", "msis")),
+    "epoch": ("2026-01-01T00:00:00Z", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): UTC epoch of t = 0, ISO 8601", None),
 }
 #: shortest deployed length the winch reels in to [m] (per segment: L_MIN_SEGMENT * (n + 1))
 L_MIN_SEGMENT = 1.0
@@ -189,6 +202,9 @@ def validate(values: dict, n: int) -> dict:
         if J[i] > J[(i + 1) % 3] + J[(i + 2) % 3]:
             raise ParameterError(name, J[i], "principal inertia must not exceed the sum of the other two "
                                  f"(a rigid body's triangle inequality; J_P = {J})")
+    if out["atmosphere"] != "none" and out["h_orbit"] < 100.0e3:
+        raise ParameterError("h_orbit", out["h_orbit"], "with an atmosphere the station must fly at >= 100 km "
+                             "(the tethered phase is a low-orbit model, not an entry)")
     if out["L_T"] * (1.0 + max(out["strain_0"], 0.0)) >= out["h_orbit"]:
         raise ParameterError("L_T", out["L_T"], "the payload would start below the Earth's surface: "
                              f"need L_T < h_orbit = {out['h_orbit']:g} m")
@@ -233,6 +249,10 @@ def kernel_params(values: dict, n: int, Omega: float = 0.0) -> np.ndarray:
     p[L.P_AS:L.P_AS + 3] = STATION_ATTACH
     p[L.P_AP:L.P_AP + 3] = (0.0, 0.0, values["a_P"])
     p[L.P_OMEGA] = Omega
+    if values.get("gravity", "kepler") != "kepler" or values.get("atmosphere", "none") != "none":
+        from .environment import environment_params  # the orbit package, only when needed
+
+        p = environment_params(values, p)
     return p
 
 
@@ -251,6 +271,9 @@ def equilibrium(values: dict, n: int, iterations: int = 200) -> Equilibrium:
     c = values["EA_T"] / l0
     a_p = values["a_P"]
     rho_s = R_EARTH + values["h_orbit"]
+    if values.get("e_orbit", 0.0) > 0.0:  # the circular equilibrium at the station's radius at t = 0
+        e, nu = values["e_orbit"], values.get("nu0_orbit", 0.0)
+        rho_s = rho_s * (1.0 + e) / (1.0 + e * math.cos(nu))
     seg = np.full(n + 1, l0)
     Omega = math.sqrt(mu / rho_s ** 3)
     for _ in range(iterations):

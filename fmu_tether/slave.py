@@ -188,12 +188,14 @@ class TetherPlantBase(Fmi2Slave):
         self._F = 0.0  # input F_act [N]
         self._v = 0.0  # input v_reel [m/s]
         self._release = False  # input release (latched in the model)
+        self._cut = False  # input cut_tether (latched in the model, effective after the release)
         self._strings = {name: d for name, (d, _, _) in P.STRING_PARAMETERS.items()}
         self._register(n)
         self._vr_scenario = self._vr_string
         self._vr_strings = {self._vr_string + 1 + i: name for i, name in enumerate(P.STRING_PARAMETERS)}
         self._vr_slack = self._vr_bool
         self._vr_release = self._vr_bool + 1
+        self._vr_cut = self._vr_bool + 2
         self._vr_n = self._vr_int
 
     # ------------------------------------------------------------------ variables
@@ -234,6 +236,9 @@ class TetherPlantBase(Fmi2Slave):
                     description=P.BOOL_PARAMETERS["slack"][1]))
         reg(Boolean("release", causality=Fmi2Causality.input, variability=Fmi2Variability.discrete,
                     description="latched: true at a communication point releases the capsule there"))
+        reg(Boolean("cut_tether", causality=Fmi2Causality.input, variability=Fmi2Variability.discrete,
+                    description="latched, effective after the release: the tether is cut at the deployer "
+                    "(the station no longer feels it, the beads fly free; output tether_cut)"))
         self._vr_int = len(self.vars)
         reg(Integer("n", causality=Fmi2Causality.local, variability=Fmi2Variability.constant,
                     description="number of tether beads (fixed per build: tether build-fmu --n N)"))
@@ -324,7 +329,7 @@ class TetherPlantBase(Fmi2Slave):
                 return False
             # the winch sensors are computed in the stepping kernel call (one numba call per
             # step instead of two); everything else lazily in get_real
-            if m.advance(step_size, self._F, self._reals, self._v, self._release):
+            if m.advance(step_size, self._F, self._reals, self._v, self._release, self._cut):
                 m.time = current_time + step_size
                 self._stale = self._stale_E = True
                 return True
@@ -387,11 +392,12 @@ class TetherPlantBase(Fmi2Slave):
         return [self.n] * len(vrs)
 
     def get_boolean(self, vrs):
-        if any(vr not in (self._vr_slack, self._vr_release) for vr in vrs):
+        if any(vr not in (self._vr_slack, self._vr_release, self._vr_cut) for vr in vrs):
             exc = TypeError(f"value references {vrs} include a non-Boolean variable")
             self._fatal("getBoolean", exc)
             raise exc
-        return [bool(self._slack) if vr == self._vr_slack else bool(self._release) for vr in vrs]
+        return [bool(self._slack) if vr == self._vr_slack else
+                bool(self._release) if vr == self._vr_release else bool(self._cut) for vr in vrs]
 
     def get_string(self, vrs):
         if any(vr != self._vr_scenario and vr not in self._vr_strings for vr in vrs):
@@ -476,6 +482,9 @@ class TetherPlantBase(Fmi2Slave):
             try:
                 if vr == self._vr_release:
                     self._release = bool(v)
+                    continue
+                if vr == self._vr_cut:
+                    self._cut = bool(v)
                     continue
                 if vr != self._vr_slack:
                     raise TypeError(f"value reference {vr} is not a Boolean variable")

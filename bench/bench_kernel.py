@@ -1,0 +1,175 @@
+"""Kernel refactor gate and environment cost: the plant of git revision ``951796d`` (loaded
+from git into a temporary package, compiled in this process) against today's, same run.
+
+1. Identity: every scenario below is run through both plants (``TetherModel``) with the same
+   inputs; every output the old plant has and the state's common blocks must be equal bit for
+   bit at every communication point (exit status 1 otherwise).
+2. Cost, everything off: the same runs, interleaved repeats, minimum times; ratio new / old.
+3. Cost of the environment (new plant only): ``gravity = j2`` + ``atmosphere = exponential``
+   with drag on the tether and both bodies, and ``atmosphere = msis`` (if pymsis is
+   installed), on the stationkeeping and backswing loops; ratio to everything off.
+
+    PYTHONPATH=. python bench/bench_kernel.py [--repeats 5] [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OLD_REV = "951796d"
+sys.path.insert(0, str(ROOT))
+
+
+def load_old(rev: str = OLD_REV):
+    """The plant package of git revision ``rev`` as a fresh package ``tether_old_<rev>``."""
+    tmp = Path(tempfile.gettempdir()) / f"tether_old_kernel_{rev}"  # fixed: numba's cache persists
+    pkg = tmp / f"tether_old_{rev}"
+    pkg.mkdir(parents=True, exist_ok=True)
+    for f in ("__init__", "dynamics", "layout", "params", "model"):
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:fmu_tether/{f}.py"],
+                             check=True, capture_output=True, text=True).stdout
+        if not (pkg / f"{f}.py").exists() or (pkg / f"{f}.py").read_text() != src:
+            (pkg / f"{f}.py").write_text(src)
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module(f"tether_old_{rev}.model"), importlib.import_module(f"tether_old_{rev}.layout")
+
+
+#: (name, scenario, overrides, beads, communication step [s], steps, inputs(k) -> (F_act, v_reel))
+CASES = [
+    ("backswing", "backswing", {}, 20, 0.01, 3000, lambda k: (40.0 * math.sin(0.01 * k), 0.0)),
+    ("stationkeeping", "stationkeeping", {}, 50, 2.0, 300, lambda k: (0.0, 0.0)),
+    ("swing3d slack", "swing3d", {}, 20, 2.0, 300, lambda k: (0.0, 0.0)),
+    ("swing3d bilateral", "swing3d", {"slack": False}, 20, 2.0, 200, lambda k: (0.0, 0.0)),
+    ("deployment winch", "deployment", {}, 20, 0.1, 3000, lambda k: (0.0, 8.0)),
+    ("deployment brake", "deployment", {"deployer": "brake", "v_eject": 3.0}, 20, 0.1, 3000,
+     lambda k: (0.2, 0.0)),
+    ("reel-in", "backswing", {"theta_0": 0.0, "strain_0": 0.0}, 20, 0.1, 600, lambda k: (0.0, -2.0)),
+    ("static release", "static_release", {}, 20, 0.1, 300, lambda k: (0.0, 0.0)),
+]
+
+
+def run(model_mod, layout_mod, scenario, overrides, n, h, steps, inputs, record=True):
+    P = sys.modules[model_mod.__name__.rsplit(".", 1)[0] + ".params"]
+    values = P.scenario_values(scenario)
+    values.update(overrides)
+    m = model_mod.TetherModel(values, n)
+    names = layout_mod.output_names(n)
+    rows = []
+    t0 = time.perf_counter()
+    for k in range(steps):
+        F, v = inputs(k)
+        if not m.advance(h, F, None, v):
+            raise RuntimeError(f"{scenario}: diverged at step {k}")
+        if record:
+            rows.append(m.refresh_outputs().copy())
+    dt = time.perf_counter() - t0
+    return dt, names, np.array(rows), m
+
+
+def state_blocks(m, layout_mod):
+    n, y = m.n, m.y
+    i_int, i_dsc = layout_mod.off_int(n), layout_mod.off_dsc(n)
+    return y[:i_int + 6], y[i_dsc:i_dsc + 3]
+
+
+def identity(old, new, quick):
+    ok = True
+    for name, sc, ov, n, h, steps, inp in CASES:
+        steps = steps // 5 if quick else steps
+        _, names_o, ro, mo = run(*old, sc, ov, n, h, steps, inp)
+        _, names_n, rn, mn = run(*new, sc, ov, n, h, steps, inp)
+        idx = [names_n.index(x) for x in names_o]
+        same = np.array_equal(ro, rn[:, idx], equal_nan=True)
+        so, sn = state_blocks(mo, old[1]), state_blocks(mn, new[1])
+        same_y = all(np.array_equal(a, b) for a, b in zip(so, sn))
+        print(f"  {name:20s} {steps:5d} steps  outputs {'identical' if same else 'DIFFER'}  "
+              f"state {'identical' if same_y else 'DIFFER'}")
+        if not same:
+            d = np.abs(ro - rn[:, idx])
+            k, j = np.unravel_index(np.nanargmax(d), d.shape)
+            print(f"    first max difference: step {k}, {names_o[j]}: {ro[k, j]!r} vs {rn[k, idx][j]!r}")
+        ok &= same and same_y
+    return ok
+
+
+def timing(old, new, repeats, quick):
+    cases = [c for c in CASES if c[0] in ("backswing", "stationkeeping", "deployment winch", "swing3d slack")]
+    best = {}
+    for _ in range(repeats):
+        for name, sc, ov, n, h, steps, inp in cases:
+            steps = steps // 5 if quick else steps
+            for label, mods in (("old", old), ("new", new)):
+                dt, *_ = run(*mods, sc, ov, n, h, steps, inp, record=False)
+                key = (name, label)
+                best[key] = min(best.get(key, 1e300), dt)
+    tot = {"old": 0.0, "new": 0.0}
+    for name, *_ in cases:
+        o, nw = best[(name, "old")], best[(name, "new")]
+        tot["old"] += o
+        tot["new"] += nw
+        print(f"  {name:20s} old {o:7.3f} s  new {nw:7.3f} s  ratio {nw / o:.3f}")
+    print(f"  {'total':20s} old {tot['old']:7.3f} s  new {tot['new']:7.3f} s  ratio {tot['new'] / tot['old']:.3f}")
+    return tot["new"] / tot["old"]
+
+
+ENV = {
+    "j2 + exponential": dict(gravity="j2", atmosphere="exponential", CdA_S=20.0, CdA_P=0.5),
+    "msis table": dict(gravity="j2", atmosphere="msis", CdA_S=20.0, CdA_P=0.5),
+}
+
+
+def env_timing(new, repeats, quick):
+    cases = [c for c in CASES if c[0] in ("backswing", "stationkeeping")]
+    envs = {"off": {}, **ENV}
+    try:
+        import pymsis  # noqa: F401
+    except ImportError:
+        envs.pop("msis table")
+        print("  (pymsis not installed: no msis case)")
+    best = {}
+    for _ in range(repeats):
+        for name, sc, ov, n, h, steps, inp in cases:
+            steps = steps // 5 if quick else steps
+            for env, kw in envs.items():
+                ov2 = dict(ov, **kw)
+                if kw:
+                    ov2["h_orbit"] = 300.0e3
+                dt, *_ = run(*new, sc, ov2, n, h, steps, inp, record=False)
+                best[(name, env)] = min(best.get((name, env), 1e300), dt)
+    for name, *_ in cases:
+        off = best[(name, "off")]
+        print(f"  {name:20s} off {off:7.3f} s  " + "  ".join(
+            f"{env} {best[(name, env)]:7.3f} s ({best[(name, env)] / off:.3f}x)" for env in envs if env != "off"))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="a fifth of the steps (a smoke run)")
+    args = ap.parse_args(argv)
+    old = load_old()
+    new = (importlib.import_module("fmu_tether.model"), importlib.import_module("fmu_tether.layout"))
+    for mods in (old, new):  # compile outside the timings
+        run(*mods, "backswing", {}, 20, 0.01, 2, CASES[0][6])
+        run(*mods, "deployment", {"deployer": "brake", "v_eject": 3.0}, 20, 0.1, 2, CASES[5][6])
+    print(f"identity: plant of {OLD_REV} vs today's, bit for bit")
+    ok = identity(old, new, args.quick)
+    print(f"kernel cost, everything off, minimum of {args.repeats} interleaved repeats (same process)")
+    ratio = timing(old, new, args.repeats, args.quick)
+    print(f"environment cost (today's plant, h_orbit 300 km), minimum of {args.repeats} repeats")
+    env_timing(new, args.repeats, args.quick)
+    print(f"RESULT identity={'ok' if ok else 'FAILED'} ratio_off={ratio:.3f}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,338 @@
+"""Low-orbit physics of the tethered phase (J2, drag, eccentric orbits, the tether cut) against
+independent computations written here: scipy integrations of the same equations, Kepler's
+equation, the rigid-rod libration equation, a quasi-static string, and the J2 secular rates.
+
+The plant runs as :class:`fmu_tether.model.TetherModel` (the object the FMU wraps; the FMU's
+own inputs and errors are checked through fmpy at the end).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+from fmu_tether import environment as ENV
+from fmu_tether import layout as L
+from fmu_tether import params as P
+from fmu_tether.model import TetherModel
+from orbit.atmosphere import ExponentialAtmosphere
+from orbit.constants import J2_EARTH, MU_EARTH, OMEGA_EARTH, R_EARTH, WGS84_A
+from orbit.frames import geodetic_scalar
+
+O = L.O
+
+#: a short, light tether under a heavy station: the station's orbit is (nearly) its own
+LONE = dict(L_T=200.0, L_max=0.0, rho_T=1.0e-3, EA_T=50.0, D_T=20.0, M_S=1000.0, M_P=1.0,
+            theta_0=0.0, phi_0=0.0, strain_0=0.0, a_P=0.0)
+
+
+def model(scenario="backswing", n=1, **over) -> TetherModel:
+    values = P.scenario_values(scenario)
+    values.update(over)
+    return TetherModel(values, n)
+
+
+def cm_state(m: TetherModel):
+    """Centre of mass position and velocity of every body and bead [m, m/s]."""
+    n, y = m.n, m.y
+    L_dep = y[L.off_dep(n)]
+    mass = np.full(n + 2, m.p[L.P_RHO] * L_dep / n)
+    mass[0] = m.p[L.P_MS] + m.p[L.P_RHO] * (m.p[L.P_LT] - L_dep)
+    mass[-1] = m.p[L.P_MP]
+    X = y[:L.off_v(n)].reshape(-1, 3)
+    V = y[L.off_v(n):L.off_q_s(n)].reshape(-1, 3)
+    return mass @ X / mass.sum(), mass @ V / mass.sum()
+
+
+def station(m: TetherModel):
+    iv = L.off_v(m.n)
+    return m.y[0:3].copy(), m.y[iv:iv + 3].copy()
+
+
+# ------------------------------------------------------------------ defaults and errors
+def test_defaults_leave_the_kernel_parameters_and_state_untouched():
+    m = model()
+    assert m.env is None and m.p.shape == (L.N_PARAM,)
+    assert np.all(m.p[L.P_GRAV:] == 0.0)  # the environment's block is all zero: vacuum, point mass
+    assert m.out[O["W_aero"]] == 0.0 and m.out[O["tether_cut"]] == 0.0
+
+
+@pytest.mark.parametrize("name, value", [("e_orbit", 0.95), ("d_T", -1e-3), ("CdA_S", -1.0),
+                                         ("density_scale", float("nan")), ("gravity", "j3"),
+                                         ("atmosphere", "jacchia")])
+def test_invalid_environment_parameters_are_named(name, value):
+    with pytest.raises(P.ParameterError, match=name):
+        P.resolve("backswing", {name: value}, 20)
+
+
+# ------------------------------------------------------------------ the tether cut
+def test_cut_waits_for_the_release_then_the_station_flies_free():
+    """Cut commanded at t = 2 s (latched), release at t = 5 s: the cut takes effect at the first
+    step after the release; from then on the station follows a two-body orbit (scipy) to
+    < 1 mm over 200 s, while without the cut the tether's recoil pulls it off by far more."""
+    def run(cut):
+        m = model("static_release", n=4, release_time=5.0)
+        rows, states = [], []
+        for k in range(230):
+            m.advance(1.0, 0.0, None, 0.0, None, cut and k >= 2)
+            rows.append((m.time, m.released, m.tether_cut))
+            if k == 29:
+                states.append(station(m))
+        m.refresh_outputs()
+        return m, rows, states[0], station(m)
+
+    m, rows, (x0, v0), (x1, v1) = run(True)
+    t_rel = next(t for t, r, c in rows if r)
+    t_cut = next(t for t, r, c in rows if c)
+    assert t_rel == 5.0 and t_cut == 6.0  # latched at 2 s, effective after the release
+    assert m.out[O["tether_cut"]] == 1.0 and m.out[O["T_S"]] == 0.0 and m.out[O["dL_dep"]] == 0.0
+
+    def kepler(t, s):
+        r = s[:3]
+        return np.concatenate([s[3:], -MU_EARTH * r / np.linalg.norm(r) ** 3])
+
+    ref = solve_ivp(kepler, (30.0, 230.0), np.concatenate([x0, v0]), method="DOP853", rtol=1e-12, atol=1e-6)
+    err_cut = np.linalg.norm(x1 - ref.y[:3, -1])
+    _, _, (x0u, v0u), (x1u, _) = run(False)
+    ref_u = solve_ivp(kepler, (30.0, 230.0), np.concatenate([x0u, v0u]), method="DOP853", rtol=1e-12, atol=1e-6)
+    err_uncut = np.linalg.norm(x1u - ref_u.y[:3, -1])
+    assert err_cut < 1e-3
+    assert err_uncut > 20 * err_cut
+
+
+# ------------------------------------------------------------------ drag: orbit decay
+def test_station_orbit_decay_matches_a_point_mass_propagation():
+    """300 km, exponential atmosphere, drag on the station only (the tether short and light,
+    d_T = 0): the loss of the system's semi-major axis over 6 h within 1 % of a scipy
+    point-mass propagation with the entry's density (exact WGS84 geodetic altitude) and the
+    same CdA, in the Earth-centred frame with the Earth's axis along Z."""
+    values = dict(P.scenario_values("backswing"), **LONE, h_orbit=300.0e3, atmosphere="exponential",
+                  CdA_S=20.0, d_T=0.0)
+    m = TetherModel(values, 1)
+    X0, V0 = cm_state(m)
+    M = m.p[L.P_MS] + m.p[L.P_MP] + m.p[L.P_RHO] * m.p[L.P_LT]
+    T_end = 6 * 3600.0
+    while m.time < T_end - 1e-9:
+        assert m.advance(60.0, 0.0)
+    X1, V1 = cm_state(m)
+
+    R = np.asarray(ENV.earth_frame(values).R_NQ)  # N -> Earth-axis frame Q
+    atm = ExponentialAtmosphere(1.0)
+    w = np.array([0.0, 0.0, OMEGA_EARTH])
+
+    def rhs(t, s):
+        r, v = s[:3], s[3:]
+        vr = v - np.cross(w, r)
+        _, h = geodetic_scalar(*r)
+        a_d = -0.5 * atm.density(h) * 20.0 / M * np.linalg.norm(vr) * vr
+        return np.concatenate([v, -MU_EARTH * r / np.linalg.norm(r) ** 3 + a_d])
+
+    ref = solve_ivp(rhs, (0.0, T_end), np.concatenate([R @ X0, R @ V0]), method="DOP853", rtol=1e-11, atol=1e-4)
+
+    def sma(x, v):
+        return 1.0 / (2.0 / np.linalg.norm(x) - (v @ v) / MU_EARTH)
+
+    da_plant = sma(X0, V0) - sma(X1, V1)
+    da_ref = sma(R @ X0, R @ V0) - sma(ref.y[:3, -1], ref.y[3:, -1])
+    assert da_ref > 100.0  # the case decays measurably (~280 m)
+    assert da_plant == pytest.approx(da_ref, rel=0.01)
+    # the work lost to drag is the system's orbital energy loss (to the elastic/kinetic wiggles)
+    dE_orb = M * MU_EARTH / 2 * (1 / sma(X1, V1) - 1 / sma(X0, V0))
+    m.refresh_outputs()
+    assert m.out[O["W_aero"]] == pytest.approx(dE_orb, rel=0.01)
+
+
+# ------------------------------------------------------------------ J2 secular rates
+def _node_frame(m: TetherModel, k: np.ndarray):
+    """(e-vector, h, u) of the station's osculating orbit: eccentricity vector, angular momentum
+    [m^2/s], argument of latitude [rad] from the node on the equator (axis k)."""
+    x, v = station(m)
+    h = np.cross(x, v)
+    node = np.cross(k, h)
+    node /= np.linalg.norm(node)
+    ev = np.cross(v, h) / MU_EARTH - x / np.linalg.norm(x)
+    u = math.atan2((np.cross(node, x) @ h) / np.linalg.norm(h), node @ x)
+    return ev, h, u
+
+
+def _angles(k, ev, h):
+    """(RAAN, argument of perigee) [rad] of the orbit with e-vector ev, angular momentum h, in
+    fixed axes of the equator (axis k)."""
+    node = np.cross(k, h)
+    e1 = np.cross(k, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(k, e1)
+    nh = node / np.linalg.norm(node)
+    return (math.atan2(node @ e2, node @ e1),
+            math.atan2((np.cross(nh, ev) @ h) / np.linalg.norm(h), nh @ ev))
+
+
+def _secular(values):
+    r_p = R_EARTH + values["h_orbit"]
+    e = values["e_orbit"]
+    a = r_p / (1.0 - e)
+    p = a * (1.0 - e * e)
+    n = math.sqrt(MU_EARTH / a ** 3)
+    i = values["incl_orbit"]
+    f = J2_EARTH * (WGS84_A / p) ** 2 * n
+    return -1.5 * f * math.cos(i), 0.75 * f * (5.0 * math.cos(i) ** 2 - 1.0)
+
+
+@pytest.mark.parametrize("e", [0.0, 0.01])
+def test_j2_nodal_regression_and_perigee_drift(e):
+    """12 h with gravity = j2: the station's node regresses at -1.5 n J2 (R/p)^2 cos i within 1 %
+    and (e = 0.01) its perigee advances at 0.75 n J2 (R/p)^2 (5 cos^2 i - 1) within 1 %: the
+    orbit's e-vector and angular momentum averaged over each revolution (node to node, equal
+    time samples: the short-period terms average out), slopes by least squares."""
+    values = dict(P.scenario_values("backswing"), **LONE, h_orbit=400.0e3, gravity="j2", e_orbit=e,
+                  incl_orbit=math.radians(51.6), raan_orbit=0.3, u0_orbit=0.2)
+    m = TetherModel(values, 1)
+    k = ENV.earth_axis(values)
+    revs, acc, u_prev = [], None, None
+    while m.time < 12 * 3600.0:
+        assert m.advance(20.0, 0.0)
+        ev, h, u = _node_frame(m, k)
+        if u_prev is not None and u_prev < 0.0 <= u:  # ascending node: a revolution ends
+            if acc is not None:
+                revs.append((acc[0] / acc[3], *_angles(k, acc[1] / acc[3], acc[2] / acc[3])))
+            acc = [0.0, np.zeros(3), np.zeros(3), 0]
+        if acc is not None:
+            acc[0] += m.time
+            acc[1] = acc[1] + ev
+            acc[2] = acc[2] + h
+            acc[3] += 1
+        u_prev = u
+    s = np.array(revs)
+    assert len(s) >= 6
+    dW, dw = _secular(values)
+    slope_W = np.polyfit(s[:, 0], np.unwrap(s[:, 1]), 1)[0]
+    assert slope_W == pytest.approx(dW, rel=0.01)
+    if e > 0:
+        slope_w = np.polyfit(s[:, 0], np.unwrap(s[:, 2]), 1)[0]
+        assert slope_w == pytest.approx(dw, rel=0.01)
+
+
+# ------------------------------------------------------------------ eccentric orbit
+def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
+    """e = 0.05 from perigee: the station's radius follows Kepler's ellipse (Kepler's equation
+    solved here) within 1 m over one orbit, and the chord's in-plane angle follows the rigid
+    rod's libration under the eccentric forcing, (1 + e cos nu) th'' - 2 e sin nu (1 + th') +
+    3 sin th cos th = 0 (th about the orbit normal, so th = -theta_P), within 2 % of its swing."""
+    e = 0.05
+    values = dict(P.scenario_values("backswing"), **LONE, M_S=1.0e5, EA_T=500.0, h_orbit=400.0e3,
+                  e_orbit=e, nu0_orbit=0.0)
+    m = TetherModel(values, 2)
+    r_p = R_EARTH + 400.0e3
+    a = r_p / (1 - e)
+    nmean = math.sqrt(MU_EARTH / a ** 3)
+    T = 2 * math.pi / nmean
+    h = 30.0
+    ts, r_err, nus, ths = [], [], [], []
+    while m.time < T - 1e-9:
+        assert m.advance(h, 0.0)
+        m.refresh_outputs()
+        Mn = nmean * m.time
+        E = fsolve(lambda E: E - e * math.sin(E) - Mn, Mn)[0]
+        r_kep = a * (1 - e * math.cos(E))
+        nu = 2 * math.atan2(math.sqrt(1 + e) * math.sin(E / 2), math.sqrt(1 - e) * math.cos(E / 2))
+        r_err.append(np.linalg.norm(station(m)[0]) - r_kep)
+        ts.append(m.time)
+        nus.append(nu)
+        ths.append(-m.out[O["theta_P"]])
+    assert np.max(np.abs(r_err)) < 1.0
+    nus = np.unwrap(nus)
+
+    def rod(nu, s):
+        th, dth = s
+        return [dth, (2 * e * math.sin(nu) * (1 + dth) - 3 * math.sin(th) * math.cos(th)) / (1 + e * math.cos(nu))]
+
+    ref = solve_ivp(rod, (0.0, nus[-1]), [0.0, 0.0], t_eval=nus, rtol=1e-10, atol=1e-12)
+    ths = np.array(ths)
+    swing = np.max(np.abs(ref.y[0]))
+    assert swing > 0.05  # the forcing drives a real libration
+    assert np.max(np.abs(ths - ref.y[0])) < 0.02 * swing
+
+
+# ------------------------------------------------------------------ drag lag of a hanging tether
+def _string_lag(values, Om, n_nodes=400):
+    """Quasi-static in-plane string (scipy): the hanging tether in the station's orbital frame
+    under the tidal field 3 Om^2 x (x up), cross-flow drag 1/2 rho Cd d |w_n| w_n of the wind
+    w = -(Om - omega_E) (R + x) e_t (equatorial orbit), and the capsule's tidal and drag load;
+    shooting for the capsule's position so that the string ends at the station. Returns the
+    chord's angle from the vertical (positive ahead) [rad]."""
+    atm = ExponentialAtmosphere(1.0)
+    R_S = R_EARTH + values["h_orbit"]
+    lam, L_T, m_P = values["rho_T"], values["L_T"], values["M_P"]
+    CdD, CdA_P = values["Cd_T"] * values["d_T"], values["CdA_P"]
+
+    def wind(x):
+        return np.array([0.0, -(Om - OMEGA_EARTH) * (R_S + x)])
+
+    def rho(x):
+        return atm.density(R_S + x - WGS84_A)
+
+    def ode(s, z):  # z = (x, y, Tx, Ty) from the capsule upwards, s = arc length
+        x, y, Tx, Ty = z
+        T = math.hypot(Tx, Ty)
+        t = np.array([Tx, Ty]) / T
+        w = wind(x)
+        wn = w - (w @ t) * t
+        f = np.array([lam * 3 * Om * Om * x, 0.0]) + 0.5 * rho(x) * CdD * np.linalg.norm(wn) * wn
+        return [t[0], t[1], -f[0], -f[1]]
+
+    def miss(xy):
+        xP, yP = xy
+        w = wind(xP)
+        F_P = np.array([m_P * 3 * Om * Om * xP, 0.0]) + 0.5 * rho(xP) * CdA_P * np.linalg.norm(w) * w
+        sol = solve_ivp(ode, (0.0, L_T), [xP, yP, -F_P[0], -F_P[1]], rtol=1e-10, atol=1e-9)
+        return sol.y[:2, -1]
+
+    xP, yP = fsolve(miss, [-L_T, -0.05 * L_T], xtol=1e-12)
+    return math.atan2(yP, -xP)
+
+
+@pytest.mark.slow
+def test_drag_lag_of_a_hanging_tether_matches_a_quasi_static_string():
+    """A YES2-like 25 km line (0.5 mm, 0.19 kg/km) with a 6 kg capsule (CdA 0.28 m^2) under a
+    heavy station at 290 km, equatorial (the wind along-track): the mean chord angle over one
+    libration period (started at the string's angle) within 5 % of the quasi-static string's."""
+    over = dict(L_T=25.0e3, L_max=0.0, rho_T=0.19e-3, EA_T=2.0e4, D_T=2.0e4, M_S=4.0e5, M_P=6.0,
+                a_P=0.0, h_orbit=290.0e3, phi_0=0.0, strain_0=0.0, incl_orbit=0.0,
+                atmosphere="exponential", d_T=0.5e-3, Cd_T=2.2, CdA_P=0.28, CdA_S=0.0)
+    values = dict(P.scenario_values("backswing"), **over, theta_0=0.0)
+    Om = P.equilibrium(P.validate(values, 10), 10).Omega
+    th_ref = _string_lag(values, Om)
+    assert th_ref < -0.02  # drag tilts the line back by degrees
+    m = TetherModel(dict(values, theta_0=th_ref), 10)
+    T_lib = 2 * math.pi / (math.sqrt(3.0) * Om)
+    ths = []
+    while m.time < T_lib - 1e-9:
+        assert m.advance(10.0, 0.0)
+        m.refresh_outputs()
+        ths.append(m.out[O["theta_P"]])
+    assert np.mean(ths) == pytest.approx(th_ref, rel=0.05)
+
+
+# ------------------------------------------------------------------ energy balance with drag
+def test_energy_balance_closes_with_drag_and_j2():
+    """Back-swing at 300 km with J2, the exponential atmosphere on tether, station and capsule
+    and a winch force: E - E0 = W_act + W_reel - W_diss - W_aero + E_paid to 1e-3 of peak W_T,
+    while the drag work is many times that."""
+    values = dict(P.scenario_values("backswing"), h_orbit=300.0e3, gravity="j2", atmosphere="exponential",
+                  CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
+    m = TetherModel(values, 20)
+    m.refresh_outputs()
+    E0 = m.out[O["E_mech"]]
+    W_T = 0.0
+    worst = 0.0
+    for k in range(300):
+        assert m.advance(1.0, 30.0 * math.sin(0.02 * k))
+        o = m.refresh_outputs()
+        W_T = max(W_T, o[O["W_T"]])
+        bal = (o[O["E_mech"]] - E0) - (o[O["W_act"]] + o[O["W_reel"]] - o[O["W_diss"]] - o[O["W_aero"]] + o[O["E_paid"]])
+        worst = max(worst, abs(bal))
+    assert m.out[O["W_aero"]] > 50 * W_T
+    assert worst < 1e-3 * W_T
