@@ -21,6 +21,8 @@ import math
 import numba as nb
 import numpy as np
 
+from orbit.constants import R_EARTH  # the reference sphere of the altitudes [m]
+
 from . import layout as _layout
 
 
@@ -1386,8 +1388,6 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     out[O_tether_cut] = float(j0)
 
 
-#: radius of the reference sphere for altitudes [m]
-R_EARTH = 6371.0e3
 
 
 @nb.njit(**_JIT)

@@ -14,10 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import layout as L
+from orbit.constants import DEFAULT_EPOCH, DEFAULT_INCL, DEFAULT_RAAN, DEFAULT_U0, MU_EARTH, R_EARTH
 
-MU_EARTH = 3.986004418e14  # m^3/s^2
-R_EARTH = 6371.0e3  # m
+from . import layout as L
 
 # name: (default, unit, description, (lo, hi, lo_open, hi_open))
 #: The FMU's real-valued user parameters (and ``slack``, a boolean). Defaults are the
@@ -42,9 +41,9 @@ PARAMETERS: dict[str, tuple] = {
     "J_P_yy": (20.0, "kg.m2", "payload principal inertia about body y", (0.0, 1.0e9, True, False)),
     "J_P_zz": (25.0, "kg.m2", "payload principal inertia about body z (its symmetry axis, towards the tether)", (0.0, 1.0e9, True, False)),
     "a_P": (0.5, "m", "tether attachment point on the payload's body z axis, distance from its CM", (0.0, 100.0, False, False)),
-    "incl_orbit": (math.radians(51.6), "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): inclination of frame N's XY plane to the equator", (0.0, math.pi, False, False)),
-    "raan_orbit": (0.0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
-    "u0_orbit": (0.0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "incl_orbit": (DEFAULT_INCL, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): inclination of frame N's XY plane to the equator", (0.0, math.pi, False, False)),
+    "raan_orbit": (DEFAULT_RAAN, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
+    "u0_orbit": (DEFAULT_U0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
     # low-orbit environment (defaults: point-mass Earth, vacuum, circular orbit)
     "F107": (150.0, "sfu", "daily solar radio flux F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
     "F107a": (150.0, "sfu", "81-day mean F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
@@ -66,7 +65,7 @@ STRING_PARAMETERS: dict[str, tuple] = {
     "release_rule": ("never", "never / time (at release_time) / vertical (the chord crosses the local vertical swinging back, after pay-out has stopped); the release input releases in every case", ("never", "time", "vertical")),
     "gravity": ("kepler", "kepler: point-mass Earth; j2: with J2 on every body and bead (frame N placed by incl_orbit, raan_orbit, u0_orbit, epoch)", ("kepler", "j2")),
     "atmosphere": ("none", "none: vacuum; exponential: the entry's piecewise-exponential table; msis: NRLMSIS 2.1 (pymsis) tabulated at initialisation with F107, F107a, Ap (the mean along the initial orbit); density at the WGS84 geodetic altitude, co-rotating", ("none", "exponential", "msis")),
-    "epoch": ("2026-01-01T00:00:00Z", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): UTC epoch of t = 0, ISO 8601", None),
+    "epoch": (DEFAULT_EPOCH, "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): UTC epoch of t = 0, ISO 8601", None),
 }
 #: shortest deployed length the winch reels in to [m] (per segment: L_MIN_SEGMENT * (n + 1))
 L_MIN_SEGMENT = 1.0
