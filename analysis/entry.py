@@ -28,7 +28,7 @@ from orbit.twobody import mean_elements, orbit_summary
 
 __all__ = [
     "EntryError", "EntryInterface", "Landing", "EntryReport", "EntryResult", "entry_from_state", "ReleaseCase",
-    "release_from_outputs", "format_report", "plot_entry",
+    "release_from_outputs", "plant_environment", "format_report", "plot_entry",
     # the settings' defaults (from the orbit package), for the command line and the mission
     "ATMOSPHERES", "DEFAULT_AP", "DEFAULT_F107", "DEFAULT_F107A", "DEFAULT_BETA", "DEFAULT_MAX_DAYS",
     "DEFAULT_EPOCH", "DEFAULT_INCL", "DEFAULT_RAAN", "DEFAULT_U0", "H_ENTRY",
@@ -230,6 +230,36 @@ def release_from_outputs(outputs: dict, params: dict | None = None) -> ReleaseCa
     return ReleaseCase(t_rel, float(t[i]), r, v, get("incl_orbit", DEFAULT_INCL), get("raan_orbit", DEFAULT_RAAN),
                        get("u0_orbit", DEFAULT_U0), get("epoch", DEFAULT_EPOCH, str),
                        float(np.asarray(pp, float)[i]) if pp is not None else None, used)
+
+
+#: the plant's atmosphere -> the entry's (the plant tabulates NRLMSIS along the orbit like msis-table)
+PLANT_ATMOSPHERE = {"exponential": "exponential", "msis": "msis-table"}
+
+
+def plant_environment(params: dict | None) -> dict:
+    """The entry settings that follow from the plant's parameters (a recording's ``plant_params``
+    or a run's values), so that the tethered phase and the free flight share one environment:
+    with the plant's ``gravity = j2`` or an atmosphere on, ``atmosphere`` (exponential ->
+    exponential, msis -> msis-table), ``density_scale``, ``f107``, ``f107a``, ``ap`` and ``j2``
+    (the plant's gravity) are the plant's. With the plant's defaults (point-mass Earth, vacuum:
+    it says nothing about the air) an empty dict: the entry keeps its own defaults.
+    :class:`EntryError` on an unreadable value."""
+    params = dict(params or {})
+    grav, atm = str(params.get("gravity", "kepler")), str(params.get("atmosphere", "none"))
+    if grav == "kepler" and atm == "none":
+        return {}
+    out = {"j2": grav == "j2"}
+    if atm != "none":
+        if atm not in PLANT_ATMOSPHERE:
+            raise EntryError(f"plant parameter atmosphere = {atm!r} is not one of none, exponential, msis")
+        out["atmosphere"] = PLANT_ATMOSPHERE[atm]
+    for key, name in (("density_scale", "density_scale"), ("f107", "F107"), ("f107a", "F107a"), ("ap", "Ap")):
+        if name in params:
+            try:
+                out[key] = float(params[name])
+            except (TypeError, ValueError):
+                raise EntryError(f"plant parameter {name} = {params[name]!r} is not a number") from None
+    return out
 
 
 # ---------------------------------------------------------------------------- text and plots

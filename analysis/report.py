@@ -17,6 +17,7 @@ import numpy as np
 
 from analysis import metrics as M
 from msgs_conv.reader import RecordingError, read_recording
+from orbit.constants import MU_EARTH
 
 #: topics the analysis needs; beads are optional (string mode, bead curves)
 REQUIRED_TOPICS = ("/tether/plant/outputs",)
@@ -195,6 +196,33 @@ def mission(run: RunData) -> dict | None:
     return out
 
 
+def environment(run: RunData) -> dict | None:
+    """The low-orbit environment section (recordings with the ``W_aero`` output): the work lost
+    to drag ``W_aero`` [J] at the end, the station's altitude loss [m] (drop of its osculating
+    semi-major axis from the first to the last sample, from ``x_S .. vz_S``), and the tether's
+    mean drag lag angle [rad] (mean chord angle ``theta_P`` while the capsule hangs on the
+    tether: before the release; negative = behind the local vertical). None without
+    ``W_aero``."""
+    o = run.outputs
+    if "W_aero" not in o:
+        return None
+    out = {"W_aero": float(np.asarray(o["W_aero"], float)[-1]), "altitude_loss": None, "mean_lag": None}
+    keys = ("x_S", "y_S", "z_S", "vx_S", "vy_S", "vz_S")
+    if all(k in o for k in keys):
+        def sma(i):
+            r = np.array([float(np.asarray(o[k], float)[i]) for k in keys[:3]])
+            v = np.array([float(np.asarray(o[k], float)[i]) for k in keys[3:]])
+            return 1.0 / (2.0 / np.linalg.norm(r) - (v @ v) / MU_EARTH)
+
+        out["altitude_loss"] = float(sma(0) - sma(-1))
+    if "theta_P" in o:
+        th = np.asarray(o["theta_P"], float)
+        rel = np.asarray(o["released"], float) > 0.5 if "released" in o else np.zeros(th.size, bool)
+        hang = th[~rel]
+        out["mean_lag"] = float(np.mean(hang)) if hang.size else None
+    return out
+
+
 def summarise(run: RunData) -> dict:
     """Every metric of a run as a plain dict (floats, bools, strings, nested dicts)."""
     o = run.outputs
@@ -255,6 +283,7 @@ def summarise(run: RunData) -> dict:
                     "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
         "deployment": deployment(run),
         "mission": mission(run),
+        "environment": environment(run),
     }
     return s
 
@@ -369,6 +398,18 @@ def format_summary(summaries: list[dict]) -> str:
              lambda s: f"{km(s, 'after', 'perigee_alt_P')}, {km(s, 'after', 'apogee_alt_P')}"),
             ("eccentricity after release", lambda s: "-" if not (s.get("mission") or {}).get("after") else
              f"{s['mission']['after']['ecc_P']:.5f}"),
+        ]
+    def env(key, scale, fmt):
+        def f(s):
+            v = (s.get("environment") or {}).get(key)
+            return "-" if v is None else format(v * scale, fmt)
+        return f
+
+    if any((s.get("environment") or {}).get("W_aero") for s in summaries):
+        rows += [
+            ("drag work W_aero [J]", env("W_aero", 1.0, ".5g")),
+            ("station altitude loss [m]", env("altitude_loss", 1.0, ".4g")),
+            ("mean drag lag (chord) [deg]", env("mean_lag", 180.0 / math.pi, ".4g")),
         ]
     cells = [[name] + [f(s) for s in summaries] for name, f in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]

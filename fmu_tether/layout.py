@@ -187,7 +187,7 @@ SCALAR_OUTPUTS = (
     ("vy_S", "m/s", "station CM velocity in N, Y"),
     ("vz_S", "m/s", "station CM velocity in N, Z"),
     ("theta_P", "rad", "in-plane angle of the station-capsule chord from the local vertical, atan2(u_P, r_P) (positive ahead)"),
-    ("W_aero", "J", "work lost to drag since t = 0 (tether, station, capsule; -integral of the drag forces' power): E_mech - E_mech(0) = W_act + W_reel - W_diss - W_aero + E_paid"),
+    ("W_aero", "J", "work lost to drag since t = 0 (tether, station, capsule; -integral of the drag forces' power): E_mech - E_mech(0) = W_act - W_diss - W_reel + E_paid - W_aero"),
     ("tether_cut", "1", "1 after the tether was cut at the deployer (input cut_tether, effective after the release), else 0"),
 )
 SCALAR_NAMES = tuple(s[0] for s in SCALAR_OUTPUTS)

@@ -102,11 +102,16 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     M_nom = P.resolve(cfg.scenario, {}, cfg.n)["M_P"]
     t1 = time.perf_counter()
     try:
+        # the tethered phase's environment, if the plant had one (the entry's dispersed density
+        # factor then multiplies the plant's density_scale)
+        pe = E.plant_environment(v)
+        atm_e, j2_e = pe.get("atmosphere", e["atmosphere"]), pe.get("j2", e["j2"])
+        sw = {k: pe[k] for k in ("f107", "f107a", "ap") if k in pe}
         res = E.entry_from_state(out["state"][:3], out["state"][3:], t_release=out["t_release"],
                                  t_state=out["t_state"], incl=v["incl_orbit"], raan=v["raan_orbit"],
                                  u0=v["u0_orbit"], epoch=v["epoch"], beta=e["beta"] * v["M_P"] / M_nom,
-                                 atmosphere=e["atmosphere"], density_scale=e["density_scale"],
-                                 j2=e["j2"], max_days=e["max_days"])
+                                 atmosphere=atm_e, density_scale=e["density_scale"] * pe.get("density_scale", 1.0),
+                                 j2=j2_e, max_days=e["max_days"], **sw)
     except E.EntryError as exc:
         out["status"], out["message"] = "error", f"entry: {exc}"
         return out

@@ -222,7 +222,7 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
     rod's libration under the eccentric forcing, (1 + e cos nu) th'' - 2 e sin nu (1 + th') +
     3 sin th cos th = 0 (th about the orbit normal, so th = -theta_P), within 2 % of its swing."""
     e = 0.05
-    values = dict(P.scenario_values("backswing"), **LONE, M_S=1.0e5, EA_T=500.0, h_orbit=400.0e3,
+    values = dict(P.scenario_values("backswing"), **dict(LONE, M_S=1.0e5, EA_T=500.0), h_orbit=400.0e3,
                   e_orbit=e, nu0_orbit=0.0)
     m = TetherModel(values, 2)
     r_p = R_EARTH + 400.0e3
@@ -317,22 +317,46 @@ def test_drag_lag_of_a_hanging_tether_matches_a_quasi_static_string():
 
 
 # ------------------------------------------------------------------ energy balance with drag
-def test_energy_balance_closes_with_drag_and_j2():
-    """Back-swing at 300 km with J2, the exponential atmosphere on tether, station and capsule
-    and a winch force: E - E0 = W_act + W_reel - W_diss - W_aero + E_paid to 1e-3 of peak W_T,
-    while the drag work is many times that."""
-    values = dict(P.scenario_values("backswing"), h_orbit=300.0e3, gravity="j2", atmosphere="exponential",
-                  CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
-    m = TetherModel(values, 20)
+@pytest.mark.parametrize("case", ["stationkeeping", "deployment"])
+def test_energy_balance_closes_with_drag_and_j2(case):
+    """At 300 km with J2 and the exponential atmosphere on tether, station and capsule:
+    E - E0 = W_act - W_diss - W_reel + E_paid - W_aero to 1e-3 of peak W_T, while the drag
+    work is many times that. ``stationkeeping`` (n = 50, as the vacuum balance test of
+    test_fmu_physics): a winch force at fixed length, 600 s; ``deployment``: paying out at
+    8 m/s from 500 m for 300 s (the J2 potential rides in E_paid; W_T is below 1 J there, so
+    the bound is 1e-3 of |E_paid| instead)."""
+    over = dict(h_orbit=300.0e3, gravity="j2", atmosphere="exponential", CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
+    values = dict(P.scenario_values(case), **over)
+    m = TetherModel(values, 50 if case == "stationkeeping" else 20)
     m.refresh_outputs()
     E0 = m.out[O["E_mech"]]
     W_T = 0.0
     worst = 0.0
-    for k in range(300):
-        assert m.advance(1.0, 30.0 * math.sin(0.02 * k))
+    for k in range(600 if case == "stationkeeping" else 300):
+        if case == "stationkeeping":
+            assert m.advance(1.0, 50.0 * math.sin(0.05 * k))
+        else:
+            assert m.advance(1.0, 0.0, None, 8.0)
         o = m.refresh_outputs()
         W_T = max(W_T, o[O["W_T"]])
-        bal = (o[O["E_mech"]] - E0) - (o[O["W_act"]] + o[O["W_reel"]] - o[O["W_diss"]] - o[O["W_aero"]] + o[O["E_paid"]])
+        bal = (o[O["E_mech"]] - E0) - (o[O["W_act"]] - o[O["W_diss"]] - o[O["W_reel"]] + o[O["E_paid"]] - o[O["W_aero"]])
         worst = max(worst, abs(bal))
-    assert m.out[O["W_aero"]] > 50 * W_T
-    assert worst < 1e-3 * W_T
+    assert m.out[O["W_aero"]] > 10 * W_T
+    scale = W_T
+    if case == "deployment":
+        assert m.out[O["L_dep"]] > 2500.0
+        scale = abs(m.out[O["E_paid"]])
+    assert worst < 1e-3 * scale
+
+
+# ------------------------------------------------------------------ the entry and the analysis
+def test_the_entry_takes_the_plants_environment():
+    from analysis.entry import plant_environment
+
+    assert plant_environment({"gravity": "kepler", "atmosphere": "none"}) == {}  # today's entry
+    env = plant_environment({"gravity": "j2", "atmosphere": "msis", "density_scale": "1.3", "F107": 200.0,
+                             "F107a": 180.0, "Ap": 4.0})
+    assert env == {"j2": True, "atmosphere": "msis-table", "density_scale": 1.3, "f107": 200.0, "f107a": 180.0,
+                   "ap": 4.0}
+    assert plant_environment({"gravity": "kepler", "atmosphere": "exponential"}) == {"j2": False,
+                                                                                       "atmosphere": "exponential"}

@@ -34,13 +34,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epoch", metavar="ISO", help=f"UTC of plant time 0 (default {E.DEFAULT_EPOCH})")
     p.add_argument("--beta", type=float, default=E.DEFAULT_BETA, metavar="KG_M2",
                    help=f"ballistic coefficient m/(C_D A) [kg/m^2] (default {E.DEFAULT_BETA:g})")
-    p.add_argument("--atmosphere", choices=E.ATMOSPHERES, default="msis-table",
-                   help="density model (default msis-table: NRLMSIS 2.1 tabulated along the orbit)")
-    p.add_argument("--f107", type=float, default=E.DEFAULT_F107, help="F10.7 [sfu] (default %(default)g)")
-    p.add_argument("--f107a", type=float, default=E.DEFAULT_F107A, help="81-day F10.7 [sfu] (default %(default)g)")
-    p.add_argument("--ap", type=float, default=E.DEFAULT_AP, help="geomagnetic Ap (default %(default)g)")
-    p.add_argument("--density-scale", type=float, default=1.0, help="factor on the density (default 1)")
-    p.add_argument("--no-j2", action="store_true", help="point-mass gravity only")
+    p.add_argument("--atmosphere", choices=E.ATMOSPHERES, default=None,
+                   help="density model (default: the recording plant's atmosphere if it had one, else "
+                   "msis-table: NRLMSIS 2.1 tabulated along the orbit)")
+    p.add_argument("--f107", type=float, default=None, help=f"F10.7 [sfu] (default: the plant's, else {E.DEFAULT_F107:g})")
+    p.add_argument("--f107a", type=float, default=None,
+                   help=f"81-day F10.7 [sfu] (default: the plant's, else {E.DEFAULT_F107A:g})")
+    p.add_argument("--ap", type=float, default=None, help=f"geomagnetic Ap (default: the plant's, else {E.DEFAULT_AP:g})")
+    p.add_argument("--density-scale", type=float, default=None, help="factor on the density (default: the plant's, else 1)")
+    p.add_argument("--no-j2", action="store_true",
+                   help="point-mass gravity only (default: J2, or the plant's gravity if it had an environment)")
     p.add_argument("--max-days", type=float, default=E.DEFAULT_MAX_DAYS,
                    help="longest flight to propagate [d] (default %(default)g); beyond: a lifetime estimate")
     p.add_argument("--plots", metavar="DIR", help="write the ground track and the altitude profile (PNG) into DIR")
@@ -117,10 +120,20 @@ def run(args: argparse.Namespace) -> int:
                 place[name] = math.radians(getattr(args, name))
         if args.epoch is not None:
             place["epoch"] = args.epoch
+        env = {"atmosphere": "msis-table", "f107": E.DEFAULT_F107, "f107a": E.DEFAULT_F107A, "ap": E.DEFAULT_AP,
+               "density_scale": 1.0, "j2": True}
+        if args.recording:  # the tethered phase's environment (explicit options win)
+            env.update(E.plant_environment(params))
+        for key in ("atmosphere", "f107", "f107a", "ap", "density_scale"):
+            if getattr(args, key) is not None:
+                env[key] = getattr(args, key)
+        if args.no_j2:
+            env["j2"] = False
         res = E.entry_from_state(r, v, t_release=t_rel, t_state=t_state, incl=place["incl"], raan=place["raan"],
-                                 u0=place["u0"], epoch=place["epoch"], beta=args.beta, atmosphere=args.atmosphere,
-                                 f107=args.f107, f107a=args.f107a, ap=args.ap, density_scale=args.density_scale,
-                                 j2=not args.no_j2, max_days=args.max_days, warnings=warns)
+                                 u0=place["u0"], epoch=place["epoch"], beta=args.beta, atmosphere=env["atmosphere"],
+                                 f107=env["f107"], f107a=env["f107a"], ap=env["ap"],
+                                 density_scale=env["density_scale"], j2=env["j2"], max_days=args.max_days,
+                                 warnings=warns)
     except E.EntryError as e:
         return _err(str(e))
     figures = []
