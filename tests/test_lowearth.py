@@ -235,7 +235,9 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
         assert m.advance(h, 0.0)
         m.refresh_outputs()
         Mn = nmean * m.time
-        E = fsolve(lambda E: E - e * math.sin(E) - Mn, Mn)[0]
+        E = Mn
+        for _ in range(30):  # Kepler's equation by Newton's method
+            E -= (E - e * math.sin(E) - Mn) / (1.0 - e * math.cos(E))
         r_kep = a * (1 - e * math.cos(E))
         nu = 2 * math.atan2(math.sqrt(1 + e) * math.sin(E / 2), math.sqrt(1 - e) * math.cos(E / 2))
         r_err.append(np.linalg.norm(station(m)[0]) - r_kep)
@@ -323,9 +325,13 @@ def test_energy_balance_closes_with_drag_and_j2(case):
     E - E0 = W_act - W_diss - W_reel + E_paid - W_aero to 1e-3 of peak W_T, while the drag
     work is many times that. ``stationkeeping`` (n = 50, as the vacuum balance test of
     test_fmu_physics): a winch force at fixed length, 600 s; ``deployment``: paying out at
-    8 m/s from 500 m for 300 s (the J2 potential rides in E_paid; W_T is below 1 J there, so
-    the bound is 1e-3 of |E_paid| instead)."""
+    8 m/s from 5 km for 300 s with a lightly damped tether (D_T = 100 N s: RK4 steps; the
+    stabilised RKC2 steps of the overdamped short tether close the balance only to ~1e-3 of
+    E_paid, vacuum or not, docs/model.md), the J2 potential riding in E_paid; the tether pays
+    out nearly slack (peak W_T ~ 2 J), so there the bound is 1e-3 of |E_paid|."""
     over = dict(h_orbit=300.0e3, gravity="j2", atmosphere="exponential", CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
+    if case == "deployment":
+        over.update(L_T=5.0e3, D_T=100.0)
     values = dict(P.scenario_values(case), **over)
     m = TetherModel(values, 50 if case == "stationkeeping" else 20)
     m.refresh_outputs()
@@ -343,9 +349,11 @@ def test_energy_balance_closes_with_drag_and_j2(case):
         worst = max(worst, abs(bal))
     assert m.out[O["W_aero"]] > 10 * W_T
     scale = W_T
-    if case == "deployment":
-        assert m.out[O["L_dep"]] > 2500.0
+    if case == "deployment":  # a slack pay-out: W_T stays ~1 J; the energy through it is E_paid
+        assert m.out[O["L_dep"]] > 7000.0 and abs(m.out[O["E_paid"]]) > 100 * W_T
         scale = abs(m.out[O["E_paid"]])
+    print(f"{case}: balance {worst:.3g} J, peak W_T {W_T:.4g} J, E_paid {m.out[O['E_paid']]:.4g} J, "
+          f"W_aero {m.out[O['W_aero']]:.4g} J")
     assert worst < 1e-3 * scale
 
 
