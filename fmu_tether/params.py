@@ -45,8 +45,8 @@ PARAMETERS: dict[str, tuple] = {
     "raan_orbit": (DEFAULT_RAAN, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): right ascension of the ascending node", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
     "u0_orbit": (DEFAULT_U0, "rad", "orbit placement (the analysis; the plant with gravity = j2 or an atmosphere): argument of latitude of the station at t = 0 (frame N's X axis)", (-2.0 * math.pi, 2.0 * math.pi, False, False)),
     # low-orbit environment (defaults: point-mass Earth, vacuum, circular orbit)
-    "F107": (150.0, "sfu", "daily solar radio flux F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
-    "F107a": (150.0, "sfu", "81-day mean F10.7 for atmosphere = msis", (0.0, 1000.0, False, False)),
+    "F107": (150.0, "1", "daily solar radio flux F10.7 in sfu (1e-22 W/m2/Hz) for atmosphere = msis", (0.0, 1000.0, False, False)),
+    "F107a": (150.0, "1", "81-day mean F10.7 in sfu for atmosphere = msis", (0.0, 1000.0, False, False)),
     "Ap": (15.0, "1", "daily geomagnetic index Ap for atmosphere = msis", (0.0, 400.0, False, False)),
     "density_scale": (1.0, "1", "factor on the atmosphere's density", (0.0, 1.0e3, False, False)),
     "d_T": (0.5e-3, "m", "tether diameter (cross-flow drag)", (0.0, 1.0, False, False)),

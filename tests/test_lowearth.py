@@ -99,6 +99,7 @@ def test_cut_waits_for_the_release_then_the_station_flies_free():
     _, _, (x0u, v0u), (x1u, _) = run(False)
     ref_u = solve_ivp(kepler, (30.0, 230.0), np.concatenate([x0u, v0u]), method="DOP853", rtol=1e-12, atol=1e-6)
     err_uncut = np.linalg.norm(x1u - ref_u.y[:3, -1])
+    print(f"cut: station vs two-body after 200 s {err_cut:.3g} m (uncut {err_uncut:.3g} m)")
     assert err_cut < 1e-3
     assert err_uncut > 20 * err_cut
 
@@ -137,6 +138,8 @@ def test_station_orbit_decay_matches_a_point_mass_propagation():
 
     da_plant = sma(X0, V0) - sma(X1, V1)
     da_ref = sma(R @ X0, R @ V0) - sma(ref.y[:3, -1], ref.y[3:, -1])
+    print(f"decay: semi-major axis loss plant {da_plant:.5g} m, scipy {da_ref:.5g} m "
+          f"({da_plant / da_ref - 1:+.2e}); W_aero {m.out[O['W_aero']]:.5g} J")
     assert da_ref > 100.0  # the case decays measurably (~280 m)
     assert da_plant == pytest.approx(da_ref, rel=0.01)
     # the work lost to drag is the system's orbital energy loss (to the elastic/kinetic wiggles)
@@ -209,9 +212,11 @@ def test_j2_nodal_regression_and_perigee_drift(e):
     assert len(s) >= 6
     dW, dw = _secular(values)
     slope_W = np.polyfit(s[:, 0], np.unwrap(s[:, 1]), 1)[0]
+    slope_w = np.polyfit(s[:, 0], np.unwrap(s[:, 2]), 1)[0]
+    print(f"J2 e={e}: node {slope_W:.5g} rad/s vs {dW:.5g} ({slope_W / dW - 1:+.2e}); "
+          f"perigee {slope_w:.5g} vs {dw:.5g} ({slope_w / dw - 1:+.2e})")
     assert slope_W == pytest.approx(dW, rel=0.01)
     if e > 0:
-        slope_w = np.polyfit(s[:, 0], np.unwrap(s[:, 2]), 1)[0]
         assert slope_w == pytest.approx(dw, rel=0.01)
 
 
@@ -244,7 +249,6 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
         ts.append(m.time)
         nus.append(nu)
         ths.append(-m.out[O["theta_P"]])
-    assert np.max(np.abs(r_err)) < 1.0
     nus = np.unwrap(nus)
 
     def rod(nu, s):
@@ -254,6 +258,9 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
     ref = solve_ivp(rod, (0.0, nus[-1]), [0.0, 0.0], t_eval=nus, rtol=1e-10, atol=1e-12)
     ths = np.array(ths)
     swing = np.max(np.abs(ref.y[0]))
+    print(f"eccentric: max |r - r_Kepler| {np.max(np.abs(r_err)):.3g} m; libration swing {swing:.4g} rad, "
+          f"max |th - th_rod| {np.max(np.abs(ths - ref.y[0])):.3g} rad")
+    assert np.max(np.abs(r_err)) < 1.0
     assert swing > 0.05  # the forcing drives a real libration
     assert np.max(np.abs(ths - ref.y[0])) < 0.02 * swing
 
@@ -315,6 +322,8 @@ def test_drag_lag_of_a_hanging_tether_matches_a_quasi_static_string():
         assert m.advance(10.0, 0.0)
         m.refresh_outputs()
         ths.append(m.out[O["theta_P"]])
+    print(f"drag lag: plant mean chord angle {np.mean(ths):.5g} rad, string {th_ref:.5g} rad "
+          f"({np.mean(ths) / th_ref - 1:+.2e})")
     assert np.mean(ths) == pytest.approx(th_ref, rel=0.05)
 
 
@@ -368,3 +377,38 @@ def test_the_entry_takes_the_plants_environment():
                    "ap": 4.0}
     assert plant_environment({"gravity": "kepler", "atmosphere": "exponential"}) == {"j2": False,
                                                                                        "atmosphere": "exponential"}
+
+
+# ------------------------------------------------------------------ through the FMU (fmpy)
+def test_fmu_cut_tether_input_and_tether_cut_output():
+    """The real FMU: cut_tether set before the release waits; the release at 3 s, the cut at
+    the next step: tether_cut 0 -> 1, T_S 0 and the spool stopped from then on."""
+    from fmu_tether.host import PlantFMU, ensure_fmu
+
+    with PlantFMU(ensure_fmu(20), "static_release", {"release_time": 3.0}) as plant:
+        rows = []
+        for k in range(8):
+            assert plant.step(0.0, 1.0, 0.0, False, k >= 1)
+            rows.append(plant.scalars())
+    rows = np.array(rows)
+    assert list(rows[:, O["released"]]) == [0, 0, 1, 1, 1, 1, 1, 1]
+    assert list(rows[:, O["tether_cut"]]) == [0, 0, 0, 1, 1, 1, 1, 1]
+    assert np.all(rows[3:, O["T_S"]] == 0.0) and np.all(rows[:2, O["T_S"]] > 1.0)
+
+
+@pytest.mark.parametrize("name, value, text", [
+    ("e_orbit", "0.95", "invalid parameter e_orbit = 0.95: valid range [0, 0.9) 1"),
+    ("gravity", "j3", "invalid parameter gravity = 'j3': must be one of kepler, j2"),
+])
+def test_fmpy_names_a_bad_environment_parameter(name, value, text, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from fmu_tether.host import ensure_fmu
+
+    fmpy = Path(sys.executable).parent / "fmpy"
+    r = subprocess.run([str(fmpy), "simulate", str(ensure_fmu(20)), "--start-values", name, value,
+                        "--stop-time", "1"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert r.returncode != 0
+    assert text in r.stderr
