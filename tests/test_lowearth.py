@@ -138,13 +138,13 @@ def test_station_orbit_decay_matches_a_point_mass_propagation():
 
     da_plant = sma(X0, V0) - sma(X1, V1)
     da_ref = sma(R @ X0, R @ V0) - sma(ref.y[:3, -1], ref.y[3:, -1])
-    print(f"decay: semi-major axis loss plant {da_plant:.5g} m, scipy {da_ref:.5g} m "
-          f"({da_plant / da_ref - 1:+.2e}); W_aero {m.out[O['W_aero']]:.5g} J")
-    assert da_ref > 100.0  # the case decays measurably (~280 m)
+    print(f"decay: semi-major axis loss plant {da_plant:.5g} m, scipy {da_ref:.5g} m ({da_plant / da_ref - 1:+.2e})")
+    assert da_ref > 100.0  # the case decays measurably (~510 m)
     assert da_plant == pytest.approx(da_ref, rel=0.01)
     # the work lost to drag is the system's orbital energy loss (to the elastic/kinetic wiggles)
     dE_orb = M * MU_EARTH / 2 * (1 / sma(X1, V1) - 1 / sma(X0, V0))
     m.refresh_outputs()
+    print(f"decay: W_aero {m.out[O['W_aero']]:.5g} J, orbital energy loss {dE_orb:.5g} J")
     assert m.out[O["W_aero"]] == pytest.approx(dE_orb, rel=0.01)
 
 
