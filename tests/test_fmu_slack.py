@@ -80,6 +80,7 @@ def test_slack_transitions_converge_at_rk4_order(first_slack):
     assert order >= 3.0, (e1, e2, order)
 
 
+@pytest.mark.proc  # legacy_kernel() reads the pinned revision with git
 def test_the_kernel_without_event_location_loses_the_order(first_slack):
     """The check above can fail: the kernel before event location (``kernel_legacy`` of a pinned
     revision, bench/baseline.py) converges at order < 2.5 through the same slack wave, with

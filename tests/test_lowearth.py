@@ -412,3 +412,33 @@ def test_fmpy_names_a_bad_environment_parameter(name, value, text, tmp_path):
                         "--stop-time", "1"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode != 0
     assert text in r.stderr
+
+
+def test_analyse_reports_drag_work_altitude_loss_and_lag():
+    """`tether analyse`'s environment section from a run's outputs (drag on the tether and the
+    capsule only, from the vertical at 250 km): W_aero at the end; the station's semi-major
+    axis drop as computed here from its state; the mean chord angle, behind the vertical."""
+    from analysis.report import RunData, environment
+
+    values = dict(P.scenario_values("static_release"), release_rule="never", h_orbit=250.0e3,
+                  atmosphere="exponential", CdA_S=0.0, CdA_P=0.5)
+    m = TetherModel(values, 4)
+    rows, ts = [m.refresh_outputs().copy()], [0.0]
+    for _ in range(60):
+        assert m.advance(10.0, 0.0)
+        rows.append(m.refresh_outputs().copy())
+        ts.append(m.time)
+    rows = np.array(rows)
+    outputs = {name: rows[:, i] for name, i in O.items()}
+    outputs["t"] = np.array(ts)
+    env = environment(RunData(outputs, None, {}, m.orbital_rate))
+    assert env["W_aero"] == rows[-1, O["W_aero"]] > 0.0
+
+    def sma(row):
+        x = row[[O["x_S"], O["y_S"], O["z_S"]]]
+        v = row[[O["vx_S"], O["vy_S"], O["vz_S"]]]
+        return 1.0 / (2.0 / np.linalg.norm(x) - v @ v / MU_EARTH)
+
+    assert env["altitude_loss"] == pytest.approx(sma(rows[0]) - sma(rows[-1]), rel=1e-9, abs=1e-9)
+    assert env["mean_lag"] == pytest.approx(np.mean(rows[:, O["theta_P"]]), rel=1e-12)
+    assert env["mean_lag"] < 0.0
