@@ -31,6 +31,11 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=200.0)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--fixed-repeats", type=int, default=200, help="one-step runs for the fixed cost of a call")
+    ap.add_argument("--fixed-only", action="store_true",
+                    help="only the fixed cost of a call (against --full-time, the run's time without it)")
+    ap.add_argument("--full-time", type=float, default=1.48,
+                    help="with --fixed-only: the full run's time [s] to compare with (default 1.48 s: the 800 s "
+                         "back-swing, python bench/bench_offline.py on a quiet machine)")
     a = ap.parse_args(argv)
 
     import tether_sim as ts
@@ -67,13 +72,13 @@ def main(argv=None) -> int:
         res = loop.simulate(cfg, record=str(tmp / "bare.mcap") if record else None)
         return time.perf_counter() - t0, res
 
-    for f in (command, api, bare):  # warm: the FMU built and loaded, numba compiled, caches hot
+    for f in (() if a.fixed_only else (command, api, bare)):  # warm: the FMU built and loaded, numba compiled, caches hot
         f(True)
         f(False)
     print(f"{a.scenario}, t_end {a.t_end:g} s at 0.01 s ({round(a.t_end / 0.01)} steps), {a.repeats} interleaved "
           f"repeats (the machine may be loaded: the ratios are what counts)")
     tc_all = {}
-    for record in (True, False):
+    for record in (() if a.fixed_only else (True, False)):
         tc, ta, tb, ratios = [], [], [], []
         tc_all[record] = tc
         for i in range(a.repeats):
@@ -95,24 +100,30 @@ def main(argv=None) -> int:
               f"min/min {min(ta) / min(tc):.4f}; API/bare min/min {min(ta) / min(tb):.4f}")
     # the fixed cost of a call (option handling, config, output check, Run object): one-step runs,
     # many repeats, medians; as a share of the full run's median time this is the API's overhead
-    fixed = {}
     one = dict(scenario=a.scenario, t_end=0.01)
-    for side in ("command", "api"):
-        ts_ = []
-        for _ in range(a.fixed_repeats):
+
+    def one_command():
+        args = parser.parse_args(["simulate", a.scenario, "--t-end", "0.01"])
+        loop.simulate(config_from_args(args), record=None, progress=False, record_every=1, overwrite=False)
+
+    def one_api():
+        ts.simulate(one["scenario"], t_end=one["t_end"], record=False)
+
+    samples = {"command": [], "api": []}
+    for i in range(a.fixed_repeats):  # interleaved, alternating order: a load change hits both alike
+        for side, f in ((("command", one_command), ("api", one_api)) if i % 2 == 0
+                        else (("api", one_api), ("command", one_command))):
             t0 = time.perf_counter()
-            if side == "command":
-                args = parser.parse_args(["simulate", a.scenario, "--t-end", "0.01"])
-                loop.simulate(config_from_args(args), record=None, progress=False, record_every=1, overwrite=False)
-            else:
-                ts.simulate(one["scenario"], t_end=one["t_end"], record=False)
-            ts_.append(time.perf_counter() - t0)
-        fixed[side] = statistics.median(ts_)
+            f()
+            samples[side].append(time.perf_counter() - t0)
+    fixed = {k: statistics.median(v) for k, v in samples.items()}
     extra = fixed["api"] - fixed["command"]
-    full = statistics.median(tc_all[False])
+    full = statistics.median(tc_all[False]) if tc_all else a.full_time
     print(f"fixed cost of a call (one-step runs, median of {a.fixed_repeats}): "
           f"command {fixed['command'] * 1e3:.3f} ms, API {fixed['api'] * 1e3:.3f} ms: the API adds {extra * 1e3:.3f} ms = {extra / full * 100:.3f} % of the "
           f"{a.t_end:g} s run ({full:.3f} s)")
+    if a.fixed_only:
+        return 0
     t0 = time.perf_counter()
     _, run = api(True)
     t1 = time.perf_counter()
