@@ -28,7 +28,7 @@ from orbit.twobody import mean_elements, orbit_summary
 
 __all__ = [
     "EntryError", "EntryInterface", "Landing", "EntryReport", "EntryResult", "entry_from_state", "ReleaseCase",
-    "release_from_outputs", "format_report", "plot_entry", "entry_figures", "entry_case",
+    "release_from_outputs", "plant_environment", "format_report", "plot_entry", "entry_figures", "entry_case",
     "read_release_recording", "parse_state",
     # the settings' defaults (from the orbit package), for the command line and the mission
     "ATMOSPHERES", "DEFAULT_AP", "DEFAULT_F107", "DEFAULT_F107A", "DEFAULT_BETA", "DEFAULT_MAX_DAYS",
@@ -233,6 +233,36 @@ def release_from_outputs(outputs: dict, params: dict | None = None) -> ReleaseCa
                        float(np.asarray(pp, float)[i]) if pp is not None else None, used)
 
 
+#: the plant's atmosphere -> the entry's (the plant tabulates NRLMSIS along the orbit like msis-table)
+PLANT_ATMOSPHERE = {"exponential": "exponential", "msis": "msis-table"}
+
+
+def plant_environment(params: dict | None) -> dict:
+    """The entry settings that follow from the plant's parameters (a recording's ``plant_params``
+    or a run's values), so that the tethered phase and the free flight share one environment:
+    with the plant's ``gravity = j2`` or an atmosphere on, ``atmosphere`` (exponential ->
+    exponential, msis -> msis-table), ``density_scale``, ``f107``, ``f107a``, ``ap`` and ``j2``
+    (the plant's gravity) are the plant's. With the plant's defaults (point-mass Earth, vacuum:
+    it says nothing about the air) an empty dict: the entry keeps its own defaults.
+    :class:`EntryError` on an unreadable value."""
+    params = dict(params or {})
+    grav, atm = str(params.get("gravity", "kepler")), str(params.get("atmosphere", "none"))
+    if grav == "kepler" and atm == "none":
+        return {}
+    out = {"j2": grav == "j2"}
+    if atm != "none":
+        if atm not in PLANT_ATMOSPHERE:
+            raise EntryError(f"plant parameter atmosphere = {atm!r} is not one of none, exponential, msis")
+        out["atmosphere"] = PLANT_ATMOSPHERE[atm]
+    for key, name in (("density_scale", "density_scale"), ("f107", "F107"), ("f107a", "F107a"), ("ap", "Ap")):
+        if name in params:
+            try:
+                out[key] = float(params[name])
+            except (TypeError, ValueError):
+                raise EntryError(f"plant parameter {name} = {params[name]!r} is not a number") from None
+    return out
+
+
 # ---------------------------------------------------------------------------- text and plots
 def format_report(rep: EntryReport) -> str:
     """A short text of the report."""
@@ -378,18 +408,20 @@ def parse_state(state) -> tuple[list, list]:
 
 def entry_case(recording=None, *, state=None, t_state: float = 0.0, incl: float | None = None,
                raan: float | None = None, u0: float | None = None, epoch: str | None = None,
-               beta: float = DEFAULT_BETA, atmosphere: str = "msis-table", f107: float = DEFAULT_F107,
-               f107a: float = DEFAULT_F107A, ap: float = DEFAULT_AP, density_scale: float = 1.0,
-               j2: bool = True, max_days: float = DEFAULT_MAX_DAYS) -> EntryResult:
+               beta: float = DEFAULT_BETA, atmosphere: str | None = None, f107: float | None = None,
+               f107a: float | None = None, ap: float | None = None, density_scale: float | None = None,
+               j2: bool | None = None, max_days: float = DEFAULT_MAX_DAYS) -> EntryResult:
     """What ``tether entry`` computes: the capsule's entry and landing from a ``recording`` (the
     first sample with ``released`` true, the placement from its parameters) or from ``state``
     (x, y, z, vx, vy, vz in N [m, m/s] at plant time ``t_state`` [s]). ``incl``, ``raan``, ``u0``
     [deg] and ``epoch`` (ISO 8601 UTC) override the placement; the flight options are those of
-    :func:`entry_from_state`. :class:`EntryError` with the command's one-line message on bad input;
+    :func:`entry_from_state`; those left None come from the recording plant's environment if it had
+    one (:func:`plant_environment`), else the entry's defaults (msis-table, F10.7 150, 150, Ap 15,
+    density factor 1, J2). :class:`EntryError` with the command's one-line message on bad input;
     the report's ``warnings`` name the placement defaults used."""
     if (recording is None) == (state is None):
         raise EntryError("give either a recording REC.mcap or --state x,y,z,vx,vy,vz")
-    if atmosphere not in ATMOSPHERES:
+    if atmosphere is not None and atmosphere not in ATMOSPHERES:
         raise EntryError(f"atmosphere must be one of {', '.join(ATMOSPHERES)}, not {atmosphere!r}")
     warns: list[str] = []
     place = {"incl": DEFAULT_INCL, "raan": DEFAULT_RAAN, "u0": DEFAULT_U0, "epoch": DEFAULT_EPOCH}
@@ -417,7 +449,15 @@ def entry_case(recording=None, *, state=None, t_state: float = 0.0, incl: float 
             place[name] = math.radians(deg)
     if epoch is not None:
         place["epoch"] = epoch
+    env = {"atmosphere": "msis-table", "f107": DEFAULT_F107, "f107a": DEFAULT_F107A, "ap": DEFAULT_AP,
+           "density_scale": 1.0, "j2": True}
+    if recording is not None:  # the tethered phase's environment (explicit options win)
+        env.update(plant_environment(params))
+    for key, val in (("atmosphere", atmosphere), ("f107", f107), ("f107a", f107a), ("ap", ap),
+                     ("density_scale", density_scale), ("j2", j2)):
+        if val is not None:
+            env[key] = val
     return entry_from_state(r, v, t_release=t_rel, t_state=t_st, incl=place["incl"], raan=place["raan"],
-                            u0=place["u0"], epoch=place["epoch"], beta=beta, atmosphere=atmosphere,
-                            f107=f107, f107a=f107a, ap=ap, density_scale=density_scale, j2=j2,
-                            max_days=max_days, warnings=warns)
+                            u0=place["u0"], epoch=place["epoch"], beta=beta, atmosphere=env["atmosphere"],
+                            f107=env["f107"], f107a=env["f107a"], ap=env["ap"], density_scale=env["density_scale"],
+                            j2=bool(env["j2"]), max_days=max_days, warnings=warns)

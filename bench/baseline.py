@@ -50,6 +50,8 @@ def legacy_kernel():
     src = git_source(rev, "fmu_tether/kernel_legacy.py")
     src = re.sub(r"^from \. import ", "from fmu_tether import ", src, flags=re.MULTILINE)
     src = re.sub(r"^from \.(\w+) import ", r"from fmu_tether.\1 import ", src, flags=re.MULTILINE)
+    # the layout is plain data now: the kernels' compiled copy of it is dynamics.L
+    src = re.sub(r"^from fmu_tether import layout as L$", "from fmu_tether.dynamics import L", src, flags=re.MULTILINE)
     folder = private_dir(cache_root() / "baselines" / rev[:12], "benchmark baselines")
     if folder is None:
         raise BaselineUnavailable(f"the cache folder {cache_root()} is not private: not writing the baseline there")

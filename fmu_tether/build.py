@@ -40,7 +40,7 @@ HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "TetherPlant"
 #: model sources bundled into the FMU (the package's __init__ is generated)
 SOURCES = ("layout.py", "params.py", "dynamics.py", "model.py", "slave.py", "numba_cache.py",
-           "pythonfmu_exit.py")
+           "pythonfmu_exit.py", "environment.py")
 FMU_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
 _GUID_NAMESPACE = uuid.UUID("5a0d8f2e-7c1b-4e2a-9d3f-1b6c0e4a7f21")
@@ -50,7 +50,7 @@ _UNITS = {
     "m": dict(m=1), "m/s": dict(m=1, s=-1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
     "N": dict(kg=1, m=1, s=-2), "N.s": dict(kg=1, m=1, s=-1), "J": dict(kg=1, m=2, s=-2),
     "J.s": dict(kg=1, m=2, s=-1), "kg": dict(kg=1), "kg/m": dict(kg=1, m=-1), "s": dict(s=1),
-    "kg.m2": dict(kg=1, m=2), "1": dict(),
+    "kg.m2": dict(kg=1, m=2), "m2": dict(m=2), "1": dict(),
 }
 
 

@@ -32,13 +32,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epoch", metavar="ISO", help=f"UTC of plant time 0 (default {E.DEFAULT_EPOCH})")
     p.add_argument("--beta", type=float, default=E.DEFAULT_BETA, metavar="KG_M2",
                    help=f"ballistic coefficient m/(C_D A) [kg/m^2] (default {E.DEFAULT_BETA:g})")
-    p.add_argument("--atmosphere", choices=E.ATMOSPHERES, default="msis-table",
-                   help="density model (default msis-table: NRLMSIS 2.1 tabulated along the orbit)")
-    p.add_argument("--f107", type=float, default=E.DEFAULT_F107, help="F10.7 [sfu] (default %(default)g)")
-    p.add_argument("--f107a", type=float, default=E.DEFAULT_F107A, help="81-day F10.7 [sfu] (default %(default)g)")
-    p.add_argument("--ap", type=float, default=E.DEFAULT_AP, help="geomagnetic Ap (default %(default)g)")
-    p.add_argument("--density-scale", type=float, default=1.0, help="factor on the density (default 1)")
-    p.add_argument("--no-j2", action="store_true", help="point-mass gravity only")
+    p.add_argument("--atmosphere", choices=E.ATMOSPHERES, default=None,
+                   help="density model (default: the recording plant's atmosphere if it had one, else "
+                   "msis-table: NRLMSIS 2.1 tabulated along the orbit)")
+    p.add_argument("--f107", type=float, default=None, help=f"F10.7 [sfu] (default: the plant's, else {E.DEFAULT_F107:g})")
+    p.add_argument("--f107a", type=float, default=None,
+                   help=f"81-day F10.7 [sfu] (default: the plant's, else {E.DEFAULT_F107A:g})")
+    p.add_argument("--ap", type=float, default=None, help=f"geomagnetic Ap (default: the plant's, else {E.DEFAULT_AP:g})")
+    p.add_argument("--density-scale", type=float, default=None, help="factor on the density (default: the plant's, else 1)")
+    p.add_argument("--no-j2", action="store_true",
+                   help="point-mass gravity only (default: J2, or the plant's gravity if it had an environment)")
     p.add_argument("--max-days", type=float, default=E.DEFAULT_MAX_DAYS,
                    help="longest flight to propagate [d] (default %(default)g); beyond: a lifetime estimate")
     p.add_argument("--plots", metavar="DIR", help="write the ground track and the altitude profile (PNG) into DIR")
@@ -64,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
         res = E.entry_case(args.recording, state=args.state, t_state=args.t_state, incl=args.incl,
                            raan=args.raan, u0=args.u0, epoch=args.epoch, beta=args.beta,
                            atmosphere=args.atmosphere, f107=args.f107, f107a=args.f107a, ap=args.ap,
-                           density_scale=args.density_scale, j2=not args.no_j2, max_days=args.max_days)
+                           density_scale=args.density_scale, j2=False if args.no_j2 else None,
+                           max_days=args.max_days)
     except E.EntryError as e:
         return _err(str(e))
     figures = []
