@@ -45,18 +45,28 @@ REC = str(ROOT / "recordings" / "backswing_initial.mcap")
      "-o", "{ro}/aim"],
 ], ids=lambda a: a[0] + ("-target" if "--target" in a else ""))
 def test_unwritable_output_refused_before_any_run(ro_dir, argv):
-    import time
-
     argv = [a.replace("{ro}", str(ro_dir)) for a in argv]
-    t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "tether_cli.main", *argv], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-c", _COUNT_FMU_LOADS, *argv], capture_output=True, text=True,
                        timeout=300, cwd=ROOT)
-    wall = time.monotonic() - t0
     err = r.stderr.strip()
     assert r.returncode != 0
     assert len(err.splitlines()) == 1 and str(ro_dir) in err, err
     assert "Traceback" not in err
-    assert wall < 20, wall  # refused before the work, not after it
+    # refused before the work, not after it: the plant's binary was never loaded in this process
+    assert r.stdout.rstrip().endswith("FMU_LOADS=0"), r.stdout[-300:]
+
+
+# the command run in-process under an audit hook that counts loads of the FMU's shared library
+_COUNT_FMU_LOADS = """
+import runpy, sys
+loads = []
+sys.addaudithook(lambda event, args: loads.append(args) if event == "ctypes.dlopen" and "TetherPlant" in str(args[0]) else None)
+sys.argv = ["tether", *sys.argv[1:]]
+try:
+    runpy.run_module("tether_cli.main", run_name="__main__")
+finally:
+    sys.stdout.write(f"\\nFMU_LOADS={len(loads)}\\n")
+"""
 
 
 @pytest.mark.parametrize("cmd", ["simulate", "run"])
