@@ -140,8 +140,12 @@ def _stop(proc: subprocess.Popen | None, grace: float, sig: int = signal.SIGINT)
 def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float = 5.0,
              discovery_timeout: float = 30.0, progress: bool = True, overwrite: bool = False,
              env: dict | None = None, controller_log_level: str = "warn", grace: float = 10.0,
-             domain: int | None = None, out=sys.stdout, err=sys.stderr) -> LiveResult:
+             domain: int | None = None, out=sys.stdout, err=sys.stderr,
+             bridge_args: list[str] | tuple = ()) -> LiveResult:
     """Run ``cfg`` live (module docstring); ``output`` None = no recording (benchmarks).
+
+    ``bridge_args``: further options of the bridge (the live view's ``--live``, ``--pace``...:
+    :meth:`cosim.liveview.LiveOptions.argv`).
 
     Returns a LiveResult whose ``rc`` is the bridge's exit code (0 ok, 1 error, 3 diverged,
     130/143 interrupted). Raises ValueError for an invalid configuration before anything starts.
@@ -191,6 +195,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
                   "--remove-when-matched", tmp, "--run-token", token]
         br_cmd += (["-o", output] + (["--overwrite"] if overwrite else [])) if output is not None else ["--no-record"]
+        br_cmd += [str(a) for a in bridge_args]
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 old[s] = signal.signal(s, on_signal)

@@ -92,7 +92,7 @@ class SimResult:
 def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | None = None, *,
              progress: Callable[[int], None] | None = None, progress_every: int = 1,
              check: Callable[[], None] | None = None, sample_every: int = 0,
-             sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1) -> SimResult:
+             sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1, observer=None) -> SimResult:
     """THE lock-step loop (module docstring) of ``cfg`` on ``plant`` (at t = 0).
 
     ``recorder``: where the messages go (None: no recording); ``record_every``: write the
@@ -100,13 +100,18 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     is always written). ``progress(k_done)``: called every ``progress_every`` steps and at
     the end. ``check()``: called after every step; whatever it raises ends the run like an
     interruption (the recording is finished with status "interrupted"). ``sample_every``:
-    keep the ``sampled`` scalar outputs every that many steps (0 = none).
+    keep the ``sampled`` scalar outputs every that many steps (0 = none). ``observer``: e.g.
+    :class:`cosim.liveview.LiveView` (live view, pace, pause, hand release): its
+    ``bind(plant, transport, check)`` gives ``f(k, stamp)``, called at the top of every sample
+    (True: the transport's state changed, the answer is bound anew), and ``end(stamp)`` follows
+    the loop; it only reads the plant, so the results are the same with and without it.
     """
     if plant.time_ns != 0:
         raise ValueError(f"the plant is at t = {plant.time:g} s, the loop starts at t = 0")
     h = float(cfg.step)
     h_ns = step_ns(h)
     N = cfg.n_steps()
+    observe = observer.bind(plant, transport, check) if observer is not None else None
     answer = transport.bind(plant)
     command_message = transport.message
     step = plant.step
@@ -137,6 +142,8 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     try:
         for k in range(N):
             stamp = k * h_ns
+            if observe is not None and observe(k, stamp):
+                answer = transport.bind(plant)  # a hand release: the controller's release path
             rec_on = recording and k % record_every == 0
             msgs = state_msgs(k, stamp) if (rec_on or publish_all) else None
             if rec_on:
@@ -180,6 +187,8 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
         raise
     wall = _time.perf_counter() - t0
     cpu = _time.process_time() - c0
+    if observer is not None:
+        observer.end(k_done * h_ns)
     if progress is not None:
         progress(k_done)
     try:
@@ -218,13 +227,13 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
 
 def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
              sample_every: int = 0, sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1,
-             overwrite: bool = True) -> SimResult:
+             overwrite: bool = True, observer=None) -> SimResult:
     """Run ``cfg`` with the controller in this process (:class:`cosim.transport.InProcess`).
 
     ``record``: path of an MCAP recording to write (same topics and metadata keys as the
     bridge, ``source`` = "tether simulate"), or None. ``progress``: a tqdm bar on stderr.
     ``plant``: a loaded :class:`fmu_tether.host.PlantFMU` to re-use (rewound to t = 0).
-    ``sample_every``/``sampled``/``record_every``: see :func:`run_loop`.
+    ``sample_every``/``sampled``/``record_every``/``observer``: see :func:`run_loop`.
     Bad configuration raises ValueError/ParameterError before anything runs; a diverging run
     returns ``diverged=True``.
     """
@@ -240,7 +249,7 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
         bar = tqdm(total=N, unit="step", desc=f"simulate {cfg.scenario}", mininterval=0.5, smoothing=0.1)
     try:
         res = run_loop(cfg, plant, transport, rec, sample_every=sample_every, sampled=sampled,
-                       record_every=record_every,
+                       record_every=record_every, observer=observer,
                        progress=(lambda k: bar.update(k - bar.n)) if bar is not None else None,
                        progress_every=max(1, min(N // 200, 2000)))
     finally:

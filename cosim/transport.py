@@ -41,6 +41,12 @@ class Transport:
         answer = self.answer
         return lambda stamp, msgs: answer(stamp, plant, msgs)
 
+    def request_release(self) -> str | None:
+        """Hand release, as the controller's ``std_srvs/srv/Trigger``: the next answered sample
+        carries ``release = True``. Returns None, or a note when it changes nothing (already
+        released). Called between samples; the loop binds the answer anew afterwards."""
+        raise TransportError(f"{type(self).__name__} cannot release by hand")
+
     def message(self, stamp: int, cmd: Command) -> bytes:
         """The command message of the last answer, for the recording (transports that received
         bytes return those)."""
@@ -64,6 +70,13 @@ class InProcess(Transport):
         t = stamp * 1e-9
         F = self._update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
         return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8])))
+
+    def request_release(self) -> str | None:
+        rel = self.controller.release
+        if rel.released:
+            return f"already released (sample t = {rel.t_decided:.9g} s)"
+        rel.request()  # rel.active is now True: bind() gives the answer that decides the release
+        return None
 
     def bind(self, plant):
         c, update, new, cls = self.controller, self._update, _new_tuple, Command

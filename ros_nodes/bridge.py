@@ -47,6 +47,7 @@ except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load
     raise SystemExit(130) from None
 
 from cosim.config import add_run_arguments, config_from_args, load_config
+from cosim.liveview import LiveOptions, LiveView, add_live_arguments, live_options, start_server
 from cosim.loop import run_loop
 from cosim.plants import load_plant
 from cosim.recorder import Recorder
@@ -87,6 +88,7 @@ class BridgeOptions:
     overwrite: bool = False  # replace an existing recording
     run_token: str | None = None  # pairs the bridge with its controller (header.frame_id)
     remove_when_matched: str | None = None
+    live: LiveOptions | None = None  # the live view (--live, --pace), None: none
     service_every: float = 0.05  # s of wall time between servicing the node's services during the run  # a folder (tether run's temp files) removed once matched
 
 
@@ -296,6 +298,25 @@ class DdsTransport(Transport):
             self._next_service = time.monotonic() + self.service_every
         return bridge.reply[0]
 
+    def request_release(self) -> str | None:
+        """Hand release through the controller's ``std_srvs/srv/Trigger`` (as ``ros2 service
+        call``): called between samples, it waits for the answer, so the next sample's command
+        carries the release."""
+        from std_srvs.srv import Trigger
+
+        bridge = self.bridge
+        if getattr(bridge, "release_client", None) is None:
+            bridge.release_client = bridge.node.create_client(Trigger, "/tether_controller/release")
+        cli = bridge.release_client
+        if not cli.wait_for_service(timeout_sec=self.timeout):
+            raise BridgeError(f"the controller's release service did not appear within {self.timeout:g} s")
+        fut = cli.call_async(Trigger.Request())
+        bridge.executor.spin_until_future_complete(fut, timeout_sec=self.timeout)
+        if not fut.done() or fut.result() is None:
+            raise BridgeError(f"the controller's release service did not answer within {self.timeout:g} s")
+        msg = fut.result().message
+        return msg if msg.startswith("already") else None
+
     def message(self, stamp: int, cmd) -> bytes:
         """The received bytes of the last answer: what the recording holds."""
         return self.bridge.reply[1]
@@ -327,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "joint states carry it in header.frame_id, answers without it are ignored")
     p.add_argument("--remove-when-matched", metavar="DIR", default=None,
                    help="remove DIR (tether run's temporary files) once the controller matched, and at exit")
+    add_live_arguments(p)
     return p
 
 
@@ -351,8 +373,10 @@ def config_and_options(argv: list[str]):
         raise ValueError(f"{out} exists; choose another -o/--output or pass --overwrite")
     if out is not None and not Path(out).resolve().parent.is_dir():
         raise ValueError(f"the directory of {out} does not exist")
+    live = live_options(args)
     return cfg, BridgeOptions(output=out, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
-                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, remove_when_matched=args.remove_when_matched)
+                              progress=args.progress, overwrite=args.overwrite, run_token=args.run_token, remove_when_matched=args.remove_when_matched,
+                              live=live if live.active else None)
 
 
 def describe(cfg, opts: BridgeOptions) -> dict:
@@ -374,7 +398,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
     interrupted), ``steps_done`` and ``message`` when it is closed.
     """
     signals = _Signals()
-    plant = rec = bridge = ctx = None
+    plant = rec = bridge = ctx = server = None
     steps = 0
     in_loop = False
 
@@ -396,6 +420,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             plant = load_plant(cfg)
             if opts.output is not None:
                 rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite)
+            if opts.live is not None:
+                server = start_server(opts.live, prog="tether-bridge", err=err)
         except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR
@@ -422,8 +448,9 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             say(f"controller matched on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
                 f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
             in_loop = True  # from here on the loop finishes the recording on every path
+            observer = LiveView(server, opts.live.pace, opts.live.rate) if opts.live is not None else None
             res = run_loop(cfg, plant, DdsTransport(bridge, opts, signals), rec, progress=progress,
-                           check=signals.check)
+                           check=signals.check, observer=observer)
         except Interrupted as e:
             message = f"{e} at step {steps} of {N}"
             if not in_loop:
@@ -451,6 +478,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         return rc
     finally:
         try:
+            if server is not None:
+                server.close()
             if rec is not None:
                 rec.close()
         finally:

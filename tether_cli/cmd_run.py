@@ -12,6 +12,7 @@ import sys
 
 from cosim.config import add_run_arguments, config_from_args
 from cosim.live import run_live
+from cosim.liveview import add_live_arguments, live_options
 from tether_cli.outputs import check_output_file
 
 
@@ -29,6 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--controller-log-level", default="warn", choices=["debug", "info", "warn", "error"],
                    help="log level of the controller process (default warn)")
+    add_live_arguments(p)
     p.epilog = ("The nodes run on a free ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
                 "unless those are set. Exit codes: 0 done, 1 error, 3 plant diverged, 130 interrupted.")
 
@@ -38,12 +40,14 @@ def run(args: argparse.Namespace) -> int:
         cfg = config_from_args(args)
         if not (args.timeout > 0 and args.discovery_timeout > 0):
             raise ValueError("--timeout and --discovery-timeout must be > 0 s")
+        live = live_options(args)
         output = None if args.no_record else (args.output or f"{cfg.scenario}_live.mcap")
         if output is not None:
             check_output_file(output, args.overwrite, "recording")
         res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
                        progress=not args.no_progress, overwrite=args.overwrite,
-                       controller_log_level=args.controller_log_level, domain=args.domain)
+                       controller_log_level=args.controller_log_level, domain=args.domain,
+                       bridge_args=live.argv())
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
         return 1

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from cosim.config import add_run_arguments, config_from_args
+from cosim.liveview import LiveView, add_live_arguments, live_options, start_server
 from cosim.loop import simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError
@@ -32,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="record the state topics every K steps (default 1 = every step, as tether run); "
                         "larger K makes small recordings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_live_arguments(p)
 
 
 def _fmt_summary(cfg, res) -> str:
@@ -65,21 +67,32 @@ def run(args: argparse.Namespace) -> int:
         return err(str(e))
     if args.record_every < 1:
         return err("--record-every must be >= 1")
+    try:
+        live = live_options(args)
+    except ValueError as e:
+        return err(str(e))
     out = args.output
     if out:
         try:
             check_output_file(out, args.overwrite, "recording")
         except OutputError as e:
             return err(str(e))
+    server = None
     try:
+        observer = None
+        if live.active:
+            server = start_server(live, prog="tether simulate")
+            observer = LiveView(server, live.pace, live.rate)
         res = simulate(cfg, record=out, progress=not args.no_progress, record_every=args.record_every,
-                       overwrite=args.overwrite)
+                       overwrite=args.overwrite, observer=observer)
     except RecordingWriteError as e:  # disk full, another run on the same path
         print(f"tether simulate: error: {e}", file=sys.stderr)
         return EXIT_ERROR
     except (ValueError, ParameterError, PlantError, FileNotFoundError) as e:
         return err(str(e).splitlines()[0] if str(e) else type(e).__name__)
     finally:
+        if server is not None:
+            server.close()
         clear_cache()  # free the FMU instance now, not during interpreter shutdown
     print(_fmt_summary(cfg, res))
     if res.diverged:

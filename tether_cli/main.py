@@ -21,6 +21,7 @@ COMMANDS = {
     "animate": ("tether_cli.cmd_animate", "animation (mp4/gif) or a still of a recorded run"),
     "entry": ("tether_cli.cmd_entry", "the capsule's entry and landing point after its release"),
     "montecarlo": ("tether_cli.cmd_montecarlo", "Monte Carlo dispersion of the mission (release + entry)"),
+    "replay": ("tether_cli.cmd_replay", "stream a recording to Foxglove's live view (WebSocket)"),
 }
 
 
