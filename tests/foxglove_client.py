@@ -44,7 +44,8 @@ class Message:
 
 class FoxgloveClient:
     def __init__(self, url: str, timeout: float = 30.0):
-        self.ws = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout, max_size=None)
+        self._conn = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout, max_size=None)
+        self.ws = self._conn.__enter__()
         self.timeout = timeout
         self.server_info = None
         self.channels: dict[int, dict] = {}
@@ -158,7 +159,7 @@ class FoxgloveClient:
         return json.loads(data)
 
     def close(self) -> None:
-        self.ws.close()
+        self._conn.__exit__(None, None, None)
 
 
 def live_url(proc, timeout: float = 120.0, lines: list | None = None) -> str:
