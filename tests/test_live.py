@@ -270,3 +270,37 @@ def test_bad_live_options_are_one_line_errors(tmp_path):
                                capture_output=True, text=True, timeout=120)
             lines = r.stderr.strip().splitlines()
             assert r.returncode == 2 and len(lines) == 1 and text in lines[0], (args, r.stderr)
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_tether_run_live_streams_from_the_bridge_and_releases_through_the_trigger(tmp_path):
+    """``tether run --live``: the bridge process serves the view; the client's release goes to the
+    controller node's std_srvs/srv/Trigger and the next answered sample carries it."""
+    rec = tmp_path / "run.mcap"
+    p = start("run", "backswing", "--t-end", "6", "--no-progress", "-o", str(rec), "--beads-every", "1",
+              "--live", "127.0.0.1:0", "--start-paused", "--pace", "3")
+    try:
+        c = FoxgloveClient(live_url(p, timeout=180))
+        c.wait_advertised(TOPICS, ["release", "pause", "resume"])
+        c.subscribe(TOPICS)
+        c.pump(lambda: {m.topic for m in c.messages} == set(TOPICS), timeout=120)  # held at t = 0
+        c.call("resume")
+        c.pump(lambda: any(m.log_time >= 10**9 for m in c.messages))
+        rel = c.call("release")  # while it runs
+        c.drain()
+    finally:
+        rc, _, err = finish(p)
+    assert rc == 0, err
+    m = re.fullmatch(r"released with the sample t = (\S+) s", rel["message"])
+    assert rel["success"] and m, rel
+    k = int(round(float(m.group(1)) * 100))
+    cmds = commands(rec)
+    assert [c_[3] for c_ in cmds] == [False] * k + [True] * (len(cmds) - k)
+    r = read_recording(rec, topics=[T.BEADS, T.PAYLOAD_POSE, T.PLANT_OUTPUTS])
+    series = (r.series(T.BEADS), r.series(T.PAYLOAD_POSE), r.series(T.PLANT_OUTPUTS))
+    scenes, outs, tfs = (by_stamp(c.messages, t) for t in (TOPIC_SCENE, TOPIC_OUTPUTS, TOPIC_TF))
+    stamps = sorted(set(scenes) & set(outs) & set(tfs))
+    assert len(stamps) >= 5
+    for s in stamps:
+        check_sample(scenes[s], outs[s], s, series)
+        check_tree(tfs[s], scenes[s])
