@@ -1,8 +1,11 @@
-"""The Foxglove layout shipped in ``config/foxglove_layout.json``, made from the topic table.
+"""The Foxglove layouts shipped in ``config/``, made from the topic and output tables.
 
-``python -m msgs_conv.foxglove [OUT.json]`` writes it (default ``config/foxglove_layout.json``);
-``tests/test_viz_topics.py`` checks that the shipped file is what this module makes, so a change of
-the FMU's outputs (the indices of ``/tether/plant/outputs.data[i]``) cannot leave it stale.
+``python -m msgs_conv.foxglove [OUT.json]`` writes the recordings' layout (default
+``config/foxglove_layout.json``), ``python -m msgs_conv.foxglove --live [OUT.json]`` the live
+view's (:func:`live_layout`, default ``config/foxglove_live_layout.json``);
+``tests/test_viz_topics.py`` and ``tests/test_live.py`` check that the shipped files are what this
+module makes, so a change of the FMU's outputs (the indices of ``/tether/plant/outputs.data[i]``,
+the names of ``/tether/live/outputs``) cannot leave them stale.
 
 Panels (Foxglove's layout JSON: ``configById`` panel id -> config, ``layout`` the mosaic tree):
 
@@ -26,6 +29,9 @@ from fmu_tether import layout as L
 from . import topics as T
 
 DEFAULT_PATH = Path(__file__).resolve().parents[1] / "config" / "foxglove_layout.json"
+LIVE_PATH = Path(__file__).resolve().parents[1] / "config" / "foxglove_live_layout.json"
+#: topics of the live view (msgs_conv.live; plain strings here: this module needs no foxglove-sdk)
+LIVE_TF, LIVE_SCENE, LIVE_OUTPUTS = "/tether/live/tf", "/tether/live/scene", "/tether/live/outputs"
 MISSION_OUTPUTS = ("L_dep", "released", "perigee_alt_P", "d_SP")
 
 
@@ -44,9 +50,8 @@ def _plot(title: str, series: list[dict]) -> dict:
             "isSynced": True, "xAxisVal": "timestamp", "sidebarDimension": 240}
 
 
-def layout() -> dict:
-    """The layout as a dict (deterministic)."""
-    three_d = {
+def _three_d(topics: dict) -> dict:
+    return {
         "cameraState": {"perspective": True, "distance": 60000.0, "phi": 70.0,
                         "thetaOffset": 90.0, "targetOffset": [0.0, 0.0, 10000.0],
                         "target": [0.0, 0.0, 0.0], "targetOrientation": [0.0, 0.0, 0.0, 1.0],
@@ -56,8 +61,7 @@ def layout() -> dict:
         "scene": {"transforms": {"showLabel": True, "axisScale": 500.0, "lineWidth": 2.0},
                   "backgroundColor": "#10131a"},
         "transforms": {},
-        "topics": {T.MARKERS: {"visible": True}, T.BEADS: {"visible": False},
-                   T.PAYLOAD_POSE: {"visible": False}},
+        "topics": topics,
         "layers": {"grid": {"visible": True, "frameLocked": True, "label": "Grid",
                             "instanceId": "grid", "layerId": "foxglove.Grid",
                             "frameId": T.FRAME_ORBITAL, "size": 40000, "divisions": 20,
@@ -67,6 +71,12 @@ def layout() -> dict:
                     "pointTopic": "/clicked_point", "poseEstimateTopic": "/initialpose",
                     "poseEstimateXDeviation": 0.5, "poseEstimateYDeviation": 0.5,
                     "poseEstimateThetaDeviation": 0.26179939}}
+
+
+def layout() -> dict:
+    """The recordings' layout as a dict (deterministic)."""
+    three_d = _three_d({T.MARKERS: {"visible": True}, T.BEADS: {"visible": False},
+                        T.PAYLOAD_POSE: {"visible": False}})
     mission = [_series(output_path(nm), nm) for nm in MISSION_OUTPUTS if nm in L.SCALAR_NAMES]
     panels = {
         "3D!tether": three_d,
@@ -92,14 +102,63 @@ def layout() -> dict:
             "playbackConfig": {"speed": 1.0}, "layout": mosaic}
 
 
-def dumps() -> str:
-    return json.dumps(layout(), indent=2) + "\n"
+def live_path(name: str) -> str:
+    """Foxglove message path of a scalar FMU output in the live view's named JSON outputs."""
+    return f"{LIVE_OUTPUTS}.{name}"
+
+
+def _call(service: str, text: str, color: str, tooltip: str) -> dict:
+    return {"serviceName": service, "requestPayload": "{}", "layout": "horizontal",
+            "buttonText": text, "buttonTooltip": tooltip, "buttonColor": color}
+
+
+def live_layout() -> dict:
+    """The live view's layout as a dict (deterministic): the 3-D scene and transforms of
+    ``/tether/live/scene`` and ``/tether/live/tf``, plots by output name from
+    ``/tether/live/outputs``, and buttons calling the services ``release``, ``pause``, ``resume``."""
+    three_d = _three_d({LIVE_SCENE: {"visible": True}, LIVE_TF: {"visible": True}})
+    names = L.SCALAR_NAMES
+
+    def plot(title, outs):
+        return _plot(title, [_series(live_path(nm), nm) for nm in outs if nm in names])
+
+    panels = {
+        "3D!live": three_d,
+        "Plot!livemotion": plot("capsule: r_P (depth), u_P (along-track), w_P [m]", ("r_P", "u_P", "w_P")),
+        "Plot!livetether": plot("tether: T_S [N], W_T [J]", ("T_S", "W_T")),
+        "Plot!liveangles": plot("chord and attitude [rad]: theta_P, beta_P, gamma_P", ("theta_P", "beta_P", "gamma_P")),
+        "Plot!livemission": plot("mission state", MISSION_OUTPUTS),
+        "CallService!release": _call("release", "Release", "#c0392b",
+                                     "hand release: the next sample carries it (as the controller's Trigger)"),
+        "CallService!pause": _call("pause", "Pause", "#7f8c8d", "hold the run at its next sample"),
+        "CallService!resume": _call("resume", "Resume", "#27ae60", "go on from the held sample"),
+    }
+    mosaic = {
+        "direction": "row", "splitPercentage": 55,
+        "first": {"direction": "column", "splitPercentage": 85, "first": "3D!live",
+                  "second": {"direction": "row", "splitPercentage": 33, "first": "CallService!release",
+                             "second": {"direction": "row", "splitPercentage": 50,
+                                        "first": "CallService!pause", "second": "CallService!resume"}}},
+        "second": {
+            "direction": "column", "splitPercentage": 50,
+            "first": {"direction": "column", "splitPercentage": 50,
+                      "first": "Plot!livemotion", "second": "Plot!livetether"},
+            "second": {"direction": "column", "splitPercentage": 50,
+                       "first": "Plot!liveangles", "second": "Plot!livemission"}}}
+    return {"configById": panels, "globalVariables": {}, "userNodes": {},
+            "playbackConfig": {"speed": 1.0}, "layout": mosaic}
+
+
+def dumps(live: bool = False) -> str:
+    return json.dumps(live_layout() if live else layout(), indent=2) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0]) if argv else DEFAULT_PATH
-    out.write_text(dumps(), encoding="utf-8")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    live = "--live" in argv
+    argv = [a for a in argv if a != "--live"]
+    out = Path(argv[0]) if argv else (LIVE_PATH if live else DEFAULT_PATH)
+    out.write_text(dumps(live), encoding="utf-8")
     print(out)
     return 0
 

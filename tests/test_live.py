@@ -304,3 +304,28 @@ def test_tether_run_live_streams_from_the_bridge_and_releases_through_the_trigge
     for s in stamps:
         check_sample(scenes[s], outs[s], s, series)
         check_tree(tfs[s], scenes[s])
+
+
+def test_shipped_live_layout_is_current_and_names_what_the_server_serves():
+    from pathlib import Path
+
+    from msgs_conv import foxglove
+    from msgs_conv.live import SERVICES, outputs_schema
+
+    shipped = json.loads((Path(__file__).resolve().parents[1] / "config" / "foxglove_live_layout.json").read_text())
+    assert shipped == foxglove.live_layout(), "regenerate: python -m msgs_conv.foxglove --live"
+    panels = shipped["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(shipped["layout"])) == sorted(panels)
+    assert set(panels["3D!live"]["topics"]) == {TOPIC_SCENE, TOPIC_TF}
+    assert panels["3D!live"]["followTf"] == T.FRAME_ORBITAL
+    props = outputs_schema()["properties"]
+    paths = [s["value"] for cfg in panels.values() for s in cfg.get("paths", [])]
+    assert len(paths) >= 10
+    for v in paths:  # every plot reads a field by the name the JSON schema declares
+        topic, _, field = v.partition(".")
+        assert topic == TOPIC_OUTPUTS and field in props, v
+    assert {cfg["serviceName"] for pid, cfg in panels.items() if pid.startswith("CallService!")} == set(SERVICES)
