@@ -329,3 +329,36 @@ def test_shipped_live_layout_is_current_and_names_what_the_server_serves():
         topic, _, field = v.partition(".")
         assert topic == TOPIC_OUTPUTS and field in props, v
     assert {cfg["serviceName"] for pid, cfg in panels.items() if pid.startswith("CallService!")} == set(SERVICES)
+
+
+def test_headless_chromium_draws_the_tether_from_the_live_view(tmp_path):
+    """The project's page docs/live_viewer.html (its own protocol client and protobuf decoder)
+    in Debian's headless Chromium, connected to a paused live run: it decodes the scene's line
+    exactly as google.protobuf does and draws it (the screenshot shows the tether's colour)."""
+    import chromium_page
+
+    exe = chromium_page.chromium()
+    if exe is None:
+        pytest.skip("chromium is not installed (apt-get install chromium): the page test did not run")
+    p = start("simulate", "backswing", "--t-end", "3", "--no-progress", "--live", "127.0.0.1:0", "--start-paused")
+    try:
+        url = live_url(p)
+        c = FoxgloveClient(url)
+        c.wait_advertised(TOPICS)
+        c.subscribe([TOPIC_SCENE])
+        c.pump(lambda: len(c.messages) >= 1)
+        info = chromium_page.view(url, tmp_path / "page.png", exe=exe)
+        c.call("resume")
+        c.drain()
+    finally:
+        rc, _, err = finish(p)
+    assert rc == 0, err
+    assert info["t"] == 0.0 and info["points"] == 22 and "22 points on the tether line" in info["status"]
+    line = next(e for e in c.messages[0].data.entities if e.id == "tether").lines[0]
+    assert info["xyz"] == [(q.x, q.y, q.z) for q in line.points]  # the page decoded the same doubles
+    from PIL import Image
+
+    img = np.asarray(Image.open(tmp_path / "page.png").convert("RGB")).astype(int)
+    yellow = (abs(img[..., 0] - 255) < 30) & (abs(img[..., 1] - 217) < 30) & (img[..., 2] < 110)
+    orange = (abs(img[..., 0] - 255) < 30) & (abs(img[..., 1] - 153) < 30) & (img[..., 2] < 80)
+    assert yellow.sum() > 300 and orange.sum() > 20 * 20  # the line and the 20 beads are drawn
