@@ -15,7 +15,10 @@ per-sample function; it
    the start, pauses excluded; None: as fast as it goes);
 3. publishes the sample (:class:`msgs_conv.live.LiveServer`) when ``1 / rate`` s of wall time
    have passed since the last one published (20 Hz: every k-th sample, k = X / (20 h) when
-   paced), and only if a client is subscribed.
+   paced), and only if a client is subscribed. An unpaced run also keeps the publishing within
+   :data:`CPU_BUDGET` (3 %) of the loop thread's CPU time: a tick comes only after the loop has
+   spent 1 / 0.03 times the last publication's cost since it, so on a loaded machine the display
+   rate drops instead of the loop slowing down.
 
 It only reads the plant's outputs (``fmi2GetReal``) and never changes the plant or the
 controller unless a client asks for a release, so a run's results are bit-identical with and
@@ -29,6 +32,9 @@ import time
 from dataclasses import dataclass
 
 DEFAULT_RATE = 20.0  # Hz of wall time
+#: unpaced runs: publishing may take at most this share of the loop thread's CPU time (on a loaded
+#: machine the display rate drops below ``rate`` rather than slowing the loop)
+CPU_BUDGET = 0.03
 HOLD_RESEND = 0.5  # s, the held state is re-sent this often while paused
 
 
@@ -123,6 +129,7 @@ class LiveView:
         self.pace = pace
         self.rate = float(rate)
         self.held = 0.0  # s of wall time spent paused
+        self.skipped_budget = 0  # display ticks skipped to keep within CPU_BUDGET
         self._publish = None
 
     def bind(self, plant, transport, check=None):
@@ -183,8 +190,12 @@ class LiveView:
                 rebind = True
             return rebind
 
+        cpu = time.thread_time
+        budget = CPU_BUDGET if not inv_pace else 0.0
+        cpu_ready = 0.0
+
         def on_sample(k: int, stamp: int) -> bool:
-            nonlocal next_pub
+            nonlocal next_pub, cpu_ready
             rebind = hold(stamp) if ctl.pending else False
             if inv_pace:
                 ahead = t_start + stamp * inv_pace + self.held - perf()
@@ -194,7 +205,15 @@ class LiveView:
                 now = perf()
                 if now >= next_pub:
                     next_pub = now + period
-                    if watched():
+                    if budget:  # unpaced: publishing takes at most CPU_BUDGET of this thread's time
+                        c0 = cpu()
+                        if c0 >= cpu_ready and watched():
+                            publish(stamp)
+                            c1 = cpu()
+                            cpu_ready = c1 + (c1 - c0) / budget
+                        elif c0 < cpu_ready:
+                            self.skipped_budget += 1
+                    elif watched():
                         publish(stamp)
             return rebind
 
