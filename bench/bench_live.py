@@ -116,7 +116,49 @@ def main(argv=None) -> int:
               f"{statistics.median(ratios[k]):13.3f} {min(ratios[k]):10.3f} {statistics.median(cpu[k]):17.3f}")
     print(f"last live run: {last['published']} samples published; client: {last['client']}")
     print("results with and without the live view: identical (J_E, J_L, F_min, F_max)")
+    micro(plant_n=20)
     return 0
+
+
+def micro(plant_n: int, calls: int = 80000, publishes: int = 200) -> None:
+    """Thread CPU of the per-sample hook (no server) and of one publication with a client."""
+    import numpy as np
+
+    from cosim.liveview import LiveView
+    from fmu_tether import layout as L
+    from msgs_conv.live import LiveServer
+
+    class _Plant:
+        n = plant_n
+
+        def outputs(self):
+            return np.zeros(L.N_SCALAR_OUT + 3 * plant_n)
+
+    f = LiveView(None).bind(_Plant(), None)
+    t = time.thread_time()
+    for k in range(calls):
+        f(k, k * 10_000_000)
+    hook = (time.thread_time() - t) / calls
+    server = LiveServer("127.0.0.1", 0)
+    client = subprocess.Popen([sys.executable, "-c", CLIENT, server.url, str(ROOT / "tests")],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        client.stdout.readline()
+        while not server.watched():
+            time.sleep(0.01)
+        sc = np.linspace(1.0, 2.0, L.N_SCALAR_OUT)
+        r = u = w = np.linspace(0.0, 2e4, plant_n)
+        busy = 0.0
+        for i in range(publishes):
+            t = time.thread_time()
+            server.publish(i * 10_000_000, sc, r, u, w)
+            busy += time.thread_time() - t
+            time.sleep(0.005)
+    finally:
+        server.close()
+        client.communicate(timeout=60)
+    print(f"per-sample hook without a server: {hook * 1e6:.2f} us thread CPU per sample; "
+          f"one publication (3 messages, a client subscribed): {busy / publishes * 1e6:.0f} us thread CPU")
 
 
 if __name__ == "__main__":
