@@ -418,10 +418,10 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
     try:
         try:
             plant = load_plant(cfg)
+            if opts.live is not None:  # before the recording: an address in use leaves no file
+                server = start_server(opts.live, prog="tether-bridge", err=err)
             if opts.output is not None:
                 rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite)
-            if opts.live is not None:
-                server = start_server(opts.live, prog="tether-bridge", err=err)
         except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR
