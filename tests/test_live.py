@@ -362,3 +362,16 @@ def test_headless_chromium_draws_the_tether_from_the_live_view(tmp_path):
     yellow = (abs(img[..., 0] - 255) < 30) & (abs(img[..., 1] - 217) < 30) & (img[..., 2] < 110)
     orange = (abs(img[..., 0] - 255) < 30) & (abs(img[..., 1] - 153) < 30) & (img[..., 2] < 80)
     assert yellow.sum() > 300 and orange.sum() > 20 * 20  # the line and the 20 beads are drawn
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_tether_run_with_an_address_in_use_fails_before_the_run_and_writes_nothing(tmp_path):
+    rec = tmp_path / "busy.mcap"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        r = subprocess.run([*CLI, "run", "backswing", "--t-end", "1", "--no-progress", "-o", str(rec),
+                            "--live", f"127.0.0.1:{s.getsockname()[1]}"], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 1, r.stderr
+    assert "tether-bridge: error: cannot serve the live view on 127.0.0.1:" in r.stderr
+    assert not rec.exists() and not list(tmp_path.iterdir())  # no recording, no partial one
