@@ -65,7 +65,7 @@ class LiveOptions:
     rate: float = DEFAULT_RATE
     start_paused: bool = False
 
-    def check(self) -> "LiveOptions":
+    def check(self) -> LiveOptions:
         if self.pace is not None and not (self.pace > 0 and self.pace < float("inf")):
             raise ValueError(f"--pace must be a finite number > 0, not {self.pace!r}")
         if not (self.rate > 0 and self.rate <= 1000):

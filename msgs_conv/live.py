@@ -137,7 +137,7 @@ class SampleView:
     arrays r, u, w [m]): the tether points (n + 2, 3) in ``station_orbital``, the capsule's
     position and attitude, the orbital frame's pose in ``earth_inertial``, the size unit s [m]."""
 
-    __slots__ = ("points", "capsule", "q_capsule", "orbital", "q_orbital", "scale")
+    __slots__ = ("capsule", "orbital", "points", "q_capsule", "q_orbital", "scale")
 
     def __init__(self, stamp_ns: int, scalars, r, u, w, index=L.O):
         O = index
@@ -183,16 +183,28 @@ def frame_transforms(stamp_ns: int, v: SampleView):
 
 def scene_update(stamp_ns: int, v: SampleView):
     """``foxglove.SceneUpdate`` of the sample: entities ``tether``, ``station``, ``capsule``."""
-    from foxglove.messages import (Color, CubePrimitive, CylinderPrimitive, LinePrimitive,
-                                   LinePrimitiveLineType, Point3, Pose, Quaternion, SceneEntity,
-                                   SceneUpdate, SpherePrimitive, Timestamp, Vector3)
+    from foxglove.messages import (
+        Color,
+        CubePrimitive,
+        CylinderPrimitive,
+        LinePrimitive,
+        LinePrimitiveLineType,
+        Point3,
+        Pose,
+        Quaternion,
+        SceneEntity,
+        SceneUpdate,
+        SpherePrimitive,
+        Timestamp,
+        Vector3,
+    )
 
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     ts = Timestamp(sec=sec, nsec=nsec)
     s = v.scale
     ident = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
     pts = v.points.tolist()
-    col = lambda c: Color(r=c[0], g=c[1], b=c[2], a=c[3])  # noqa: E731
+    col = lambda c: Color(r=c[0], g=c[1], b=c[2], a=c[3])
     bead_size = Vector3(x=0.4 * s, y=0.4 * s, z=0.4 * s)
     bead_col = col(BEAD_COLOR)
     tether = SceneEntity(
@@ -378,6 +390,17 @@ class LiveServer:
                     pass
 
 
-__all__ = ["LiveControls", "LiveServer", "SampleView", "frame_transforms", "outputs_record",
-           "outputs_schema", "parse_address", "scene_update", "TOPIC_TF", "TOPIC_SCENE",
-           "TOPIC_OUTPUTS", "SERVICES"]
+__all__ = [
+    "SERVICES",
+    "TOPIC_OUTPUTS",
+    "TOPIC_SCENE",
+    "TOPIC_TF",
+    "LiveControls",
+    "LiveServer",
+    "SampleView",
+    "frame_transforms",
+    "outputs_record",
+    "outputs_schema",
+    "parse_address",
+    "scene_update",
+]

@@ -12,9 +12,9 @@ import sys
 
 import numpy as np
 import pytest
+from foxglove_client import FoxgloveClient, live_url
 
 from fmu_tether import layout as L
-from foxglove_client import FoxgloveClient, live_url
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.live import TOPIC_OUTPUTS, TOPIC_SCENE, TOPIC_TF
