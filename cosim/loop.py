@@ -242,10 +242,12 @@ def simulate(cfg: RunConfig, record=None, progress: bool = False, plant=None, *,
         raise ValueError(f"record_every must be an integer >= 1, not {record_every!r}")
     transport = InProcess(controller_parameters(cfg))
     with checkout(cfg, plant) as plant:
-        return _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite)
+        return _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite,
+                         observer)
 
 
-def _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite):
+def _simulate(cfg, plant, transport, record, progress, sample_every, sampled, record_every, overwrite,
+              observer=None):
     N = cfg.n_steps()
     rec = Recorder(record, cfg, plant, SOURCE, record_every, overwrite) if record is not None else None
     bar = None

@@ -204,7 +204,8 @@ def scene_update(stamp_ns: int, v: SampleView):
     s = v.scale
     ident = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
     pts = v.points.tolist()
-    col = lambda c: Color(r=c[0], g=c[1], b=c[2], a=c[3])
+    def col(c):
+        return Color(r=c[0], g=c[1], b=c[2], a=c[3])
     bead_size = Vector3(x=0.4 * s, y=0.4 * s, z=0.4 * s)
     bead_col = col(BEAD_COLOR)
     tether = SceneEntity(

@@ -20,12 +20,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cosim.exitcodes import EXIT_OK, EXIT_USAGE
     from cosim.liveview import LiveOptions, replay, start_server
     from msgs_conv.reader import RecordingError
 
     def err(msg: str) -> int:
         print(f"tether replay: error: {msg}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
     try:
         opts = LiveOptions(live=args.live, pace=args.pace, rate=args.live_rate,
@@ -43,4 +44,4 @@ def run(args: argparse.Namespace) -> int:
     finally:
         server.close()
     print(f"tether replay: {sent} samples of {args.recording} streamed on {server.url}", file=sys.stderr)
-    return 0
+    return EXIT_OK
