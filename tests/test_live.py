@@ -375,3 +375,31 @@ def test_tether_run_with_an_address_in_use_fails_before_the_run_and_writes_nothi
     assert r.returncode == 1, r.stderr
     assert "tether-bridge: error: cannot serve the live view on 127.0.0.1:" in r.stderr
     assert not rec.exists() and not list(tmp_path.iterdir())  # no recording, no partial one
+
+
+def test_simulate_calls_the_observer_at_every_sample_and_keeps_the_results():
+    """In process: the loop's hook sees every sample in order and the end; a pace-only LiveView
+    (no server) and a recording observer leave the result bit-identical."""
+    from cosim import loop as C
+    from cosim.config import RunConfig
+    from cosim.liveview import LiveView
+
+    class Recorder:
+        def __init__(self):
+            self.seen, self.ended = [], None
+
+        def bind(self, plant, transport, check):
+            self.n = plant.n
+            return lambda k, stamp: self.seen.append((k, stamp)) and False
+
+        def end(self, stamp):
+            self.ended = stamp
+
+    cfg = RunConfig(scenario="backswing", t_end=0.5, step=0.01).validate()
+    plain = C.simulate(cfg)
+    obs = Recorder()
+    watched = C.simulate(cfg, observer=obs)
+    paced = C.simulate(cfg, observer=LiveView(None, pace=1000.0))
+    assert obs.seen == [(k, k * 10_000_000) for k in range(50)] and obs.ended == 50 * 10_000_000
+    for r in (watched, paced):
+        assert (r.J_E, r.J_L, r.F_min, r.F_max, r.steps) == (plain.J_E, plain.J_L, plain.F_min, plain.F_max, 50)
