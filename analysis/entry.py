@@ -326,10 +326,13 @@ def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
 OUTPUTS_TOPIC = "/tether/plant/outputs"
 
 
-def read_release_recording(path) -> tuple[dict, dict]:
+def read_release_recording(path, problems: list | None = None) -> tuple[dict, dict]:
     """(plant outputs ``{name: array}``, plant parameters) of a recording, via the project's reader
     (the placement ``incl_orbit``, ``raan_orbit``, ``u0_orbit``, ``epoch`` from its metadata where the
-    parameters lack them); :class:`EntryError` naming the file otherwise."""
+    parameters lack them); :class:`EntryError` naming the file otherwise. Only the plant outputs
+    are read, decoded while read (``stream=True``). ``problems``: a list that gets one line per
+    thing the recording's samples say against its metadata (truncated, another step, NaN
+    outputs: :func:`analysis.report.recording_problems`) and the reader's warnings."""
     import json
 
     from msgs_conv.reader import RecordingError, read_recording
@@ -338,7 +341,7 @@ def read_release_recording(path) -> tuple[dict, dict]:
     if not p.is_file():
         raise EntryError(f"{p}: no such file")
     try:
-        rec = read_recording(p)
+        rec = read_recording(p, topics=(OUTPUTS_TOPIC,), stream=True)
         outputs = rec.series(OUTPUTS_TOPIC)
     except (RecordingError, KeyError, OSError, ValueError, EOFError) as e:
         raise EntryError(f"{p}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
@@ -351,6 +354,12 @@ def read_release_recording(path) -> tuple[dict, dict]:
     for k in ("incl_orbit", "raan_orbit", "u0_orbit", "epoch"):
         if k in md:
             params.setdefault(k, md[k])
+    if problems is not None:
+        from analysis.report import recording_problems
+
+        found = [w.split(": ", 1)[1] if w.startswith(str(p)) else w for w in rec.warnings]
+        found += recording_problems(outputs, md, None, rec.complete)
+        problems += [f"{p}: {w}" for w in found]
     return outputs, params
 
 
@@ -385,8 +394,17 @@ def entry_case(recording=None, *, state=None, t_state: float = 0.0, incl: float 
     warns: list[str] = []
     place = {"incl": DEFAULT_INCL, "raan": DEFAULT_RAAN, "u0": DEFAULT_U0, "epoch": DEFAULT_EPOCH}
     if recording is not None:
-        outputs, params = read_release_recording(recording)
-        case = release_from_outputs(outputs, params)
+        problems: list[str] = []
+        outputs, params = read_release_recording(recording, problems)
+        warns += problems
+        try:
+            case = release_from_outputs(outputs, params)
+        except EntryError as e:
+            cut = sorted((w for w in problems if "truncated" in w or "incomplete" in w),
+                         key=lambda w: "truncated: " not in w)
+            if cut:  # say why: the release may be in the part that is missing
+                raise EntryError(f"{e}; but the recording is cut short ({cut[0].split(': ', 1)[-1]})") from None
+            raise
         r, v, t_rel, t_st = case.r_N, case.v_N, case.t_release, case.t_state
         place.update(incl=case.incl, raan=case.raan, u0=case.u0, epoch=case.epoch)
         if case.defaults_used:
