@@ -335,9 +335,9 @@ def analyse(path: str | os.PathLike | Run, label: str | None = None) -> Report:
 
 def entry(run_or_path: Run | str | os.PathLike | None = None, *, state: Sequence[float] | str | None = None,
           t_state: float = 0.0, incl: float | None = None, raan: float | None = None, u0: float | None = None,
-          epoch: str | None = None, beta: float | None = None, atmosphere: str = "msis-table",
+          epoch: str | None = None, beta: float | None = None, atmosphere: str | None = None,
           f107: float | None = None, f107a: float | None = None, ap: float | None = None,
-          density_scale: float = 1.0, j2: bool = True, max_days: float | None = None) -> Entry:
+          density_scale: float | None = None, j2: bool | None = None, max_days: float | None = None) -> Entry:
     """The capsule's entry and landing after its release: ``tether entry REC.mcap`` (or
     ``--state``), :func:`analysis.entry.entry_case`.
 
@@ -346,7 +346,8 @@ def entry(run_or_path: Run | str | os.PathLike | None = None, *, state: Sequence
     ``incl``, ``raan``, ``u0`` [deg] and ``epoch`` (ISO 8601 UTC) override the orbit placement;
     ``beta`` ballistic coefficient m/(C_D A) [kg/m^2] (default 100); ``atmosphere``
     ``msis-table`` | ``msis`` | ``exponential`` | ``none``; ``f107``, ``f107a``, ``ap``;
-    ``density_scale``; ``j2``; ``max_days`` longest flight [d] (default 30). Returns an
+    ``density_scale``; ``j2``; those left None follow the recording plant's environment if it had
+    one, else msis-table, 150, 150, 15, 1, J2 on; ``max_days`` longest flight [d] (default 30). Returns an
     :class:`Entry` (``.landing``, ``.interface``, ``.trajectory``, ``.plot()``); bad input raises
     :class:`UsageError` with the command's message."""
     from analysis import entry as E
