@@ -73,8 +73,8 @@ def check_sample(scene, outputs, stamp_ns, rec_series):
     # the named outputs of the same sample: every scalar and the bead arrays, bit for bit
     k = int(np.flatnonzero(outs["t_ns"] == stamp_ns)[0])
     assert outputs["t"] == stamp_ns * 1e-9
-    for nm in L.SCALAR_NAMES:
-        assert outputs[nm] == outs[nm][k], nm
+    for nm in L.SCALAR_NAMES:  # an output the recording predates streams as null
+        assert outputs[nm] == (outs[nm][k] if nm in outs else None), nm
     assert outputs["r"] == r.tolist() and outputs["u"] == u.tolist() and outputs["w"] == w.tolist()
 
 
