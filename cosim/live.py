@@ -9,6 +9,10 @@ lines (a tqdm bar over simulation time), returns the bridge's exit code, and sto
 children on every path: SIGINT/SIGTERM to the launcher are forwarded to both (then 130/143),
 a second Ctrl-C kills them; a controller that exits before the run started ends the run with
 exit 1. Children are killed if they do not stop within a grace period.
+
+``namespace`` (``tether run --namespace sat1``): both nodes start with ``-r __ns:=/sat1`` (and
+``-r /clock:=clock``, so the controller's ROS time follows its own rig's clock), so several rigs
+run side by side on one domain: ``/sat1/tether/...``, ``/sat1/tether_controller/release``.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ import yaml
 from tqdm import tqdm
 
 from cosim.config import RunConfig, controller_parameters, write_config
+from msgs_conv.topics import check_namespace
 
 #: Fast DDS ports of domain d: 7400 + 250*d .. +249 (discovery and user traffic, RTPS spec)
 _PB, _DG = 7400, 250
@@ -79,15 +84,24 @@ def run_environment(env: dict | None = None, domain: int | None = None) -> dict:
     return env
 
 
-def write_controller_yaml(cfg: RunConfig, path, run_token: str | None = None) -> Path:
+def write_controller_yaml(cfg: RunConfig, path, run_token: str | None = None, namespace: str = "/") -> Path:
     """A ``--params-file`` for ``tether_controller`` with the run's law, gains and l_ref
-    (:func:`cosim.config.controller_parameters`, plus ``use_sim_time`` and the run token)."""
+    (:func:`cosim.config.controller_parameters`, plus ``use_sim_time`` and the run token);
+    in a namespace the node is named fully (``/sat1/tether_controller``), as rcl matches it."""
     path = Path(path)
     params = dict(controller_parameters(cfg), use_sim_time=True)
     if run_token:
         params["run_token"] = run_token
-    path.write_text(yaml.safe_dump({"tether_controller": {"ros__parameters": params}}, sort_keys=False))
+    key = "tether_controller" if namespace == "/" else f"{namespace}/tether_controller"
+    path.write_text(yaml.safe_dump({key: {"ros__parameters": params}}, sort_keys=False))
     return path
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """The ROS arguments that put a node into ``namespace`` (none at the root)."""
+    if namespace == "/":
+        return []
+    return ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"]
 
 
 @dataclass
@@ -140,7 +154,8 @@ def _stop(proc: subprocess.Popen | None, grace: float, sig: int = signal.SIGINT)
 def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float = 5.0,
              discovery_timeout: float = 30.0, progress: bool = True, overwrite: bool = False,
              env: dict | None = None, controller_log_level: str = "warn", grace: float = 10.0,
-             domain: int | None = None, out=sys.stdout, err=sys.stderr) -> LiveResult:
+             domain: int | None = None, namespace: str | None = None, out=sys.stdout,
+             err=sys.stderr) -> LiveResult:
     """Run ``cfg`` live (module docstring); ``output`` None = no recording (benchmarks).
 
     Returns a LiveResult whose ``rc`` is the bridge's exit code (0 ok, 1 error, 3 diverged,
@@ -148,6 +163,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     """
     cfg.validate()
     controller_parameters(cfg)  # ValueError for parameters the controller would refuse
+    namespace = check_namespace(namespace)
     n_steps = cfg.n_steps()
     h = float(cfg.step)
     chosen = domain is None and not (env if env is not None else os.environ).get("ROS_DOMAIN_ID")
@@ -183,14 +199,16 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
     # it ends, so a launcher killed by SIGKILL leaves nothing behind
     with tempfile.TemporaryDirectory(prefix="tether_run_", ignore_cleanup_errors=True) as tmp:
         token = "r" + secrets.token_hex(4)[:7]  # pairs bridge and controller; a letter first: never a YAML number
-        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml", token)
+        params = write_controller_yaml(cfg, Path(tmp) / "controller.yaml", token, namespace)
         config = write_config(cfg, Path(tmp) / "run.json")
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
-                   "--log-level", controller_log_level]
+                   "--log-level", controller_log_level] + namespace_args(namespace)
         br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
                   "--remove-when-matched", tmp, "--run-token", token]
         br_cmd += (["-o", output] + (["--overwrite"] if overwrite else [])) if output is not None else ["--no-record"]
+        if namespace != "/":
+            br_cmd += ["--ros-args"] + namespace_args(namespace)
         try:
             for s in (signal.SIGINT, signal.SIGTERM):
                 old[s] = signal.signal(s, on_signal)

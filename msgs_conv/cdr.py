@@ -22,7 +22,8 @@ Messages (see DESIGN.md, "ROS 2 interface"):
   equally long arrays), and the mission joints ``spool`` (``L_dep`` [m], ``dL_dep`` [m/s],
   effort 0) and ``chord_pitch`` (``theta_P`` [rad], its rate [rad/s], effort 0)
 * ``sensor_msgs/JointState`` command: joint ``winch`` (effort ``F_act`` [N], velocity
-  ``v_reel`` [m/s], position 0), joint ``release`` (position 1.0 = release, 0.0 = hold):
+  ``v_reel`` [m/s], position 0), joint ``release`` (position 0.0 = hold, 1.0 = release by the
+  controller's rule, 2.0 = release by hand, the controller's release service: :func:`release_by`):
   :func:`encode_command` (decoded by :func:`decode_command`; commands of older recordings with
   the ``winch`` joint only decode with v_reel = 0, release = False)
 * ``geometry_msgs/PoseStamped`` payload pose in frame ``station_orbital``:
@@ -70,8 +71,11 @@ STATE_JOINT_NAMES = ("winch", "tether_pitch", "tether_roll", "spool", "chord_pit
 REQUIRED_STATE_JOINTS = STATE_JOINT_NAMES[:3]
 COMMAND_JOINT_NAME = "winch"
 #: the joints of the command: ``winch`` (effort F_act, velocity v_reel) and ``release``
-#: (position 1.0 = release, 0.0 = hold)
+#: (position 0.0 = hold, RELEASE_BY_RULE = released by the controller's rule, RELEASE_BY_SERVICE
+#: = released by hand through the controller's release service; > 0.5 is a release)
 COMMAND_JOINT_NAMES = (COMMAND_JOINT_NAME, "release")
+RELEASE_BY_RULE = 1.0
+RELEASE_BY_SERVICE = 2.0
 FRAME_ORBITAL = "station_orbital"
 JOINT_STATES_FRAME = ""  # joint states carry no spatial frame
 
@@ -314,12 +318,13 @@ def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
                        dphi_S, dL_dep, dtheta_P, _SC2, T_S, 0.0, 0.0, 0.0, 0.0)
 
 
-def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
+def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool | float = False) -> bytes:
     """sensor_msgs/JointState command answering the sample stamped stamp_ns [ns]: joint
     ``winch`` with effort F_act [N] and velocity v_reel [m/s] (pay-out rate), joint
-    ``release`` with position 1.0 (release) or 0.0 (hold); the other entries are 0."""
+    ``release`` with position ``float(release)``: 0.0 (hold), 1.0 (True: release,
+    :data:`RELEASE_BY_RULE`) or :data:`RELEASE_BY_SERVICE`; the other entries are 0."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
-    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, 1.0 if release else 0.0, _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
+    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, float(release), _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
 
 
 def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:
@@ -624,6 +629,20 @@ def decode_command(buf) -> tuple[int, float, float, bool]:
         j = names.index("release")
         release = j < len(pos) and float(pos[j]) > 0.5
     return t, float(eff[i]), v_reel, release
+
+
+def release_by(buf) -> str | None:
+    """Who released in a command (:func:`encode_command`): ``"service"`` (a hand release),
+    ``"controller"`` (the controller's rule) or None (no release)."""
+    if len(buf) >= _CMD_SIZE and _is_our_command(buf):
+        pos = _f64_at(buf, _CMD_R)[0]
+    else:
+        _, _, names, p, _, _ = decode_joint_state_msg(buf)
+        j = names.index("release") if "release" in names else len(p)
+        pos = float(p[j]) if j < len(p) else 0.0
+    if pos <= 0.5:
+        return None
+    return "service" if pos > 1.5 else "controller"
 
 
 def decode_effort_command(buf) -> tuple[int, float]:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from .topics import TOPIC_QOS, TOPIC_TYPES, QoS
+from .topics import EVENT_TOPIC_TYPES, TOPIC_QOS, TOPIC_TYPES, QoS
 
 SEPARATOR = "=" * 80
 _EMBEDDED = Path(__file__).with_name("msg")
@@ -47,10 +47,15 @@ EMBEDDED_TYPE_HASHES = {
         "RIHS01_af0cc36d190e104d546d168d6b39df04fa4b4ccecf59cb4c9ed328d3d5004aa0",
     "std_msgs/msg/Float64MultiArray":
         "RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f",
-    # tf2_msgs has no wheel on the package index: this hash (Jazzy) is always the one used;
-    # it equals rosbags' Typestore(ROS2_JAZZY).hash_rihs01 (tests/test_viz_topics.py)
+    # tf2_msgs has no wheel on the package index (scripts/build_tf2_msgs.sh builds it at set-up:
+    # then its installed TFMessage.json gives this same hash); it equals rosbags'
+    # Typestore(ROS2_JAZZY).hash_rihs01 (tests/test_viz_topics.py)
     "tf2_msgs/msg/TFMessage":
         "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "rcl_interfaces/msg/Log":
+        "RIHS01_e28ce254ca8abc06abf92773b74602cdbf116ed34fbaf294fb9f81da9f318eac",
+    "rcl_interfaces/msg/ParameterEvent":
+        "RIHS01_043e627780fcad87a22d225bc2a037361dba713fca6a6b9f4b869a5aa0393204",
     "visualization_msgs/msg/MarkerArray":
         "RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
 }
@@ -162,8 +167,13 @@ def qos_profile_dicts(qos: QoS | list[QoS]) -> list[dict]:
     offers."""
     profiles = [qos] if isinstance(qos, QoS) else list(qos)
     inf = {"sec": INFINITE_SEC, "nsec": INFINITE_NSEC}
+    def span(q):
+        if q.lifespan_ns is None:
+            return dict(inf)
+        return {"sec": int(q.lifespan_ns // 1_000_000_000), "nsec": int(q.lifespan_ns % 1_000_000_000)}
+
     return [{"history": q.history, "depth": int(q.depth), "reliability": q.reliability,
-             "durability": q.durability, "deadline": dict(inf), "lifespan": dict(inf),
+             "durability": q.durability, "deadline": dict(inf), "lifespan": span(q),
              "liveliness": "automatic", "liveliness_lease_duration": dict(inf),
              "avoid_ros_namespace_conventions": False} for q in profiles]
 
@@ -180,6 +190,6 @@ def topic_qos(topic: str) -> QoS:
 
 def channel_metadata(topic: str, type_name: str | None = None) -> dict[str, str]:
     """MCAP channel metadata of a topic: ``offered_qos_profiles`` and ``topic_type_hash``."""
-    type_name = type_name or TOPIC_TYPES[topic]
+    type_name = type_name or TOPIC_TYPES.get(topic) or EVENT_TOPIC_TYPES[topic]
     return {"offered_qos_profiles": offered_qos_profiles(topic_qos(topic)),
             "topic_type_hash": topic_type_hash(type_name)}

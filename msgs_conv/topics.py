@@ -2,6 +2,17 @@
 
 Everything here is plain data (no rclpy import), so the offline tools and the MCAP writer use
 exactly the same names and profiles as the live nodes.
+
+Names. The constants below are the names at the root namespace: what a recording's channels are
+called (a recording holds one rig, whatever namespace it ran in; the namespace is in its
+metadata, ``ros_namespace``). The nodes create their publishers and subscriptions with the
+relative names (:func:`relative`: ``tether/winch/joint_states``, ``clock``, ``tf``, ...), so
+``--ros-args -r __ns:=/sat1`` (``tether run --namespace sat1``) moves a whole rig to
+``/sat1/tether/...``, ``/sat1/clock``, ``/sat1/tf`` and remapping rules apply as in every ROS
+package; at the root namespace they resolve to these names. ``/clock`` and ``/tf`` are
+relative too: every rig is its own simulation with its own time and its own frames.
+``/rosout`` and ``/parameter_events`` (:data:`EVENT_TOPICS`) are ROS's own absolute topics,
+recorded by ``tether run`` as ``ros2 bag record -a`` would.
 """
 from __future__ import annotations
 
@@ -17,6 +28,9 @@ TF = "/tf"
 TF_STATIC = "/tf_static"
 MARKERS = "/tether/markers"
 
+ROSOUT = "/rosout"
+PARAMETER_EVENTS = "/parameter_events"
+
 #: topic -> ROS message type (pkg/msg/Name)
 TOPIC_TYPES: dict[str, str] = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -29,6 +43,43 @@ TOPIC_TYPES: dict[str, str] = {
     TF_STATIC: "tf2_msgs/msg/TFMessage",
     MARKERS: "visualization_msgs/msg/MarkerArray",
 }
+
+#: ROS's own topics that `tether run` records besides the rig's (absolute names, never namespaced)
+EVENT_TOPIC_TYPES: dict[str, str] = {
+    ROSOUT: "rcl_interfaces/msg/Log",
+    PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
+}
+EVENT_TOPICS = tuple(EVENT_TOPIC_TYPES)
+#: the service of the controller node (private: /<namespace>/tether_controller/release)
+RELEASE_SERVICE = "~/release"
+
+
+def relative(topic: str) -> str:
+    """The name a node creates for one of the rig's topics: relative (no leading slash), so it
+    resolves inside the node's namespace (``/tether/beads`` -> ``tether/beads``)."""
+    if topic not in TOPIC_TYPES:
+        raise KeyError(f"not one of the rig's topics: {topic!r}")
+    return topic.lstrip("/")
+
+
+def check_namespace(ns: str | None) -> str:
+    """A ROS namespace as an absolute name (``sat1`` -> ``/sat1``; None/""/"/" -> ``/``), or
+    ValueError naming the rule it breaks (rcl's: tokens of letters, digits and underscores, not
+    starting with a digit, separated by single slashes)."""
+    if ns is None or ns in ("", "/"):
+        return "/"
+    if not isinstance(ns, str):
+        raise ValueError(f"a namespace must be a string, not {ns!r}")
+    name = ns if ns.startswith("/") else "/" + ns
+    name = name.rstrip("/") if len(name) > 1 else name
+    for tok in name[1:].split("/"):
+        if not tok or not (tok[0].isalpha() or tok[0] == "_") or not all(c.isalnum() and c.isascii() or c == "_" for c in tok):
+            raise ValueError(f"invalid ROS namespace {ns!r}: use letters, digits and underscores, "
+                             "not starting with a digit, separated by single slashes (e.g. sat1 or /rigs/sat1)")
+    if "__" in name:
+        raise ValueError(f"invalid ROS namespace {ns!r}: no double underscores")
+    return name
+
 
 #: topics the bridge publishes (and records): every topic but the controller's command,
 #: joint states first
@@ -69,6 +120,7 @@ class QoS:
     durability: str = "volatile"  # volatile | transient_local
     history: str = "keep_last"
     depth: int = 10
+    lifespan_ns: int | None = None  # None: infinite
 
 
 LOCKSTEP_QOS = QoS(depth=10)
@@ -76,6 +128,10 @@ CLOCK_QOS = QoS(reliability="best_effort", depth=1)  # what rclpy's /clock subsc
 TELEMETRY_QOS = QoS(depth=10)
 TF_QOS = QoS(depth=100)  # tf2_ros TransformBroadcaster
 TF_STATIC_QOS = QoS(durability="transient_local", depth=1)  # tf2_ros StaticTransformBroadcaster
+#: what rcl's /rosout publishers offer (rcl_qos_profile_rosout_default: lifespan 10 s)
+ROSOUT_QOS = QoS(durability="transient_local", depth=1000, lifespan_ns=10_000_000_000)
+#: what the parameter-event publishers offer (rmw_qos_profile_parameter_events)
+PARAMETER_EVENTS_QOS = QoS(depth=1000)
 
 TOPIC_QOS: dict[str, QoS] = {
     CLOCK: CLOCK_QOS,
@@ -87,4 +143,6 @@ TOPIC_QOS: dict[str, QoS] = {
     TF: TF_QOS,
     TF_STATIC: TF_STATIC_QOS,
     MARKERS: TELEMETRY_QOS,
+    ROSOUT: ROSOUT_QOS,
+    PARAMETER_EVENTS: PARAMETER_EVENTS_QOS,
 }

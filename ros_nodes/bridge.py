@@ -8,9 +8,18 @@ runs), with :class:`DdsTransport` reaching the controller node. Per sample t_k
 ``/tether/winch/joint_states`` first (so the controller starts at once), then ``/clock``,
 ``/tether/payload/pose``, ``/tether/plant/outputs`` and (every ``beads_every`` steps)
 ``/tether/beads``, ``/tf`` and ``/tether/markers`` (``/tf_static`` once, with step 0; the
-publishers follow ``msgs_conv.topics.BRIDGE_TOPICS``, and ``/tf``/``/tf_static`` are recorded
-only, since ``tf2_msgs`` has no Python wheel here), and waits for ``/tether/winch/effort_command`` stamped t_k (other stamps
-are ignored; an unanswered sample is re-published after ``resend`` s). The received bytes
+publishers follow ``msgs_conv.topics.BRIDGE_TOPICS``; ``/tf``/``/tf_static`` are published
+live when ``tf2_msgs`` imports -- scripts/setup.sh builds it from its .msg files -- and only
+recorded otherwise, said in one warning line), and waits for ``/tether/winch/effort_command``
+stamped t_k (other stamps are ignored; an unanswered sample is re-published after ``resend`` s).
+All these names are relative (``msgs_conv.topics.relative``): at the root namespace they are the
+names above, with ``--ros-args -r __ns:=/sat1`` they are ``/sat1/tether/...``, ``/sat1/clock``,
+``/sat1/tf``; the recording keeps the root names and says ``ros_namespace``.
+
+The recording also holds ``/rosout`` and ``/parameter_events`` as received (the rig's nodes
+only, when in a namespace), logged at the simulation time of the sample in progress, and at the
+end who released: ``release_by`` (``controller`` by its rule, ``service`` by hand) and
+``t_release_sample`` (the sample whose answer carried the release) from the commands. The received bytes
 are what the recording holds; the decoded command (F_act, v_reel, release) is what the plant
 gets. No command within ``--timeout`` s is an error that ends the run (exit 1); ``/clock`` is
 never used for the handshake. A refused step (fmi2Discard) ends the run as diverged (exit 3).
@@ -39,14 +48,15 @@ from pathlib import Path
 try:
     import rclpy
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-    from rcl_interfaces.msg import ParameterDescriptor
+    from rcl_interfaces.msg import Log, ParameterDescriptor, ParameterEvent
+    from rclpy.serialization import deserialize_message
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 except KeyboardInterrupt:  # Ctrl-C while the ROS libraries load
     raise SystemExit(130) from None
 
-from cosim.config import add_run_arguments, config_from_args, load_config
+from cosim.config import add_run_arguments, config_from_args, load_config, step_ns
 from cosim.loop import run_loop
 from cosim.plants import load_plant
 from cosim.recorder import Recorder
@@ -57,7 +67,7 @@ from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.writer import RecordingWriteError
 from ros_nodes.control import Command
-from ros_nodes.qos import LeanSpinner, profile
+from ros_nodes.qos import LeanSpinner, profile, to_rclpy
 from ros_nodes.signals import SignalFlag
 
 NODE_NAME = "tether_bridge"
@@ -132,6 +142,7 @@ class TetherBridge:
         self.sub_matched = 0
         self.pubs = {}
         self.recorded_only = []  # topics without a message class in this environment
+        self.namespace = self.node.get_namespace()
         for topic in T.BRIDGE_TOPICS:  # joint states first
             kw = {}
             if topic == T.JOINT_STATES:
@@ -142,11 +153,19 @@ class TetherBridge:
                 self.pubs[topic] = _RecordedOnly(topic)
                 self.recorded_only.append(topic)
                 continue
-            self.pubs[topic] = self.node.create_publisher(cls, topic, profile(topic), **kw)
+            self.pubs[topic] = self.node.create_publisher(cls, T.relative(topic), profile(topic), **kw)
         self.sub = self.node.create_subscription(
-            _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.EFFORT_COMMAND, self._on_command,
+            _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.relative(T.EFFORT_COMMAND), self._on_command,
             profile(T.EFFORT_COMMAND), raw=True,
             event_callbacks=SubscriptionEventCallbacks(matched=self._on_sub_matched))
+        self.js_name = self.pubs[T.JOINT_STATES].topic_name  # resolved, for messages
+        self.cmd_name = self.sub.topic_name
+        # /rosout and /parameter_events, recorded as received (event_subs: drained by service())
+        self.events: list[tuple[str, bytes]] = []
+        self.event_subs = [self.node.create_subscription(
+            cls, topic, (lambda data, topic=topic: self._on_event(topic, data)), to_rclpy(T.TOPIC_QOS[topic]),
+            raw=True) for topic, cls in ((T.ROSOUT, Log), (T.PARAMETER_EVENTS, ParameterEvent))]
+        self._event_spinner = LeanSpinner(self.node, self.event_subs)
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
         self.spinner = LeanSpinner(self.node, [self.sub])
@@ -160,6 +179,30 @@ class TetherBridge:
         self.last_bad = ""
 
     # ---- callbacks
+    def _on_event(self, topic: str, data: bytes) -> None:
+        if self.namespace != "/" and not self._own_event(topic, data):
+            return  # another rig's node on the same domain
+        self.events.append((topic, data))
+
+    def _own_event(self, topic: str, data: bytes) -> bool:
+        """True if a /rosout or /parameter_events message comes from a node in this rig's namespace."""
+        try:
+            if topic == T.ROSOUT:  # logger names: sat1.tether_controller for /sat1/tether_controller
+                return deserialize_message(data, Log).name.startswith(self.namespace[1:].replace("/", ".") + ".")
+            return deserialize_message(data, ParameterEvent).node.startswith(self.namespace + "/")
+        except Exception:  # not decodable: not recorded
+            return False
+
+    def spin_events(self, timeout: float) -> None:
+        """Wait up to timeout s for /rosout and /parameter_events messages (kept for take_events)."""
+        self._event_spinner.spin_once(timeout)
+
+    def take_events(self) -> list[tuple[str, bytes]]:
+        """The /rosout and /parameter_events messages received since the last call (taken now)."""
+        self._event_spinner.spin_once(0.0)
+        ev, self.events = self.events, []
+        return ev
+
     def _on_pub_matched(self, info) -> None:
         self.pub_matched = info.current_count
 
@@ -174,7 +217,7 @@ class TetherBridge:
                 if not self.warned_stranger:
                     self.warned_stranger = True
                     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-                    self.warn(f"warning: commands without this run's token on {self.T.EFFORT_COMMAND} "
+                    self.warn(f"warning: commands without this run's token on {self.cmd_name} "
                               f"(ROS_DOMAIN_ID={domain}): another controller or run is there; ignored")
                 return
             data = own  # the controller's answer as it encoded it (frame_id "")
@@ -208,15 +251,16 @@ class TetherBridge:
                 domain = os.environ.get("ROS_DOMAIN_ID", "0")
                 raise BridgeError(
                     f"no controller discovered within {timeout:g} s on ROS_DOMAIN_ID={domain} "
-                    f"(subscribers of {self.T.JOINT_STATES}: {self.pub_matched}, publishers of "
-                    f"{self.T.EFFORT_COMMAND}: {self.sub_matched}); is tether-controller running?")
+                    f"(subscribers of {self.js_name}: {self.pub_matched}, publishers of "
+                    f"{self.cmd_name}: {self.sub_matched}); is tether-controller running"
+                    + ("" if self.namespace == "/" else f" in namespace {self.namespace}") + "?")
             self.executor.spin_once(timeout_sec=0.05)  # matched events are executor waitables
         settle = time.monotonic() + 0.3  # let a second controller, if any, show up too
         while time.monotonic() < settle:
             self.executor.spin_once(timeout_sec=0.05)
         if self.sub_matched > 1:  # a stranger may only publish junk: the loop tells them apart
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
-            self.warn(f"warning: {self.sub_matched} publishers of {self.T.EFFORT_COMMAND} on ROS_DOMAIN_ID={domain}; "
+            self.warn(f"warning: {self.sub_matched} publishers of {self.cmd_name} on ROS_DOMAIN_ID={domain}; "
                       "commands for samples the bridge does not await are ignored")
         return time.monotonic() - t0
 
@@ -240,8 +284,11 @@ class DdsTransport(Transport):
 
     needs_messages = True
 
-    def __init__(self, bridge: TetherBridge, opts: BridgeOptions, signals: _Signals):
+    def __init__(self, bridge: TetherBridge, opts: BridgeOptions, signals: _Signals, recorder=None):
         self.bridge = bridge
+        self.recorder = recorder  # where /rosout and /parameter_events go (None: nowhere)
+        self.release_by: str | None = None  # who released: "controller" | "service" (from the commands)
+        self.t_release_ns: int | None = None  # stamp of the sample whose answer carried the release
         self.signals = signals
         self.timeout, self.resend = float(opts.timeout), float(opts.resend)
         self.pub = {t: p.publish for t, p in bridge.pubs.items()}
@@ -291,10 +338,27 @@ class DdsTransport(Transport):
             raise BridgeError(f"{extra} extra commands by step {self.k}: more than one controller is "
                               f"answering on ROS_DOMAIN_ID={domain}; stop the others or use another domain")
         self.k += 1
+        cmd = bridge.reply[0]
+        if cmd[2] and self.release_by is None:  # the first release: by the rule or by hand?
+            self.release_by, self.t_release_ns = cdr.release_by(bridge.reply[1]), stamp
         if time.monotonic() >= self._next_service:
             bridge.service()  # parameters, type description, QoS events: ~20 Hz of wall time
+            self.record_events(stamp)
             self._next_service = time.monotonic() + self.service_every
-        return bridge.reply[0]
+        return cmd
+
+    def record_events(self, stamp: int) -> None:
+        """Write the /rosout and /parameter_events messages received so far, logged at ``stamp``."""
+        events = self.bridge.take_events()
+        if self.recorder is not None:
+            for topic, data in events:
+                self.recorder.event(topic, data, stamp)
+
+    def closing_metadata(self) -> dict:
+        """The recording's closing entries of the transport: who released, at which sample."""
+        if self.release_by is None:
+            return {}
+        return {"release_by": self.release_by, "t_release_sample": repr(self.t_release_ns * 1e-9)}
 
     def message(self, stamp: int, cmd) -> bytes:
         """The received bytes of the last answer: what the recording holds."""
@@ -374,7 +438,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
     interrupted), ``steps_done`` and ``message`` when it is closed.
     """
     signals = _Signals()
-    plant = rec = bridge = ctx = None
+    plant = rec = bridge = ctx = transport = None
     steps = 0
     in_loop = False
 
@@ -395,7 +459,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         try:
             plant = load_plant(cfg)
             if opts.output is not None:
-                rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite)
+                rec = Recorder(opts.output, cfg, plant, SOURCE, overwrite=opts.overwrite,
+                               extra_topics=T.EVENT_TOPIC_TYPES)
         except (ValueError, RecordingWriteError) as e:  # PlantLoadError, ParameterError, bad path
             say(f"error: {e}")
             return EXIT_ERROR
@@ -404,6 +469,12 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         ros_args = list(ros_args or ["tether-bridge"]) + ["--ros-args", "--disable-stdout-logs"]
         rclpy.init(args=ros_args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         bridge = TetherBridge(context=ctx, describe=describe(cfg, opts), token=opts.run_token)
+        if bridge.recorded_only:
+            say(f"warning: no Python type support of tf2_msgs here (scripts/setup.sh builds it): "
+                f"{', '.join(bridge.recorded_only)} recorded, not published live")
+        if rec is not None and bridge.namespace != "/":
+            rec.writer.update_metadata({"ros_namespace": bridge.namespace})
+        transport = DdsTransport(bridge, opts, signals, rec)
         N = cfg.n_steps()
         last = [0.0]
 
@@ -422,8 +493,8 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
             say(f"controller matched on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} after {waited:.2f} s; running {N} steps of {cfg.step:g} s "
                 f"({cfg.scenario}, law {cfg.law}) -> {opts.output or '(no recording)'}")
             in_loop = True  # from here on the loop finishes the recording on every path
-            res = run_loop(cfg, plant, DdsTransport(bridge, opts, signals), rec, progress=progress,
-                           check=signals.check)
+            transport.record_events(0)  # the nodes' start-up (/rosout is transient local)
+            res = run_loop(cfg, plant, transport, rec, progress=progress, check=signals.check)
         except Interrupted as e:
             message = f"{e} at step {steps} of {N}"
             if not in_loop:
@@ -451,6 +522,15 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
         return rc
     finally:
         try:
+            if rec is not None and transport is not None:
+                try:
+                    rec.writer.update_metadata(transport.closing_metadata())
+                    t_end = time.monotonic() + 0.3  # the last log lines (ours above) reach /rosout
+                    while time.monotonic() < t_end:
+                        bridge.spin_events(0.05)
+                    transport.record_events(steps * step_ns(cfg.step))
+                except (RecordingWriteError, OSError):
+                    pass  # the recording has failed already: said above
             if rec is not None:
                 rec.close()
         finally:

@@ -86,17 +86,37 @@ class TetherController(Node):
         overrides = getattr(self, "_parameter_overrides", {})  # from --params-file / -p
         if "use_sim_time" not in overrides:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        law = overrides.get("law")
+        self._law_given_as_off = law is not None and _is_off(law)
         for name, p in list(overrides.items()):  # `k1: 0` in a YAML file means 0.0
             overrides[name] = _coerce(p)
+        # `profile` (the (t, L) pairs in one array) given at start-up stands for profile_t/profile_L
+        if PROFILE in overrides and not (set(D.ARRAYS) & set(overrides)):
+            try:
+                t, L = split_profile(overrides[PROFILE].value)
+            except (ValueError, TypeError) as e:
+                raise ValueError(f"{PROFILE}: {e}") from None
+            overrides["profile_t"] = Parameter("profile_t", Parameter.Type.DOUBLE_ARRAY, list(t))
+            overrides["profile_L"] = Parameter("profile_L", Parameter.Type.DOUBLE_ARRAY, list(L))
+        if self._law_given_as_off:
+            self.get_logger().warning(DEPRECATED_OFF)
+        empty = []
         for name in C.PARAM_NAMES:
             default = C.DEFAULTS[name]
-            if name in D.ARRAYS:  # an empty default has no type of its own: declare the type
+            if name in D.ARRAYS:  # an empty list has no type of its own: declare the type ...
                 value = list(default) if default else Parameter.Type.DOUBLE_ARRAY
+                if not default and name not in overrides:
+                    empty.append(name)
             elif name in C.CHOICES:
                 value = default
             else:
                 value = float(default)
             self.declare_parameter(name, value, _descriptor(name))
+        # ... and give it its (empty) value, so that every parameter has one: rclpy answers a
+        # GetParameters request (`ros2 param dump/get`) that names an unset one with nothing
+        self.set_parameters([Parameter(n, Parameter.Type.DOUBLE_ARRAY, []) for n in empty])
+        self.declare_parameter(PROFILE, _flat_profile(self._initial("profile_t"), self._initial("profile_L")),
+                               _profile_descriptor(), ignore_override=True)
         # run token (set by `tether run`): answer only samples whose header.frame_id carries it,
         # and echo it in the answer's frame_id, so a bridge is driven only by its own controller
         token = self.declare_parameter("run_token", "", ParameterDescriptor(
@@ -111,12 +131,15 @@ class TetherController(Node):
         self.add_post_set_parameters_callback(self._apply_params)
 
         # raw CDR in and out (msgs_conv.cdr): no message objects on the hot path
-        self._pub = self.create_publisher(JointState, T.EFFORT_COMMAND, profile(T.EFFORT_COMMAND))
-        self._sub = self.create_subscription(JointState, T.JOINT_STATES, self._on_sample,
+        # relative names: they resolve in the node's namespace (--ros-args -r __ns:=/sat1)
+        self._pub = self.create_publisher(JointState, T.relative(T.EFFORT_COMMAND), profile(T.EFFORT_COMMAND))
+        self._sub = self.create_subscription(JointState, T.relative(T.JOINT_STATES), self._on_sample,
                                              profile(T.JOINT_STATES), raw=True)
         # hand release: the next answered sample carries release = true
-        self._release_srv = self.create_service(Trigger, f"/{NODE_NAME}/release", self._on_release)
+        self._release_srv = self.create_service(Trigger, T.RELEASE_SERVICE, self._on_release)
         self.n_answered = 0
+        self._said_release = False
+        self.t_last: float | None = None  # s, time of the last answered sample
         self.get_logger().info(f"ready: {self._describe()}")
 
     def _initial(self, name: str):
@@ -131,8 +154,29 @@ class TetherController(Node):
 
     # ---- parameters
     def _coerce_ints(self, params: list[Parameter]) -> list[Parameter]:
-        """Accept `ros2 param set ... k1 5` (an integer) for the double-valued parameters."""
-        return [_coerce(p) for p in params]
+        """Accept `ros2 param set ... k1 5` (an integer) for the double-valued parameters, warn
+        once per request for the deprecated law ``off``, and keep ``profile`` and
+        ``profile_t``/``profile_L`` one thing: setting ``profile`` sets both arrays, setting the
+        arrays sets ``profile`` (all in the same atomic change)."""
+        if any(p.name == "law" and _is_off(p) for p in params):
+            self.get_logger().warning(DEPRECATED_OFF)
+        out = [_coerce(p) for p in params]
+        names = {p.name for p in out}
+        if PROFILE in names and not (names & set(D.ARRAYS)):
+            prof = next(p for p in out if p.name == PROFILE)
+            try:
+                t, L = split_profile(prof.value)
+            except (ValueError, TypeError):
+                return out  # refused with the reason by _check_params
+            out += [Parameter("profile_t", Parameter.Type.DOUBLE_ARRAY, list(t)),
+                    Parameter("profile_L", Parameter.Type.DOUBLE_ARRAY, list(L))]
+        elif names & set(D.ARRAYS) and PROFILE not in names:
+            cur = self.ctrl.params()
+            new = {p.name: p.value for p in out if p.name in D.ARRAYS}
+            t, L = new.get("profile_t", cur["profile_t"]), new.get("profile_L", cur["profile_L"])
+            if len(t) == len(L):  # else refused by _check_params (lengths differ)
+                out.append(Parameter(PROFILE, Parameter.Type.DOUBLE_ARRAY, _flat_profile(t, L)))
+        return out
 
     def _changes(self, params: list[Parameter]) -> dict:
         return {p.name: (tuple(p.value) if p.name in D.ARRAYS else p.value)
@@ -140,8 +184,11 @@ class TetherController(Node):
 
     def _check_params(self, params: list[Parameter]) -> SetParametersResult:
         try:
+            for p in params:
+                if p.name == PROFILE:
+                    split_profile(p.value)
             C.validate_params(self.ctrl.params(), **self._changes(params))
-        except ValueError as e:
+        except (ValueError, TypeError) as e:
             return SetParametersResult(successful=False, reason=str(e))
         return SetParametersResult(successful=True)
 
@@ -155,9 +202,15 @@ class TetherController(Node):
         rel = self.ctrl.release
         if rel.released:
             response.success, response.message = True, f"already released (sample t = {rel.t_decided:.9g} s)"
+        elif self.t_last is None:  # nothing to release yet: refused, not held until t = 0
+            response.success = False
+            response.message = ("no sample answered yet (the run has not started): nothing to release; "
+                                "call again once the run is going")
         else:
             rel.request()
-            response.success, response.message = True, "release requested: the next answered sample carries it"
+            response.success = True
+            response.message = (f"release requested at sample t = {self.t_last:.9g} s: "
+                                "the next answered sample carries it")
         self.get_logger().info(f"release service: {response.message}")
         return response
 
@@ -177,9 +230,52 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
+        release = cmd.release
+        if release:  # by hand or by the rule: the recording says which (release joint position 2 or 1)
+            release = cdr.RELEASE_BY_SERVICE if self.ctrl.release.by == "service" else cdr.RELEASE_BY_RULE
+            if not self._said_release:
+                self._said_release = True
+                self.get_logger().info(f"release at sample t = {C.stamp_to_time(stamp_ns):.9g} s "
+                                       f"(by {'the release service' if release == cdr.RELEASE_BY_SERVICE else 'rule ' + self.ctrl.release.rule})")
+        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, release)
         self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
+        self.t_last = C.stamp_to_time(stamp_ns)
+
+
+PROFILE = "profile"
+DEPRECATED_OFF = "law 'off' is deprecated: use 'passive' (a bare off is the YAML boolean false)"
+
+
+def split_profile(flat) -> tuple[tuple, tuple]:
+    """``profile`` = [t0, L0, t1, L1, ...] (s, m: the (t, L) table in one double array, so
+    ``ros2 param set /tether_controller profile "[0.0, 500.0, 2400.0, 20000.0]"`` sets the
+    whole table in one call) -> (profile_t, profile_L); ValueError for an odd length."""
+    flat = [float(v) for v in flat]
+    if len(flat) % 2:
+        raise ValueError(f"profile holds (t [s], L [m]) pairs: t0, L0, t1, L1, ...; got {len(flat)} numbers")
+    return tuple(flat[0::2]), tuple(flat[1::2])
+
+
+def _flat_profile(t, L) -> list:
+    t, L = tuple(t or ()), tuple(L or ())
+    if len(t) != len(L):
+        return []
+    return [float(v) for pair in zip(t, L) for v in pair]
+
+
+def _profile_descriptor() -> ParameterDescriptor:
+    return ParameterDescriptor(
+        name=PROFILE, type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=False,
+        description="deployment law: the (t [s], L [m]) table in one array t0, L0, t1, L1, ... "
+                    "(sets profile_t and profile_L together; empty = stages profile)",
+        additional_constraints="an even number of entries; t increasing, L non-decreasing")
+
+
+def _is_off(p: Parameter) -> bool:
+    """``law`` given as the deprecated ``off`` (the string, or the YAML boolean false)."""
+    return (p.type_ == Parameter.Type.BOOL and p.value is False) or (
+        p.type_ == Parameter.Type.STRING and p.value in C.LAW_ALIASES)
 
 
 def _coerce(p: Parameter) -> Parameter:
@@ -193,7 +289,7 @@ def _coerce(p: Parameter) -> Parameter:
         return p
     if p.name in C.PARAM_RANGES and p.type_ == Parameter.Type.INTEGER:
         return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-    if p.name in D.ARRAYS and p.type_ == Parameter.Type.INTEGER_ARRAY:
+    if (p.name in D.ARRAYS or p.name == PROFILE) and p.type_ == Parameter.Type.INTEGER_ARRAY:
         return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
     return p
 

@@ -16,7 +16,9 @@ velocity its rate [rad/s]) and joint ``spool`` (position ``L_dep`` [m], velocity
 
 The decision is latched: once a sample answered ``release = True`` every later answer does.
 A hand release (:meth:`ReleaseDecider.request`, the node's ``std_srvs/srv/Trigger`` service)
-makes the next answered sample carry ``release = True``.
+makes the next answered sample carry ``release = True``; :attr:`ReleaseDecider.by` then says
+``service`` (``rule`` for a release by the rule). The node refuses a hand release before it has
+answered its first sample (nothing flies yet: it would release at t = 0).
 
 Timing agrees with the FMU's own rules: the plant's rule ``vertical`` releases at the end of
 the step in which the chord crossed (time t_k), the controller's answer to the sample t_k
@@ -63,7 +65,7 @@ class ReleaseDecider:
     time returns the previous answer; an earlier time starts a new run (state cleared).
     """
 
-    __slots__ = ("rule", "release_time", "released", "t_decided", "_t_prev", "_th_prev", "_requested")
+    __slots__ = ("rule", "release_time", "released", "t_decided", "by", "_t_prev", "_th_prev", "_requested")
 
     def __init__(self, release_rule: str = "never", release_time: float = 0.0):
         self.rule = check_rule(release_rule)
@@ -73,6 +75,7 @@ class ReleaseDecider:
     def reset(self) -> None:
         self.released = False
         self.t_decided: float | None = None  # sample time [s] of the first release answer
+        self.by: str | None = None  # what released: "service" (a hand release) or "rule"
         self._t_prev: float | None = None
         self._th_prev: float | None = None
         self._requested = False
@@ -114,5 +117,6 @@ class ReleaseDecider:
         if rel:
             self.released = True
             self.t_decided = t
+            self.by = "service" if self._requested else "rule"
             self._requested = False
         return rel

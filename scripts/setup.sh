@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up a fresh machine: a virtual environment in .venv with tether-sim and everything it needs
-# (ROS 2 Jazzy rclpy wheels, fmpy, pythonfmu, numba, mcap, ...) from the package index.
+# (ROS 2 Jazzy rclpy wheels, fmpy, pythonfmu, numba, mcap, ...) from the package index, and the
+# Python type support of tf2_msgs built from its .msg files (scripts/build_tf2_msgs.sh).
 # Idempotent: re-running only reinstalls the project itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,6 +10,7 @@ if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
     .venv/bin/python -m pip install -q --upgrade pip
 fi
-.venv/bin/python -m pip install -q ".[dev]" 2>&1 | grep -v -e "^WARNING: Location" -e "^$" || true
+.venv/bin/python -m pip install -q ".[dev,ros-build]" 2>&1 | grep -v -e "^WARNING: Location" -e "^$" || true
 .venv/bin/python -c "import fmu_tether, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main" \
     || { echo "setup: tether-sim did not install" >&2; exit 1; }
+bash scripts/build_tf2_msgs.sh

@@ -26,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds to wait for the controller to appear (default 30)")
     p.add_argument("--domain", type=int, default=None, metavar="N",
                    help="ROS_DOMAIN_ID of the two nodes (default: $ROS_DOMAIN_ID, else a free one, printed)")
+    p.add_argument("--namespace", default=None, metavar="NS",
+                   help="ROS namespace of the two nodes and their topics (e.g. sat1: /sat1/tether/..., "
+                        "/sat1/tether_controller/release); several rigs run side by side on one domain")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--controller-log-level", default="warn", choices=["debug", "info", "warn", "error"],
                    help="log level of the controller process (default warn)")
@@ -43,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
             check_output_file(output, args.overwrite, "recording")
         res = run_live(cfg, output, timeout=args.timeout, discovery_timeout=args.discovery_timeout,
                        progress=not args.no_progress, overwrite=args.overwrite,
-                       controller_log_level=args.controller_log_level, domain=args.domain)
+                       controller_log_level=args.controller_log_level, domain=args.domain,
+                       namespace=args.namespace)
     except ValueError as e:
         print(f"tether run: error: {e}", file=sys.stderr)
         return 1
