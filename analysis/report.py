@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis import events
 from analysis import metrics as M
 from msgs_conv.reader import RecordingError, read_recording
 
@@ -49,6 +50,7 @@ class RunData:
     warnings: list = field(default_factory=list)
     duplicates: int = 0  # duplicate samples (all one-per-sample topics, msgs_conv.reader.ORDERED_TOPICS)
     out_of_order: int = 0  # out-of-order samples (same topics)
+    parameter_changes: list = field(default_factory=list)  # analysis.events.parameter_changes
 
     @property
     def scenario(self) -> str:
@@ -115,7 +117,8 @@ def load_run(path, label: str | None = None) -> RunData:
                    metadata=md, omega_orb=_omega_from(md, outputs), label=label or p.stem, stem=p.stem,
                    complete=complete, warnings=warnings,
                    duplicates=sum(getattr(rec, "duplicates", {}).values()),
-                   out_of_order=sum(getattr(rec, "out_of_order", {}).values()))
+                   out_of_order=sum(getattr(rec, "out_of_order", {}).values()),
+                   parameter_changes=events.parameter_changes(rec))
 
 
 # ------------------------------------------------------------------ metrics
@@ -175,6 +178,11 @@ def mission(run: RunData) -> dict | None:
         return None
     rel = np.asarray(o["released"]) > 0.5
     out = {"released": bool(rel.any()), "t_release": None, "release_by": run.metadata.get("release_by", "fmu")}
+    if "t_release_sample" in run.metadata:  # the sample whose answer carried the release (live runs)
+        try:
+            out["t_release_sample"] = float(run.metadata["t_release_sample"])
+        except ValueError:
+            pass
     try:
         out["controller_release"] = json.loads(run.metadata.get("controller_release", "null"))
     except ValueError:
@@ -255,6 +263,8 @@ def summarise(run: RunData) -> dict:
                     "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
         "deployment": deployment(run),
         "mission": mission(run),
+        "ros_namespace": md.get("ros_namespace", "/"),
+        "parameter_changes": list(run.parameter_changes),
     }
     return s
 
@@ -374,7 +384,22 @@ def format_summary(summaries: list[dict]) -> str:
     widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]
     lines.insert(1, "-" * len(lines[0]))
+    for s in summaries:
+        changes = s.get("parameter_changes") or []
+        if changes:
+            lines.append("")
+            lines.append(f"parameter changes during {s['file']} ({len(changes)}; t = simulation time when received):")
+            lines += [f"  t = {c['t']:.6g} s  {c['node']}  {c['name']} = {_param_text(c['value'])}"
+                      + ("" if c["kind"] == "changed" else f" ({c['kind']})") for c in changes]
     return "\n".join(lines)
+
+
+def _param_text(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.9g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_param_text(x) for x in v) + "]"
+    return repr(v) if isinstance(v, str) else str(v)
 
 
 # ---------------------------------------------------------------------- CLI
