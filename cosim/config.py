@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -337,6 +338,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     """Build and validate a RunConfig from parsed arguments (ValueError on bad input)."""
     n = args.n if args.n is not None else P.SCENARIOS[args.scenario]["_n"]
     law = args.law if getattr(args, "law", None) is not None else default_law(args.scenario)
+    if law in LAW_ALIASES:
+        print(f"warning: --law {law} is deprecated: use --law {LAW_ALIASES[law]}", file=sys.stderr)
     dep = deployment_from_yaml(args.deploy_params) if getattr(args, "deploy_params", None) else {}
     for opt, name in (("L_target", "L_target"), ("v_pay", "v_pay"), ("a_stop", "a_stop")):
         if getattr(args, opt, None) is not None:

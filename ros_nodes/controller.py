@@ -114,9 +114,12 @@ class TetherController(Node):
             self.declare_parameter(name, value, _descriptor(name))
         # ... and give it its (empty) value, so that every parameter has one: rclpy answers a
         # GetParameters request (`ros2 param dump/get`) that names an unset one with nothing
+        flat = _flat_profile(self._initial("profile_t"), self._initial("profile_L"))
+        self.declare_parameter(PROFILE, flat or Parameter.Type.DOUBLE_ARRAY, _profile_descriptor(),
+                               ignore_override=True)
+        if not flat:
+            empty.append(PROFILE)
         self.set_parameters([Parameter(n, Parameter.Type.DOUBLE_ARRAY, []) for n in empty])
-        self.declare_parameter(PROFILE, _flat_profile(self._initial("profile_t"), self._initial("profile_L")),
-                               _profile_descriptor(), ignore_override=True)
         # run token (set by `tether run`): answer only samples whose header.frame_id carries it,
         # and echo it in the answer's frame_id, so a bridge is driven only by its own controller
         token = self.declare_parameter("run_token", "", ParameterDescriptor(
