@@ -75,6 +75,9 @@ def test_hand_release_by_service_during_a_live_run(tmp_path):
     assert not released[t_o <= t_r + 1e-9].any()  # the plant's output at that sample: still attached
     assert released[t_o > t_r + 1e-9].all()  # ... and released from the next sample on
     assert t_rel[-1] == pytest.approx(t_r, abs=1e-9)
+    # recorded as a hand release, with the sample that carried it
+    assert r.metadata["release_by"] == "service"
+    assert float(r.metadata["t_release_sample"]) == pytest.approx(t_r, abs=1e-12)
 
 
 def test_live_release_equals_offline_bit_for_bit(tmp_path):

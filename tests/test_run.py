@@ -146,7 +146,8 @@ def test_two_runs_give_identical_payloads(two_runs):
     ma, _ = read_mcap(a)
     mb, _ = read_mcap(b)
     assert ma.keys() == mb.keys()
-    for topic in ma:
+    assert T.ROSOUT in ma  # the bridge's log lines (they hold wall times: not compared)
+    for topic in T.TOPIC_TYPES:
         assert [m[2] for m in ma[topic]] == [m[2] for m in mb[topic]], topic
         assert [m[0] for m in ma[topic]] == [m[0] for m in mb[topic]], topic
 
