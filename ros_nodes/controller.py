@@ -1,8 +1,8 @@
 """ROS 2 winch controller node ``tether_controller`` (console script ``tether-controller``,
 ``ros2 run tether_sim controller``).
 
-Event-driven: every sample on ``/tether/winch/joint_states`` (reliable, keep-last) is answered
-in the subscription callback by one ``/tether/winch/effort_command`` message whose
+Event-driven: every sample on ``tether/winch/joint_states`` (reliable, keep-last) is answered
+in the subscription callback by one ``tether/winch/effort_command`` message whose
 ``header.stamp`` is the sample's stamp (the bridge's lock-step handshake), carrying the
 controller's :class:`ros_nodes.control.Command` (winch effort F_act, velocity v_reel, joint
 ``release``). The control code is
@@ -16,15 +16,20 @@ the YAML boolean false, is a deprecated alias of passive), ``k1`` [N/m],
 ``k2`` [N s/m], ``k3``, ``k4``, ``ks``, ``tau`` [s], ``f_min``, ``f_max`` [N], ``l_ref`` [m],
 the deployment law's (:mod:`ros_nodes.deployment`): ``deployer`` (winch | brake), ``L_target``
 [m], ``v_pay`` [m/s], ``a_stop`` [m/s^2], ``k_L`` [1/s], ``tol_L`` [m], ``brake_F0`` [N],
-``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays), and the release's
+``k_brake`` [N s/m], ``profile_t`` [s], ``profile_L`` [m] (double arrays; or both in one,
+``profile`` = [t0, L0, t1, L1, ...]: ``ros2 param set /tether_controller profile "[0.0, 500.0,
+2400.0, 20000.0]"``), and the release's
 ``release_rule`` (never | time | vertical, :mod:`ros_nodes.release`), ``release_time`` [s];
 ``run_token`` (read-only: set by ``tether run``, answer only samples whose ``header.frame_id``
 carries it).
 
 Release: decided per sample by :class:`ros_nodes.release.ReleaseDecider` from the joints
 ``chord_pitch`` and ``spool`` (latched, joint ``release`` of the answer); by hand with
-``ros2 service call /tether_controller/release std_srvs/srv/Trigger`` (the next answered
-sample carries release = true).
+``ros2 service call /tether_controller/release std_srvs/srv/Trigger`` (service ``~/release``:
+the next answered sample carries the release, as position 2.0 of joint ``release``: "by hand";
+refused before the first sample is answered).
+Names are relative (topics ``tether/...``, service ``~/release``): ``--ros-args -r __ns:=/sat1``
+moves them to ``/sat1/...``; every declared parameter has a value (a complete ``ros2 param dump``).
 A YAML file loads with ``--ros-args --params-file controller.yaml`` (node name
 ``tether_controller``). ``use_sim_time`` is true unless set otherwise.
 

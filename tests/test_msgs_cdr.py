@@ -361,12 +361,12 @@ def test_message_definitions_as_rosbag2_writes_them():
     from mcap_ros2._dynamic import generate_dynamic
     from rosbags.typesys import get_types_from_msg
 
-    for type_name in sorted(set(T.TOPIC_TYPES.values())):
+    for type_name in sorted(set(T.TOPIC_TYPES.values()) | set(T.EVENT_TOPIC_TYPES.values())):
         text = schemas.message_definition(type_name)
         parts = text.split("\n" + "=" * 80 + "\n")
         pkg, _, name = type_name.split("/")
         src = Path(sys.prefix) / "share" / pkg / "msg" / f"{name}.msg"
-        if not src.exists():  # tf2_msgs: no wheel, the embedded copy
+        if not src.exists():  # tf2_msgs not built at set-up: the embedded copy
             src = schemas._EMBEDDED / f"{pkg}__{name}.msg"
         assert parts[0] == src.read_text()
         deps = [p.split("\n", 1)[0] for p in parts[1:]]
@@ -389,7 +389,7 @@ def test_message_definitions_as_rosbag2_writes_them():
 
 
 def test_embedded_copies_match_the_installed_packages():
-    for type_name in sorted(set(T.TOPIC_TYPES.values())):
+    for type_name in sorted(set(T.TOPIC_TYPES.values()) | set(T.EVENT_TOPIC_TYPES.values())):
         for t in [type_name] + schemas.dependency_types(type_name):
             pkg, name = t.split("/")[0], t.split("/")[-1]
             emb = (schemas._EMBEDDED / f"{pkg}__{name}.msg").read_text()
@@ -403,13 +403,13 @@ def test_type_hashes_are_rihs01_and_from_the_packages():
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
-    for type_name in sorted(set(T.TOPIC_TYPES.values())):
+    for type_name in sorted(set(T.TOPIC_TYPES.values()) | set(T.EVENT_TOPIC_TYPES.values())):
         h = schemas.topic_type_hash(type_name)
         assert h.startswith("RIHS01_") and len(h) == 7 + 64
         assert h == ts.hash_rihs01(type_name)  # rosbags computes it from its own definitions
         pkg, ns, name = type_name.split("/")
         src = Path(sys.prefix) / "share" / pkg / ns / f"{name}.json"
-        if src.exists():  # tf2_msgs has no wheel
+        if src.exists():  # tf2_msgs: only where set-up built it
             assert h == json.loads(src.read_text())["type_hashes"][0]["hash_string"]
     assert schemas.topic_type_hash("sensor_msgs/msg/JointState") != schemas.topic_type_hash(
         "rosgraph_msgs/msg/Clock")
