@@ -3,7 +3,8 @@
 # in ament/tf2_msgs, with the rosidl generators and ament_cmake of the package index (extra
 # `ros-build` of pyproject.toml), cmake and a C/C++ compiler. There is no tf2_msgs wheel; with it
 # the bridge publishes /tf and /tf_static live, without it they are recorded only.
-# Called by scripts/setup.sh. Skips when tf2_msgs already imports. Never fails set-up: where the
+# Called by scripts/setup.sh. Skips when tf2_msgs already imports (TF2_MSGS_REBUILD=1: build
+# anyway, e.g. after editing ament/tf2_msgs). Never fails set-up: where the
 # build cannot run (no cmake or compiler, a generator error) it prints one warning line and
 # exits 0 (the log stays in .venv/tf2_msgs_build.log).
 set -uo pipefail
@@ -12,7 +13,8 @@ V="$PWD/.venv"
 PY="$V/bin/python"
 SRC="$PWD/ament/tf2_msgs"
 LOG="$V/tf2_msgs_build.log"
-if "$PY" -c "import tf2_msgs.msg" >/dev/null 2>&1 && cmp -s "$SRC/msg/TFMessage.msg" "$V/share/tf2_msgs/msg/TFMessage.msg"; then
+if [ -z "${TF2_MSGS_REBUILD:-}" ] && "$PY" -c "import tf2_msgs.msg" >/dev/null 2>&1 \
+        && cmp -s "$SRC/msg/TFMessage.msg" "$V/share/tf2_msgs/msg/TFMessage.msg"; then
     exit 0
 fi
 warn() { echo "setup: warning: tf2_msgs not built ($1; see $LOG): /tf and /tf_static are recorded, not published live" >&2; exit 0; }

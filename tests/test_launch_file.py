@@ -68,3 +68,27 @@ def test_launch_description_where_launch_ros_is_installed():
     assert isinstance(ld, LaunchDescription)
     names = {a.name for a in ld.entities if isinstance(a, DeclareLaunchArgument)}
     assert {"scenario", "namespace", "t_end", "output"} <= names
+
+
+def test_tf2_msgs_build_without_cmake_warns_in_one_line_and_succeeds(tmp_path):
+    """scripts/build_tf2_msgs.sh on a machine without cmake: exit 0, one warning line, the venv
+    untouched (the bridge then records /tf without publishing it: tests/test_ros_rigs.py)."""
+    import os
+    import shutil
+    import subprocess
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for tool in ("bash", "mktemp", "cmp", "env", "rm", "nproc", "dirname"):
+        path = shutil.which(tool)
+        if path:
+            (bin_dir / tool).symlink_to(path)
+    before = sorted(p.name for p in (Path(sys.prefix) / "lib").iterdir())
+    p = subprocess.run([str(bin_dir / "bash"), str(ROOT / "scripts" / "build_tf2_msgs.sh")],
+                       env=dict(os.environ, PATH=str(bin_dir), TF2_MSGS_REBUILD="1"),
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "warning: tf2_msgs not built (no cmake on PATH" in lines[0], p.stderr
+    assert "recorded, not published live" in lines[0]
+    assert sorted(p.name for p in (Path(sys.prefix) / "lib").iterdir()) == before

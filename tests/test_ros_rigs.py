@@ -248,3 +248,22 @@ def test_live_tf_tree_of_sat2(rigs):
                  x.transform.rotation.w] for x in m.transforms]
     for msg in out["tf"]:
         assert rec[(msg[0][0], msg[0][1])] == msg
+
+
+def test_without_tf2_msgs_tf_is_recorded_only_with_one_warning(tmp_path):
+    """Where set-up could not build tf2_msgs (here: hidden by a package that fails to import),
+    today's behaviour: /tf and /tf_static recorded, not published, said in one warning line."""
+    import os
+
+    hide = tmp_path / "hide" / "tf2_msgs"
+    hide.mkdir(parents=True)
+    (hide / "__init__.py").write_text("raise ImportError('not built')\n")
+    rec = tmp_path / "r.mcap"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(hide.parent)] + sys.path))
+    p = subprocess.run(tether("run", "backswing", "--t-end", "0.5", "--beads-every", "10", "-o", str(rec),
+                              "--no-progress"), env=env, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr[-2000:]
+    warn = [ln for ln in p.stderr.splitlines() if "tf2_msgs" in ln]
+    assert len(warn) == 1 and "/tf, /tf_static recorded, not published live" in warn[0], p.stderr
+    r = read_recording(rec)
+    assert len(r.messages(T.TF)) == 6 and len(r.messages(T.TF_STATIC)) == 1
