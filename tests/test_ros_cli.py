@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from msgs_conv import cdr  # noqa: E402
 from msgs_conv import topics as T  # noqa: E402
-from ros_nodes import control as C  # noqa: E402
+from control import laws as C  # noqa: E402
 from ros_nodes.qos import profile  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("free_domain")
