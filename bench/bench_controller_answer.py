@@ -19,6 +19,7 @@ import re
 import statistics
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -28,6 +29,8 @@ CHILD = textwrap.dedent("""
     from rclpy.parameter import Parameter
     from msgs_conv import cdr
     from ros_nodes.controller import TetherController
+    import ros_nodes.controller
+    print("FILE", ros_nodes.controller.__file__)
     n = int(sys.argv[1])
     rclpy.init(args=["x", "--ros-args", "-p", "k1:=-9.1", "-p", "k2:=265.0", "-p", "l_ref:=952.0",
                      "-p", "run_token:=rbench01"])
@@ -50,11 +53,16 @@ CHILD = textwrap.dedent("""
 
 
 def one(tree: str, n: int, env: dict) -> float:
-    e = dict(env, PYTHONPATH=str(Path(tree).resolve()))
-    out = subprocess.run([sys.executable, "-c", CHILD, str(n)], env=e, capture_output=True, text=True, timeout=600)
+    e = dict(env, PYTHONPATH=str(Path(tree).resolve()))  # absolute: the child runs elsewhere
+    # cwd: `python -c` puts the working directory first on sys.path, so not a source tree
+    out = subprocess.run([sys.executable, "-c", CHILD, str(n)], env=e, capture_output=True, text=True, timeout=600,
+                         cwd=tempfile.gettempdir())
     m = re.search(r"RESULT (\S+)", out.stdout)
     if not m:
         raise RuntimeError(out.stderr[-2000:])
+    f = re.search(r"FILE (\S+)", out.stdout).group(1)
+    if not f.startswith(e["PYTHONPATH"]):
+        raise RuntimeError(f"the controller came from {f}, not {tree}")
     return float(m.group(1))
 
 
@@ -65,6 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args(argv)
+    args.old, args.new = str(Path(args.old).resolve()), str(Path(args.new).resolve())
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", "97")
     res = {"old": [], "new": []}

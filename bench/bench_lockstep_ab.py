@@ -31,9 +31,11 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=4)
     ap.add_argument("--hide-tf2-msgs-for-old", action="store_true")
     args = ap.parse_args(argv)
+    args.old, args.new = str(Path(args.old).resolve()), str(Path(args.new).resolve())
     env = free_env()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        os.chdir(tmp)  # `python -m` puts the working directory first on sys.path: not a source tree
         hide = tmp / "hide"
         (hide / "tf2_msgs").mkdir(parents=True)
         (hide / "tf2_msgs" / "__init__.py").write_text("raise ImportError('hidden by the benchmark')\n")
@@ -45,6 +47,13 @@ def main(argv=None) -> int:
                 paths.insert(0, str(hide))
             e["PYTHONPATH"] = os.pathsep.join(paths)
             envs[name] = e
+            import subprocess  # check that the children really run this tree's code
+
+            where = subprocess.run([sys.executable, "-c", "import ros_nodes.bridge as b; print(b.__file__)"],
+                                   env=e, capture_output=True, text=True).stdout.strip()
+            if not where.startswith(paths[-1]):
+                raise SystemExit(f"{name}: the bridge would come from {where}, not {tree}")
+            print(f"{name}: {where}")
         res = {(n, rec): [] for n in envs for rec in (False, True)}
         print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, {args.steps} steps x {args.repeat}, cpus={os.cpu_count()}")
         for r in range(args.repeat):

@@ -91,7 +91,9 @@ def test_no_controller_is_a_timeout_error_with_finished_recording(tmp_path):
     assert "no controller discovered within 1.5 s" in res.stderr and "ROS_DOMAIN_ID" in res.stderr
     assert time.monotonic() - t0 < 60
     msgs, md = read(rec)
+    logs = msgs.pop(T.ROSOUT, [])  # the bridge's own error line, as ros2 bag record -a would keep it
     assert msgs == {} and md["status"] == "error" and md["source"] == "tether run"
+    assert any(b"no controller discovered" in m for m in logs)
 
 
 def test_bad_configuration_is_a_clear_error(tmp_path):

@@ -263,7 +263,7 @@ def test_without_tf2_msgs_tf_is_recorded_only_with_one_warning(tmp_path):
     p = subprocess.run(tether("run", "backswing", "--t-end", "0.5", "--beads-every", "10", "-o", str(rec),
                               "--no-progress"), env=env, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr[-2000:]
-    warn = [ln for ln in p.stderr.splitlines() if "tf2_msgs" in ln]
+    warn = [ln for ln in p.stderr.splitlines() if "warning" in ln]
     assert len(warn) == 1 and "/tf, /tf_static recorded, not published live" in warn[0], p.stderr
     r = read_recording(rec)
     assert len(r.messages(T.TF)) == 6 and len(r.messages(T.TF_STATIC)) == 1
