@@ -318,13 +318,21 @@ def encode_joint_states(stamp_ns: int, l_S: float, dl_S: float, theta_S: float,
                        dphi_S, dL_dep, dtheta_P, _SC2, T_S, 0.0, 0.0, 0.0, 0.0)
 
 
-def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool | float = False) -> bytes:
+def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bool = False) -> bytes:
     """sensor_msgs/JointState command answering the sample stamped stamp_ns [ns]: joint
     ``winch`` with effort F_act [N] and velocity v_reel [m/s] (pay-out rate), joint
-    ``release`` with position ``float(release)``: 0.0 (hold), 1.0 (True: release,
-    :data:`RELEASE_BY_RULE`) or :data:`RELEASE_BY_SERVICE`; the other entries are 0."""
+    ``release`` with position 1.0 (release, :data:`RELEASE_BY_RULE`) or 0.0 (hold); the other
+    entries are 0. (:func:`encode_release_command`: a release that says who released.)"""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
-    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, float(release), _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
+    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, 1.0 if release else 0.0, _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
+
+
+def encode_release_command(stamp_ns: int, F_act: float, v_reel: float, by_service: bool) -> bytes:
+    """:func:`encode_command` of a release, joint ``release`` at :data:`RELEASE_BY_SERVICE` (a hand
+    release through the controller's service) or :data:`RELEASE_BY_RULE` (its rule)."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    pos = RELEASE_BY_SERVICE if by_service else RELEASE_BY_RULE
+    return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, pos, _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
 
 
 def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:

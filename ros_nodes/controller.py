@@ -147,7 +147,7 @@ class TetherController(Node):
         self._release_srv = self.create_service(Trigger, T.RELEASE_SERVICE, self._on_release)
         self.n_answered = 0
         self._said_release = False
-        self.t_last: float | None = None  # s, time of the last answered sample
+        self._stamp_last: int | None = None  # ns, stamp of the last answered sample
         self.get_logger().info(f"ready: {self._describe()}")
 
     def _initial(self, name: str):
@@ -210,14 +210,14 @@ class TetherController(Node):
         rel = self.ctrl.release
         if rel.released:
             response.success, response.message = True, f"already released (sample t = {rel.t_decided:.9g} s)"
-        elif self.t_last is None:  # nothing to release yet: refused, not held until t = 0
+        elif self._stamp_last is None:  # nothing to release yet: refused, not held until t = 0
             response.success = False
             response.message = ("no sample answered yet (the run has not started): nothing to release; "
                                 "call again once the run is going")
         else:
             rel.request()
             response.success = True
-            response.message = (f"release requested at sample t = {self.t_last:.9g} s: "
+            response.message = (f"release requested at sample t = {C.stamp_to_time(self._stamp_last):.9g} s: "
                                 "the next answered sample carries it")
         self.get_logger().info(f"release service: {response.message}")
         return response
@@ -238,17 +238,21 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        release = cmd.release
-        if release:  # by hand or by the rule: the recording says which (release joint position 2 or 1)
-            release = cdr.RELEASE_BY_SERVICE if self.ctrl.release.by == "service" else cdr.RELEASE_BY_RULE
-            if not self._said_release:
-                self._said_release = True
-                self.get_logger().info(f"release at sample t = {C.stamp_to_time(stamp_ns):.9g} s "
-                                       f"(by {'the release service' if release == cdr.RELEASE_BY_SERVICE else 'rule ' + self.ctrl.release.rule})")
-        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, release)
+        if cmd.release:  # by hand or by the rule: the answer says which (release joint position 2 or 1)
+            answer = self._release_answer(stamp_ns, cmd)
+        else:
+            answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, False)
         self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
-        self.t_last = C.stamp_to_time(stamp_ns)
+        self._stamp_last = stamp_ns
+
+    def _release_answer(self, stamp_ns: int, cmd) -> bytes:
+        by_service = self.ctrl.release.by == "service"
+        if not self._said_release:
+            self._said_release = True
+            self.get_logger().info(f"release at sample t = {C.stamp_to_time(stamp_ns):.9g} s (by "
+                                   + ("the release service)" if by_service else f"rule {self.ctrl.release.rule})"))
+        return cdr.encode_release_command(stamp_ns, cmd.F_act, cmd.v_reel, by_service)
 
 
 PROFILE = "profile"
