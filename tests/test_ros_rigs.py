@@ -220,7 +220,7 @@ def test_live_tf_tree_of_sat2(rigs):
     assert out["tf"] and out["tf_static"]
     parent = {}
     for msg in out["tf"]:
-        for sec, nsec, frame, child, *_ in msg:
+        for _sec, _nsec, frame, child, *_ in msg:
             assert parent.setdefault(child, frame) == frame, f"{child} has two parents"
     for msg in out["tf_static"]:
         for frame, child in msg:
@@ -240,7 +240,7 @@ def test_live_tf_tree_of_sat2(rigs):
     ts = get_typestore(Stores.ROS2_JAZZY)
     rec = {}
     with Reader(Path(recs[NS2])) as r:
-        for c, t, raw in r.messages(connections=[c for c in r.connections if c.topic == T.TF]):
+        for c, _t, raw in r.messages(connections=[c for c in r.connections if c.topic == T.TF]):
             m = ts.deserialize_cdr(raw, c.msgtype)
             rec[(m.transforms[0].header.stamp.sec, m.transforms[0].header.stamp.nanosec)] = [
                 [x.header.stamp.sec, x.header.stamp.nanosec, x.header.frame_id, x.child_frame_id,
