@@ -11,6 +11,6 @@ if [ ! -x .venv/bin/python ]; then
     .venv/bin/python -m pip install -q --upgrade pip
 fi
 .venv/bin/python -m pip install -q ".[dev,ros-build]" 2>&1 | grep -v -e "^WARNING: Location" -e "^$" || true
-.venv/bin/python -c "import orbit, fmu_tether, control, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main" \
+.venv/bin/python -c "import orbit, fmu_tether, control, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main, tether_sim" \
     || { echo "setup: tether-sim did not install" >&2; exit 1; }
 bash scripts/build_tf2_msgs.sh

@@ -1,13 +1,25 @@
 """Strangers on the lock-step: a stray publisher on the command topic is ignored, ``kill -9`` of
 ``tether run`` leaves no child and no temporary folder, every run picks its own free domain,
 the bridge serves its parameters, the graph and /rosout during the lock-step, and two runs on one
-domain are each driven by their own controller."""
+domain are each driven by their own controller.
+
+Also (the pairing of bridge and controller, docs/ros.md "Strangers on the domain"): a node that
+reads the run token from the joint states and answers with it, a second controller that shows
+up while the bridge steps, a second holder of the run key. Real rclpy processes over DDS; the
+outcome is decided by the graph and by the sender of every answer, never by how long anything
+took."""
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from graph_helpers import wait_for_graph
+from msgs_conv import cdr
+from msgs_conv import topics as T
+from ros_nodes.pairing import AnswerGate
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,8 +56,7 @@ def test_stray_command_publisher_is_ignored(tmp_path):
     junk = subprocess.Popen([sys.executable, "-c", JUNK], stdout=subprocess.PIPE, text=True)
     try:
         assert junk.stdout.readline().strip() == "up"
-        import time
-        time.sleep(1.0)  # discovered by then (localhost)
+        wait_for_graph(1, subscribers=0)  # the junk publisher is announced: on the graph, not a sleep
         live = tmp_path / "live.mcap"
         r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
                             "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
@@ -70,14 +81,16 @@ def test_stray_command_publisher_is_ignored(tmp_path):
 
 @pytest.mark.usefixtures("free_domain")
 def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
-    import tempfile
     import time
 
     from proc_helpers import PPID, pids_where
 
-    before = set(Path(tempfile.gettempdir()).glob("tether_run_*"))
+    tmp = tmp_path / "tmp"  # its own $TMPDIR: concurrent runs of other sessions do not count
+    tmp.mkdir()
+    before = set(tmp.glob("tether_run_*"))
     p = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "400",
-                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True)
+                          "--no-progress", "-o", str(tmp_path / "k.mcap")], stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, TMPDIR=str(tmp)))
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and "matched" not in (line := p.stderr.readline()):
@@ -87,7 +100,7 @@ def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
     finally:
         p.kill()
         p.wait()
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 60  # a wait, not a timed assertion: a loaded machine is slow to exit
     while time.monotonic() < deadline and any(os.path.exists(f"/proc/{c}") and
                                               open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
                                               for c in children):
@@ -95,7 +108,7 @@ def test_kill9_of_tether_run_leaves_no_child_and_no_temp_folder(tmp_path):
     alive = [c for c in children if os.path.exists(f"/proc/{c}")
              and open(f"/proc/{c}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
     assert alive == []
-    left = set(Path(tempfile.gettempdir()).glob("tether_run_*")) - before
+    left = set(tmp.glob("tether_run_*")) - before
     assert left == set()
     # the bridge finished its recording on the way out
     from msgs_conv.reader import read_recording
@@ -133,7 +146,7 @@ node.create_subscription(Log, "/rosout", lambda m: logs.append((m.name, m.msg)),
                          QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                     reliability=ReliabilityPolicy.RELIABLE))
 def call(fut):
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=30)
     assert fut.done(), "no answer"
     return fut.result()
 cl = AsyncParameterClient(node, "/tether_bridge")
@@ -142,10 +155,10 @@ names = sorted(call(cl.list_parameters()).result.names)
 vals = call(cl.get_parameters(["scenario", "law", "step", "k2", "use_sim_time"])).values
 got = [vals[0].string_value, vals[1].string_value, vals[2].double_value, vals[3].double_value, vals[4].bool_value]
 res = call(cl.set_parameters([Parameter("k2", value=1.0)])).results[0]
-deadline = time.monotonic() + 10
+deadline = time.monotonic() + 30  # a wait that ends when satisfied (a loaded machine is slow)
 while time.monotonic() < deadline and not any(n == "tether_bridge" for n, _ in logs):
     rclpy.spin_once(node, timeout_sec=0.1)
-deadline = time.monotonic() + 10
+deadline = time.monotonic() + 30  # a wait that ends when satisfied (a loaded machine is slow)
 while time.monotonic() < deadline and not {"tether_bridge", "tether_controller"} <= set(node.get_node_names()):
     rclpy.spin_once(node, timeout_sec=0.1)
 nodes = node.get_node_names()
@@ -226,3 +239,209 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
     # b ran within a: b saw a's commands and said so once (a too, if b stepped while a did)
     assert errs["b"].count("without this run's token") == 1, errs["b"]
     assert all(e.count("without this run's token") <= 1 for e in errs.values()), errs
+
+
+#: reads header.frame_id of every joint-state sample and answers with it: F = 1e4 N, release
+SPOOFER = r'''
+import sys, rclpy
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+mode = sys.argv[1]  # "frame": copy the whole frame_id, "token": its first 8 characters
+rclpy.init()
+node = rclpy.create_node("spoofer")
+pub = node.create_publisher(JointState, "/tether/winch/effort_command", 10)
+n = [0]
+def on_sample(m):
+    a = JointState()
+    a.header.stamp = m.header.stamp
+    a.header.frame_id = m.header.frame_id if mode == "frame" else m.header.frame_id[:8]
+    a.name, a.position, a.velocity, a.effort = ["winch", "release"], [0.0, 1.0], [0.0, 0.0], [1e4, 0.0]
+    pub.publish(a)
+    n[0] += 1
+node.create_subscription(JointState, "/tether/winch/joint_states", on_sample, 10)
+print("up", flush=True)
+ex = SingleThreadedExecutor()
+ex.add_node(node)
+try:
+    while rclpy.ok():
+        ex.spin_once(timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
+print(f"answered {n[0]}", flush=True)
+'''
+
+def _stop_proc(p, sig=signal.SIGINT):
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        return p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate()
+
+
+def _error_lines(err: str) -> list[str]:
+    return [ln for ln in err.splitlines() if "error" in ln.lower()]
+
+
+def _controller(env=None, *args):
+    return subprocess.Popen([sys.executable, "-m", "ros_nodes.controller", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+
+
+def _commands(path):
+    from msgs_conv.reader import read_recording
+
+    rec = read_recording(path)
+    return rec, [bytes(d) for _, d in rec.messages(T.EFFORT_COMMAND)]
+
+
+# ---------------------------------------------------------------- the tag and the gate, pure
+def test_keyed_tag_tells_own_answers_from_copies_and_strangers():
+    key, other = os.urandom(cdr.RUN_KEY_LEN), os.urandom(cdr.RUN_KEY_LEN)
+    token = cdr.check_run_token("rabc1234")
+    cmd = cdr.encode_command(12_340_000_000, 123.5, 0.25, False)
+    sample = cdr.encode_joint_states(12_340_000_000, 20e3, 0.1, 0.2, 0.01, 0.0, 0.0, 7.0)
+    tagged = cdr.with_run_tag(cmd, token, key, cdr.TAG_COMMAND)
+    assert cdr.open_run_tag(tagged, token, key, cdr.TAG_COMMAND) == ("own", cmd)
+    assert cdr.decode_command(tagged) == cdr.decode_command(cmd)  # alignment of the body kept
+    # the same bytes under another key, as a sample, with the token only, altered: all forged
+    assert cdr.open_run_tag(tagged, token, other, cdr.TAG_COMMAND) == ("forged", None)
+    assert cdr.open_run_tag(tagged, token, key, cdr.TAG_SAMPLE) == ("forged", None)
+    assert cdr.open_run_tag(cdr.with_run_token(cmd, token), token, key, cdr.TAG_COMMAND) == ("forged", None)
+    altered = bytearray(tagged)
+    altered[-9] ^= 0x40  # a bit of the effort
+    assert cdr.open_run_tag(bytes(altered), token, key, cdr.TAG_COMMAND) == ("forged", None)
+    # another run's token, or none: a stranger's
+    assert cdr.open_run_tag(tagged, cdr.check_run_token("rabc1235"), key, cdr.TAG_COMMAND)[0] == "stranger"
+    assert cdr.open_run_tag(cmd, token, key, cdr.TAG_COMMAND)[0] == "stranger"
+    # a sample's tag does not make a command: what a frame-copying spoofer sends
+    ts = cdr.with_run_tag(sample, token, key, cdr.TAG_SAMPLE)
+    assert cdr.open_run_tag(ts, token, key, cdr.TAG_SAMPLE) == ("own", sample)
+    assert cdr.decode_joint_states(cdr.open_run_tag(ts, token, key, cdr.TAG_SAMPLE)[1])[0] == 12_340_000_000
+    copied = tagged[:24] + ts[24:24 + cdr.RUN_TAG_HEX] + tagged[24 + cdr.RUN_TAG_HEX:]
+    assert cdr.open_run_tag(copied, token, key, cdr.TAG_COMMAND) == ("forged", None)
+    with pytest.raises(ValueError):
+        cdr.check_run_key("00" * 31)
+    with pytest.raises(ValueError):
+        cdr.check_run_key("zz" * 32)
+
+
+def test_answer_gate_pins_one_publisher():
+    a, b = b"A" * 16, b"B" * 16
+    keyed = AnswerGate(keyed=True, topic="/t", domain="7")
+    assert keyed.publishers(3, "at the start") is None  # another run may share the domain
+    assert keyed.check(a) is None and keyed.pinned == a and keyed.check(a) is None
+    assert "second publisher holds this run's key" in keyed.check(b)
+    bare = AnswerGate(keyed=False, topic="/t", domain="7")
+    assert "2 publishers of /t on ROS_DOMAIN_ID=7" in bare.publishers(2, "at the start")
+    assert bare.publishers(1, "x") is None
+    assert "another controller is running" in bare.check(a)  # nothing pinned at the start: refused
+    bare.pinned = a
+    assert bare.check(a) is None and "another controller is running" in bare.check(b)
+
+
+# ---------------------------------------------------------------- a spoofer that sniffs the token
+@pytest.mark.parametrize("mode", ["frame", "token"])
+@pytest.mark.usefixtures("free_domain")
+def test_spoofer_copying_the_frame_id_ends_the_run_before_any_spoofed_command(tmp_path, mode):
+    """A real rclpy node answers every joint-state sample with its header.frame_id (token and
+    tag, or the token alone) and F = 1e4 N, release: ``tether run`` ends with one error line,
+    exit 1, and its recording holds only its own controller's commands -- bit for bit those of
+    the offline loop -- and no release."""
+    spoofer = subprocess.Popen([sys.executable, "-c", SPOOFER, mode], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    live = tmp_path / "live.mcap"
+    try:
+        assert spoofer.stdout.readline().strip() == "up"
+        # 80 000 steps: far more wall time than discovering a node that is already up
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "800",
+                            "--no-progress", "-o", str(live), "--domain", os.environ["ROS_DOMAIN_ID"]],
+                           capture_output=True, text=True, timeout=600)
+    finally:
+        out, _ = _stop_proc(spoofer)
+    answered = int(out.split()[-1])
+    assert answered > 0, out  # the spoofer did answer this run's samples
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+    errors = _error_lines(r.stderr)
+    assert len(errors) == 1 and "without its controller's tag" in errors[0], r.stderr
+    rec, cmds = _commands(live)
+    assert rec.metadata_value("status") == "error"
+    n = len(cmds)
+    assert n < 80_000
+    for c in cmds:
+        _, F, _, release = cdr.decode_command(c)
+        assert F != 1e4 and not release
+    if n:  # what was used is exactly what the offline loop computes
+        off = tmp_path / "off.mcap"
+        s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end",
+                            f"{n * 0.01:.2f}", "--no-progress", "-o", str(off)], capture_output=True, text=True,
+                           timeout=300)
+        assert s.returncode == 0, s.stderr
+        assert cmds == _commands(off)[1][:n]
+
+
+# ---------------------------------------------------------------- second controllers
+@pytest.mark.usefixtures("free_domain")
+def test_second_controller_appearing_while_the_bridge_steps_ends_the_run(tmp_path):
+    """A bridge started by hand (no run key) with one controller steps; a second controller
+    started meanwhile ends the run as soon as the bridge's graph or one of its answers shows
+    it -- not only at the start."""
+    rec = tmp_path / "late.mcap"
+    first = _controller()
+    br = second = None
+    try:
+        wait_for_graph(1)
+        br = subprocess.Popen([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "800",
+                               "--progress", "-o", str(rec)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, start_new_session=True)
+        line = ""
+        while not line.startswith("PROGRESS"):
+            line = br.stdout.readline()
+            assert line, "the bridge ended before stepping"
+        second = _controller()
+        _, err = br.communicate(timeout=600)
+    finally:
+        for p in (br, first, second):
+            if p is not None:
+                _stop_proc(p)
+    assert br.returncode == 1, err
+    assert "Traceback" not in err
+    errors = _error_lines(err)
+    assert len(errors) == 1 and "another controller is running" in errors[0], err
+    recording, cmds = _commands(rec)
+    assert recording.metadata_value("status") == "error" and 0 < len(cmds) < 80_000
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_second_holder_of_the_run_key_ends_the_run(tmp_path):
+    """Bridge and two controllers by hand with the same run token and key (a user error):
+    tagged answers from a second publisher end the run (exit 1, one line)."""
+    env = dict(os.environ, TETHER_RUN_KEY=os.urandom(cdr.RUN_KEY_LEN).hex())
+    args = ["--ros-args", "-p", "run_token:=rtwice01"]
+    ctls = [_controller(env, *args) for _ in range(2)]
+    try:
+        wait_for_graph(2)
+        r = subprocess.run([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "800",
+                            "--run-token", "rtwice01", "-o", str(tmp_path / "k.mcap")], capture_output=True,
+                           text=True, timeout=600, env=env)
+    finally:
+        for c in ctls:
+            _stop_proc(c)
+    assert r.returncode == 1, r.stderr
+    errors = _error_lines(r.stderr)
+    assert len(errors) == 1 and "second publisher holds this run's key" in errors[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.usefixtures("free_domain")
+def test_run_key_without_token_is_refused(tmp_path):
+    env = dict(os.environ, TETHER_RUN_KEY=os.urandom(cdr.RUN_KEY_LEN).hex())
+    r = subprocess.run([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "1", "-o",
+                        str(tmp_path / "x.mcap")], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 1 and "TETHER_RUN_KEY is set" in r.stderr and "Traceback" not in r.stderr
+    c = subprocess.run([sys.executable, "-m", "ros_nodes.controller"], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert c.returncode == 1 and "run_token is empty" in c.stderr and "Traceback" not in c.stderr
+    assert not Path(tmp_path / "x.mcap").exists()
