@@ -163,7 +163,7 @@ class TetherBridge:
             self.pubs[topic] = self.node.create_publisher(cls, T.relative(topic), profile(topic), **kw)
         # commands are taken only by the CommandTaker (with their publisher's GID), never by the executor
         self.sub = self.node.create_subscription(
-            _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.EFFORT_COMMAND, self._on_command,
+            _msg_class(T.TOPIC_TYPES[T.EFFORT_COMMAND]), T.relative(T.EFFORT_COMMAND), self._on_command,
             profile(T.EFFORT_COMMAND), raw=True, callback_group=hidden_from_executors(),
             event_callbacks=SubscriptionEventCallbacks(matched=self._on_sub_matched))
         self.js_name = self.pubs[T.JOINT_STATES].topic_name  # resolved, for messages
