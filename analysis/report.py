@@ -178,7 +178,7 @@ def load_run(path, label: str | None = None) -> RunData:
                    complete=complete, warnings=warnings,
                    duplicates=sum(getattr(rec, "duplicates", {}).values()),
                    out_of_order=sum(getattr(rec, "out_of_order", {}).values()),
-                   parameter_changes=events.parameter_changes(rec))
+                   parameter_changes=_parameter_changes(p))
 
 
 # ------------------------------------------------------------------ metrics
@@ -483,6 +483,17 @@ def format_summary(summaries: list[dict]) -> str:
             lines += [f"  t = {c['t']:.6g} s  {c['node']}  {c['name']} = {_param_text(c['value'])}"
                       + ("" if c["kind"] == "changed" else f" ({c['kind']})") for c in changes]
     return "\n".join(lines)
+
+
+def _parameter_changes(p: Path) -> list:
+    """The run's parameter changes (:func:`analysis.events.parameter_changes`), read on their own
+    (one small topic; recordings without it have none)."""
+    try:
+        if events.T.PARAMETER_EVENTS not in read_recording(p, topics=()).topics:
+            return []
+        return events.parameter_changes(read_recording(p, topics=[events.T.PARAMETER_EVENTS]))
+    except (RecordingError, OSError, ValueError):
+        return []
 
 
 def _param_text(v) -> str:
