@@ -450,3 +450,45 @@ def deployment_metrics(t, L_dep, dL_dep, theta_P, T_S, released=None, tol_L: flo
         "T_max": float(Tk[i_T]), "t_T_max": float(tk[i_T]),
         "slack_episodes": sl["slack_episodes"], "slack_time": sl["slack_time"],
     }
+
+
+def stage_metrics(tc, stage, err, release, cut, t, L_dep, theta_P, kinds=()) -> dict:
+    """The deployment law's stages from the recorded commands (SI units).
+
+    ``tc`` [s], ``stage`` (the law's stage index, ``len(kinds)`` once finished), ``err``
+    [m/s] (tracking error ``dL_dep - v_ref``), ``release``, ``cut`` (bool) per command; ``t``,
+    ``L_dep`` [m], ``theta_P`` [rad] the plant outputs. ``kinds``: the stage kinds in order.
+    Returns ``stages`` (per stage: index, kind, ``t_start``, ``t_end``, ``L_start``,
+    ``L_end`` [m], ``theta_end`` [rad] -- the swing angle at the stage's end --, ``err_max``
+    [m/s]), ``t_armed`` [s] (the release rule armed: the first command after the last stage),
+    ``t_release``, ``t_cut`` [s] (first command carrying them; None if none)."""
+    tc = np.asarray(tc, float)
+    st = np.asarray(stage, float)
+    err = np.asarray(err, float)
+    t = np.asarray(t, float)
+    L = np.asarray(L_dep, float)
+    th = np.asarray(theta_P, float)
+    n = len(kinds)
+
+    def at(x, tt):
+        return float(np.interp(tt, t, x))
+
+    out = []
+    for i in range(n):
+        idx = np.flatnonzero(st == i)
+        if not idx.size:
+            continue
+        t0 = float(tc[idx[0]])
+        later = np.flatnonzero(st > i)
+        t1 = float(tc[later[0]]) if later.size else None
+        e = np.abs(err[idx])
+        out.append({"index": i, "kind": kinds[i], "t_start": t0, "t_end": t1, "L_start": at(L, t0),
+                    "L_end": at(L, t1) if t1 is not None else None,
+                    "theta_end": at(th, t1) if t1 is not None else None,
+                    "err_max": float(e.max()) if e.size else 0.0})
+    armed = np.flatnonzero(st >= n) if n else np.array([], int)
+    rel = np.flatnonzero(np.asarray(release, bool))
+    cu = np.flatnonzero(np.asarray(cut, bool))
+    return {"stages": out, "t_armed": float(tc[armed[0]]) if armed.size else None,
+            "t_release": float(tc[rel[0]]) if rel.size else None,
+            "t_cut": float(tc[cu[0]]) if cu.size else None}

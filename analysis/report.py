@@ -22,6 +22,7 @@ from msgs_conv.reader import RecordingError, read_recording
 REQUIRED_TOPICS = ("/tether/plant/outputs",)
 OUTPUTS_TOPIC = "/tether/plant/outputs"
 BEADS_TOPIC = "/tether/beads"
+COMMAND_TOPIC = "/tether/winch/effort_command"
 REQUIRED_OUTPUTS = ("r_P", "u_P", "w_P", "beta_P", "gamma_P", "T_S", "E_kin_rel", "W_T", "J_E", "J_L")
 
 #: search bands of the modal frequencies, normalised by the orbital rate
@@ -47,6 +48,7 @@ class RunData:
     stem: str = ""
     complete: bool = True
     warnings: list = field(default_factory=list)
+    commands: dict | None = None  # /tether/winch/effort_command series (None if not recorded)
     duplicates: int = 0  # duplicate samples (all one-per-sample topics, msgs_conv.reader.ORDERED_TOPICS)
     out_of_order: int = 0  # out-of-order samples (same topics)
 
@@ -105,6 +107,13 @@ def load_run(path, label: str | None = None) -> RunData:
             beads = None
     except (RecordingError, KeyError):
         beads = None
+    commands = None
+    try:
+        commands = rec.series(COMMAND_TOPIC)
+        if commands is not None and len(commands.get("t", ())) == 0:
+            commands = None
+    except (RecordingError, KeyError):
+        commands = None
     md = dict(rec.metadata or {})
     complete = bool(getattr(rec, "complete", True))
     if not complete and not any("truncat" in w.lower() or "incomplete" in w.lower() or "out-of-order" in w
@@ -112,6 +121,7 @@ def load_run(path, label: str | None = None) -> RunData:
         warnings.append("recording is incomplete (its writer did not finish): analysed up to the last readable sample")
     return RunData(outputs={k: np.asarray(v) for k, v in outputs.items()},
                    beads=({k: np.asarray(v) for k, v in beads.items()} if beads is not None else None),
+                   commands=({k: np.asarray(v) for k, v in commands.items()} if commands is not None else None),
                    metadata=md, omega_orb=_omega_from(md, outputs), label=label or p.stem, stem=p.stem,
                    complete=complete, warnings=warnings,
                    duplicates=sum(getattr(rec, "duplicates", {}).values()),
@@ -255,8 +265,38 @@ def summarise(run: RunData) -> dict:
                     "max_abs_u_P": float(np.max(np.abs(o["u_P"]))), "max_abs_w_P": float(np.max(np.abs(o["w_P"])))},
         "deployment": deployment(run),
         "mission": mission(run),
+        "stages": stages(run),
     }
     return s
+
+
+def stages(run: RunData) -> dict | None:
+    """The deployment law's stages (:func:`analysis.metrics.stage_metrics`) of a recording whose
+    commands carry the law's status (joint ``deploy_stage``), else None."""
+    c = run.commands
+    if c is None or "deploy_stage" not in c:
+        return None
+    try:
+        cfg = json.loads(run.metadata.get("config", "{}"))
+    except ValueError:
+        cfg = {}
+    kinds = ()
+    text = ((cfg.get("deployment") or {}).get("deploy_stages")
+            or json.loads(run.metadata.get("deploy_stages", "null") or "null"))
+    if text:
+        from ros_nodes.deployment import parse_stages
+
+        try:
+            kinds = tuple(d["kind"] for d in parse_stages(text))
+        except ValueError:
+            kinds = ()
+    if not kinds:  # the stage count from the commands (the last index is "finished")
+        kinds = tuple("stage" for _ in range(int(np.nanmax(c["deploy_stage"]))))
+    o = run.outputs
+    out = M.stage_metrics(c["t"], c["deploy_stage"], c["err"], c["release"], c["cut_tether"], o["t"],
+                          o["L_dep"], o["theta_P"], kinds)
+    out["cut_tether_by"] = "controller" if out["t_cut"] is not None else None
+    return out
 
 
 def is_deployment(run: RunData) -> bool:
@@ -351,6 +391,23 @@ def format_summary(summaries: list[dict]) -> str:
             ("slack (deployment) [s]", lambda s: "-" if not s.get("deployment") else
              f"{s['deployment']['slack_time']:.4g} ({s['deployment']['slack_episodes']} episodes)"),
         ]
+
+    if any(s.get("stages") for s in summaries):
+        def stage_row(i):
+            def f(s):
+                st = s.get("stages") or {}
+                rows_ = st.get("stages") or []
+                if i >= len(rows_):
+                    return "-"
+                r = rows_[i]
+                end = ("running" if r["t_end"] is None else
+                       f"{r['t_end']:.6g} s, L {r['L_end']:.6g} m, swing {math.degrees(r['theta_end']):.2f} deg")
+                return f"{r['kind']} {r['t_start']:.6g} s .. {end}; |err| <= {r['err_max']:.3g} m/s"
+            return f
+        n_st = max(len((s.get("stages") or {}).get("stages") or []) for s in summaries)
+        rows += [(f"stage {i + 1}", stage_row(i)) for i in range(n_st)]
+        rows += [("release armed at [s]", lambda s: _g((s.get("stages") or {}).get("t_armed"), ".6g")),
+                 ("tether cut at [s]", lambda s: _g((s.get("stages") or {}).get("t_cut"), ".6g"))]
 
     def km(s, when, key):
         m = s.get("mission") or {}

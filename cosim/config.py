@@ -107,13 +107,34 @@ class RunConfig:
         return float(P.equilibrium(self.gain_values(), self.n).seg_len[0])
 
     def deployment_params(self) -> dict:
-        """The deployment law's parameters (defaults, ``deployment`` overrides, the plant's deployer)."""
+        """The deployment law's parameters (defaults, the scenario's ``_deployment``, the
+        ``deployment`` overrides, the plant's deployer). With stages (``deploy_stages``) the
+        stages as their canonical JSON text and ``L_target`` = the length they end at."""
         d = {k: v for k, v in D.DEFAULTS.items()}
+        d.update(P.SCENARIOS[self.scenario].get("_deployment", {}))
         d.update(self.deployment)
         d["deployer"] = self.plant_values().get("deployer", "winch")
         d["profile_t"] = [float(v) for v in d["profile_t"]]
         d["profile_L"] = [float(v) for v in d["profile_L"]]
+        if D.STAGES_PARAM in d:
+            text = D.stages_text(d[D.STAGES_PARAM])
+            if text:
+                d[D.STAGES_PARAM] = text
+                d["L_target"] = D.final_length(D.parse_stages(text), d["L_target"])
+            else:
+                del d[D.STAGES_PARAM]
+        if not d.get("cut_tether", True):
+            del d["cut_tether"]
         return d
+
+    def stages(self) -> tuple:
+        """The deployment law's stages (parsed; ``()`` for the single stage)."""
+        return D.parse_stages(self.deployment_params().get(D.STAGES_PARAM, ""))
+
+    def cut_tether(self) -> bool:
+        """The controller cuts the tether after the release (``deployment['cut_tether']``, or the
+        scenario's)."""
+        return bool(self.deployment_params().get("cut_tether", False))
 
     def gain_values(self) -> dict:
         """Plant values the gains are normalised with: the plant's, at L_T = L_target for law
@@ -152,7 +173,7 @@ class RunConfig:
                 raise ValueError(f"gain {k} = {v!r} is not a finite number")
         if self.beads_every < 1:
             raise ValueError("--beads-every must be >= 1")
-        unknown = sorted(set(self.deployment) - set(D.DEFAULTS) - {"deployer"})
+        unknown = sorted(set(self.deployment) - set(D.DEFAULTS) - {"deployer", D.STAGES_PARAM, "cut_tether"})
         if unknown:
             raise ValueError(f"unknown deployment law parameters {unknown}; known: {sorted(D.DEFAULTS)}")
         if self.law == "deployment":
@@ -201,7 +222,9 @@ def controller_parameters(cfg: RunConfig) -> dict:
               "tau": float(cfg.tau), "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
               "l_ref": float(cfg.reference_length())}
     if cfg.law == "deployment":  # the law's own parameters (an empty table is left out: YAML)
-        params.update({k: v for k, v in cfg.deployment_params().items() if v != []})
+        params.update({k: v for k, v in cfg.deployment_params().items() if v != [] and k != "cut_tether"})
+    if cfg.cut_tether():
+        params["cut_tether"] = True
     params["release_rule"], params["release_time"] = cfg.controller_release()
     validate_params(None, **params)
     return params
@@ -249,6 +272,12 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     d.add_argument("--L-target", type=float, help=f"target deployed length [m] (default {D.DEFAULTS['L_target']:g})")
     d.add_argument("--v-pay", type=float, help=f"pay-out rate [m/s] (default {D.DEFAULTS['v_pay']:g})")
     d.add_argument("--a-stop", type=float, help=f"deceleration of the stop [m/s^2] (default {D.DEFAULTS['a_stop']:g})")
+    d.add_argument("--stages", metavar="YAML",
+                   help="deployment law stages, a YAML/JSON list, e.g. '[{payout: 3500, v_pay: 2}, {hold: 240}, "
+                        "{payout: 30000, v_pay: 8}]' ({table: [[t, L], ...]} follows a table, t from the stage's "
+                        "start); default: the scenario's, or the single stage --L-target/--v-pay/--a-stop")
+    d.add_argument("--cut-tether", choices=("true", "false"), default=None,
+                   help="cut the tether at the deployer after the release (default: the scenario's)")
     d.add_argument("--deploy-params", metavar="YAML",
                    help="deployment law parameters from a ROS parameter file (tether_controller: "
                         "ros__parameters: profile_t, profile_L, L_target, ...)")
@@ -324,13 +353,19 @@ def deployment_from_yaml(path) -> dict:
         doc = (doc["tether_controller"] or {}).get("ros__parameters", {})
     if not isinstance(doc, dict):
         raise ValueError(f"--deploy-params {path} must hold a mapping of parameters")
-    out = {k: v for k, v in doc.items() if k in D.DEFAULTS and k != "deployer"}
+    out = {k: v for k, v in doc.items() if (k in D.DEFAULTS and k != "deployer") or k in (D.STAGES_PARAM, "cut_tether")}
+    if D.STAGES_PARAM in out:  # a YAML list in the file, or the parameter's text
+        try:
+            out[D.STAGES_PARAM] = D.stages_text(out[D.STAGES_PARAM])
+        except ValueError as e:
+            raise ValueError(f"--deploy-params {path}: {e}") from None
     return out
 
 
 def default_law(scenario: str) -> str:
-    """The law a scenario flies with when --law is not given."""
-    return "deployment" if scenario == "deployment" else "longitudinal"
+    """The law a scenario flies with when --law is not given (its ``_law``, else longitudinal;
+    deployment for scenario deployment)."""
+    return P.SCENARIOS[scenario].get("_law", "deployment" if scenario == "deployment" else "longitudinal")
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
@@ -341,6 +376,10 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     for opt, name in (("L_target", "L_target"), ("v_pay", "v_pay"), ("a_stop", "a_stop")):
         if getattr(args, opt, None) is not None:
             dep[name] = getattr(args, opt)
+    if getattr(args, "stages", None) is not None:
+        dep[D.STAGES_PARAM] = D.stages_text(args.stages)
+    if getattr(args, "cut_tether", None) is not None:
+        dep["cut_tether"] = args.cut_tether == "true"
     cfg = RunConfig(scenario=args.scenario, overrides=parse_overrides(args.set), n=n, t_end=args.t_end,
                     step=args.step, law=law_name(law), tau=args.tau, f_min=args.f_min, f_max=args.f_max,
                     beads_every=args.beads_every, fmu=args.fmu, deployment=dep,

@@ -12,7 +12,8 @@ whole number of ns) -- the plant's own time (:attr:`fmu_tether.host.PlantFMU.tim
 3. the transport gets the controller's answer, a :class:`ros_nodes.control.Command`
    (``F_act``, ``v_reel``, ``release``) for the sample t_k;
 4. record the command message;
-5. hold the command over [t_k, t_k + h]: ``plant.step(F_act, h, v_reel, release)``.
+5. hold the command over [t_k, t_k + h]: ``plant.step(F_act, h, v_reel, release)`` (and the
+   tether cut, ``cut_tether``, once the controller commands it).
 
 After step N-1 the state at t_N is recorded (state topics stamped t_N, no command), so a
 recording ends at the same time as the run and ``tether analyse`` reports the criteria at t_N.
@@ -152,7 +153,7 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
                 break
             if rec_on:
                 recorder.command(stamp, command_message(stamp, cmd))
-            F, v_reel, release = cmd
+            F, v_reel, release, cut = cmd
             if not isfinite(F):
                 status, message = "diverged", f"the controller answered a non-finite force at t = {stamp * 1e-9:.6g} s"
                 break
@@ -160,7 +161,7 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
                 F_min = F
             elif F > F_max:
                 F_max = F
-            if not step(F, h, v_reel, release):
+            if not (step(F, h, v_reel, release, True) if cut else step(F, h, v_reel, release)):
                 status = "diverged"
                 message = (f"the plant diverged in the step from t = {stamp * 1e-9:.6g} s "
                            f"(fmi2Discard; F_act = {F:.6g} N)")

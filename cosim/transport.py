@@ -18,7 +18,7 @@ ends it as diverged).
 """
 from __future__ import annotations
 
-from msgs_conv.cdr import encode_command
+from msgs_conv.cdr import encode_command, encode_command_status
 from ros_nodes.control import Command, WinchController
 
 
@@ -44,7 +44,7 @@ class Transport:
     def message(self, stamp: int, cmd: Command) -> bytes:
         """The command message of the last answer, for the recording (transports that received
         bytes return those)."""
-        return encode_command(stamp, cmd.F_act, cmd.v_reel, cmd.release)
+        return encode_command(stamp, cmd[0], cmd[1], cmd[2])
 
 
 class InProcess(Transport):
@@ -56,6 +56,14 @@ class InProcess(Transport):
         self.controller = WinchController(**params)
         self._update = self.controller.update
 
+    def message(self, stamp: int, cmd: Command) -> bytes:
+        """The encoded command; with stages or the cut set, also the law's status (joints
+        ``cut_tether``, ``deploy_stage``) -- what the ROS controller node publishes."""
+        c = self.controller
+        if c.extended:
+            return encode_command_status(stamp, cmd[0], cmd[1], cmd[2], cmd[3], *c.status())
+        return encode_command(stamp, cmd[0], cmd[1], cmd[2])
+
     def answer(self, stamp: int, plant, msgs) -> Command:
         s = plant.mission_sensors()
         # the sample time exactly as the ROS controller node derives it from the stamp; the
@@ -63,7 +71,7 @@ class InProcess(Transport):
         c = self.controller
         t = stamp * 1e-9
         F = self._update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-        return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8])))
+        return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8], c.armed), c.decide_cut(t)))
 
     def bind(self, plant):
         c, update, new, cls = self.controller, self._update, _new_tuple, Command
@@ -73,18 +81,18 @@ class InProcess(Transport):
 
             def answer(stamp: int, msgs) -> Command:  # answer(), with every lookup done once
                 s = sensors()
-                return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False))
+                return new(cls, (update(stamp * 1e-9, s[0], s[1], s[2], s[3], s[4], s[5]), 0.0, False, False))
 
             return answer
         # law deployment and/or a release rule: the spool sensors and the chord angle as the
         # node gets them from the joint states (joints spool, chord_pitch)
-        msensors, decide = plant.mission_sensors, c.release.decide
+        msensors, decide, cut = plant.mission_sensors, c.release.decide, c.decide_cut
 
         def answer_mission(stamp: int, msgs) -> Command:
             s = msensors()
             t = stamp * 1e-9
             F = update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-            return new(cls, (F, c.v_reel, decide(t, s[9], s[8])))
+            return new(cls, (F, c.v_reel, decide(t, s[9], s[8], c.armed), cut(t)))
 
         return answer_mission
 

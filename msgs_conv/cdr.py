@@ -72,6 +72,11 @@ COMMAND_JOINT_NAME = "winch"
 #: the joints of the command: ``winch`` (effort F_act, velocity v_reel) and ``release``
 #: (position 1.0 = release, 0.0 = hold)
 COMMAND_JOINT_NAMES = (COMMAND_JOINT_NAME, "release")
+#: the command with the controller's status (stages or the tether cut set): also ``cut_tether``
+#: (position 1.0 = cut) and ``deploy_stage`` (position = stage index, ``len(stages)`` once
+#: finished; velocity = reference pay-out rate v_ref [m/s]; effort = tracking error
+#: dL_dep - v_ref [m/s])
+COMMAND_STATUS_JOINT_NAMES = COMMAND_JOINT_NAMES + ("cut_tether", "deploy_stage")
 FRAME_ORBITAL = "station_orbital"
 JOINT_STATES_FRAME = ""  # joint states carry no spatial frame
 
@@ -246,6 +251,15 @@ def _command_layout() -> FixedLayout:
     return lay
 
 
+def _command_status_layout() -> FixedLayout:
+    lay = FixedLayout("sensor_msgs/msg/JointState").header(JOINT_STATES_FRAME)
+    lay.string_seq(COMMAND_STATUS_JOINT_NAMES)
+    lay.f64_seq(("position_winch", "release", "cut", "stage")).f64_seq(("v_reel", "velocity_release",
+                                                                           "velocity_cut", "v_ref"))
+    lay.f64_seq(("F_act", "effort_release", "effort_cut", "err"))
+    return lay
+
+
 def _pose_layout() -> FixedLayout:
     lay = FixedLayout("geometry_msgs/msg/PoseStamped").header(FRAME_ORBITAL)
     for nm in ("x", "y", "z", "qx", "qy", "qz", "qw"):
@@ -262,6 +276,7 @@ def _beads_prefix_layout(n: int) -> FixedLayout:
 CLOCK_LAYOUT = _clock_layout()
 STATE_LAYOUT = _state_layout()
 COMMAND_LAYOUT = _command_layout()
+COMMAND_STATUS_LAYOUT = _command_status_layout()
 POSE_LAYOUT = _pose_layout()
 #: fixed layouts by role, for the reader and the tests
 LAYOUTS = {"clock": CLOCK_LAYOUT, "state": STATE_LAYOUT, "command": COMMAND_LAYOUT,
@@ -288,6 +303,8 @@ _CC0, _CC1, _CC2 = _CMD_C
 _pack_clock = _CLOCK.pack
 _pack_state = _STATE.pack
 _pack_cmd = _CMD.pack
+_CMDS, (_CS0, _CS1, _CS2) = COMMAND_STATUS_LAYOUT.compile()
+_pack_cmd_status = _CMDS.pack
 _pack_pose = _POSE.pack
 _HDR = ENCAPSULATION
 
@@ -320,6 +337,45 @@ def encode_command(stamp_ns: int, F_act: float, v_reel: float = 0.0, release: bo
     ``release`` with position 1.0 (release) or 0.0 (hold); the other entries are 0."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
     return _pack_cmd(_HDR, sec, nsec, _CC0, 0.0, 1.0 if release else 0.0, _CC1, v_reel, 0.0, _CC2, F_act, 0.0)
+
+
+def encode_command_status(stamp_ns: int, F_act: float, v_reel: float, release: bool, cut: bool,
+                          stage: float, v_ref: float, err: float) -> bytes:
+    """:func:`encode_command` with the controller's status: joints ``cut_tether`` (position
+    1.0 = cut the tether) and ``deploy_stage`` (position = stage index, velocity = v_ref [m/s],
+    effort = tracking error [m/s]); see :data:`COMMAND_STATUS_JOINT_NAMES`."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    return _pack_cmd_status(_HDR, sec, nsec, _CS0, 0.0, 1.0 if release else 0.0, 1.0 if cut else 0.0, float(stage),
+                            _CS1, v_reel, 0.0, 0.0, float(v_ref), _CS2, F_act, 0.0, 0.0, float(err))
+
+
+def decode_command_cut(buf) -> tuple[int, float, float, bool, bool]:
+    """JointState command -> (stamp_ns, F_act, v_reel, release, cut_tether): what the plant
+    takes from a command (:func:`decode_command`, plus joint ``cut_tether``; absent: False)."""
+    if len(buf) >= _CMD_SIZE and _is_our_command(buf):
+        t, F, v, rel = decode_command(buf)
+        return t, F, v, rel, False
+    r = decode_command_status(buf)
+    return r[0], r[1], r[2], r[3], r[4]
+
+
+def decode_command_status(buf) -> tuple:
+    """JointState command -> (stamp_ns, F_act, v_reel, release, cut_tether, stage, v_ref, err):
+    :func:`decode_command` plus the joints ``cut_tether`` and ``deploy_stage`` (absent: False,
+    stage NaN, v_ref 0, err 0)."""
+    t, F, v, rel = decode_command(buf)
+    _, _, names, pos, vel, eff = decode_joint_state_msg(buf)
+    cut = False
+    if "cut_tether" in names:
+        j = names.index("cut_tether")
+        cut = j < len(pos) and float(pos[j]) > 0.5
+    stage, v_ref, err = math.nan, 0.0, 0.0
+    if "deploy_stage" in names:
+        j = names.index("deploy_stage")
+        stage = float(pos[j]) if j < len(pos) else math.nan
+        v_ref = float(vel[j]) if j < len(vel) else 0.0
+        err = float(eff[j]) if j < len(eff) else 0.0
+    return t, F, v, rel, cut, stage, v_ref, err
 
 
 def encode_effort_command(stamp_ns: int, F_act: float) -> bytes:

@@ -509,6 +509,12 @@ def _decode_series(topic: str, type_name: str, times, datas) -> dict[str, np.nda
         if a is not None:
             return _times({"F_act": a["F_act"].copy(), "v_reel": a["v_reel"].copy(),
                            "release": a["release"] > 0.5}, _stamp(a), log_ns)
+        a = _fixed(datas, cdr.COMMAND_STATUS_LAYOUT)
+        if a is not None:  # with the controller's status: the tether cut and the deployment stage
+            return _times({"F_act": a["F_act"].copy(), "v_reel": a["v_reel"].copy(),
+                           "release": a["release"] > 0.5, "cut_tether": a["cut"] > 0.5,
+                           "deploy_stage": a["stage"].copy(), "v_ref": a["v_ref"].copy(), "err": a["err"].copy()},
+                          _stamp(a), log_ns)
         t = np.empty(n, np.int64)
         F = np.empty(n)
         v = np.empty(n)

@@ -122,7 +122,7 @@ class TetherBridge:
         self.token = cdr.check_run_token(token) if token else None
         self.strangers = 0  # commands without this run's token (another run's controller, junk)
         self.warned_stranger = False
-        self._decode = cdr.decode_command
+        self._decode = cdr.decode_command_cut
         self.node = rclpy.create_node(NODE_NAME, context=context)
         # read-only parameters that describe the run (``ros2 param get /tether_bridge law``)
         for name, value in (describe or {}).items():
@@ -179,7 +179,7 @@ class TetherBridge:
                 return
             data = own  # the controller's answer as it encoded it (frame_id "")
         try:
-            stamp, F, v_reel, release = self._decode(data)
+            stamp, F, v_reel, release, cut = self._decode(data)
         except ValueError as e:
             self.bad += 1
             self.last_bad = str(e)
@@ -189,7 +189,7 @@ class TetherBridge:
             if stamp == self.prev:
                 self.late += 1  # a (second) answer to the previous sample
         elif self.reply is None:
-            self.reply = (Command(F, v_reel, release), data)
+            self.reply = (Command(F, v_reel, release, cut), data)
         else:
             self.duplicates += 1  # a repeated answer to the awaited sample
 

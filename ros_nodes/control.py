@@ -50,11 +50,13 @@ def law_name(value):
 class Command(NamedTuple):
     """The controller's answer to one sample, held by the plant over [t_k, t_k + h]:
     ``F_act`` [N] winch force, ``v_reel`` [m/s] commanded pay-out rate (0: none),
-    ``release`` (True: release the capsule)."""
+    ``release`` (True: release the capsule), ``cut_tether`` (True: cut the tether at the
+    deployer after the release; latched in the plant)."""
 
     F_act: float
     v_reel: float = 0.0
     release: bool = False
+    cut_tether: bool = False
 
 
 @dataclass(frozen=True)
@@ -103,10 +105,15 @@ LAW_DESCRIPTION = "control law: " + " | ".join(LAWS)
 CHOICES: dict[str, tuple] = {"law": LAWS, "release_rule": R.RULES, **D.STRINGS}
 DESCRIPTIONS: dict[str, str] = {"law": LAW_DESCRIPTION, "release_rule": R.RULE_DESCRIPTION,
                                 "deployer": "deployment law: the plant's deployer"}
+#: free-text string parameters (validated by their parser)
+TEXTS: dict[str, str] = {D.STAGES_PARAM: D.STAGES_DESCRIPTION}
+#: boolean parameters
+BOOLS: dict[str, str] = {"cut_tether": "cut the tether at the deployer at the sample after the release"}
 
 #: default parameter values (the node's defaults; RunConfig's defaults agree)
 DEFAULTS: dict = dict(law="longitudinal", k1=0.0, k2=0.0, k3=0.0, k4=0.0, ks=0.0,
-                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **D.DEFAULTS, **R.DEFAULTS)
+                      tau=1.0, f_min=-1.0e4, f_max=1.0e4, l_ref=0.0, **D.DEFAULTS, **R.DEFAULTS,
+                      deploy_stages="", cut_tether=False)
 PARAM_NAMES = tuple(DEFAULTS)
 
 
@@ -128,6 +135,15 @@ def validate_params(current: dict | None = None, **kw) -> dict:
             out[name] = PARAM_RANGES[name].check(name, value)
         elif name in D.ARRAYS:
             out[name] = D.check_array(name, value)
+        elif name in TEXTS:
+            if not isinstance(value, str):
+                raise ValueError(f"{name} must be a string (YAML or JSON), not {value!r}")
+            D.parse_stages(value)
+            out[name] = value
+        elif name in BOOLS:
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be true or false, not {value!r}")
+            out[name] = value
         else:
             raise ValueError(f"unknown controller parameter {name!r}; known: {', '.join(PARAM_NAMES)}")
     if out["f_min"] > out["f_max"]:
@@ -215,6 +231,8 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.v_reel = 0.0  # m/s, pay-out rate of the last answer (law deployment)
         self.deploy = D.Deployment()
         self.n_samples = 0
+        self.cut = False  # the tether cut has been commanded (latched)
+        self.t_cut: float | None = None
 
     # ---- parameters
     def set_params(self, **kw) -> None:
@@ -242,6 +260,7 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.deploy.reset()
         self.n_samples = 0
         self.release.reset()
+        self.cut, self.t_cut = False, None
 
     # ---- the control step
     def update(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
@@ -280,16 +299,46 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         self.n_samples += 1
         return F
 
+    @property
+    def armed(self) -> bool:
+        """The release rule may fire: always, except with law ``deployment`` before its last
+        stage has finished."""
+        return self.p["law"] != "deployment" or self.deploy.finished
+
+    @property
+    def extended(self) -> bool:
+        """The answer carries the law's status and the cut (stages or cut_tether set): the
+        command message then has the joints ``cut_tether`` and ``deploy_stage`` too."""
+        return bool(self.p["deploy_stages"]) or self.p["cut_tether"]
+
+    def decide_cut(self, t: float) -> bool:
+        """The tether cut for the sample at t [s]: with ``cut_tether``, at the first sample after
+        the one that carried the release; latched."""
+        if not self.cut and self.p["cut_tether"]:
+            r = self.release
+            if r.released and r.t_decided is not None and t > r.t_decided:
+                self.cut, self.t_cut = True, t
+        return self.cut
+
+    def status(self) -> tuple[float, float, float]:
+        """(deployment stage index, v_ref [m/s], tracking error [m/s]) of the last answer
+        (:meth:`ros_nodes.deployment.Deployment.status`; zeros for the other laws)."""
+        if self.p["law"] != "deployment":
+            return 0.0, 0.0, 0.0
+        return self.deploy.status()
+
     def command(self, t: float, l_S: float, dl_S: float, theta: float, dtheta: float,
                 phi: float = 0.0, dphi: float = 0.0, L_dep: float = 0.0, dL_dep: float = 0.0,
                 theta_P: float = 0.0) -> Command:
         """The answer to the sample at time t [s]: :meth:`update`'s force, the pay-out rate
-        (law ``deployment``; the laws of the paper command the force only, v_reel = 0) and the
+        (law ``deployment``; the laws of the paper command the force only, v_reel = 0), the
         release decision (:class:`ros_nodes.release.ReleaseDecider`: rule ``release_rule`` on
-        the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], latched) as a
+        the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], armed after the
+        deployment law's last stage, latched) and the tether cut (:meth:`decide_cut`) as a
         :class:`Command`."""
         F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)
-        return Command(F, self.v_reel, self.release.decide(t, theta_P, dL_dep))
+        rel = self.release.decide(t, theta_P, dL_dep, self.armed)
+        return Command(F, self.v_reel, rel, self.decide_cut(t))
 
     def filtered(self) -> tuple:
         """Current filter outputs (l_S, dl_S, theta, dtheta, phi, dphi); None before the first sample."""

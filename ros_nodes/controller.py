@@ -65,6 +65,12 @@ def _descriptor(name: str) -> ParameterDescriptor:
                                    description=C.DESCRIPTIONS[name],
                                    additional_constraints="one of: " + ", ".join(C.CHOICES[name]),
                                    read_only=False)
+    if name in C.TEXTS:
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING, description=C.TEXTS[name],
+                                   read_only=False, additional_constraints="YAML or JSON list of stages")
+    if name in C.BOOLS:
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_BOOL, description=C.BOOLS[name],
+                                   read_only=False)
     if name in D.ARRAYS:
         unit, desc = D.ARRAYS[name]
         return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_DOUBLE_ARRAY,
@@ -92,7 +98,7 @@ class TetherController(Node):
             default = C.DEFAULTS[name]
             if name in D.ARRAYS:  # an empty default has no type of its own: declare the type
                 value = list(default) if default else Parameter.Type.DOUBLE_ARRAY
-            elif name in C.CHOICES:
+            elif name in C.CHOICES or name in C.TEXTS or name in C.BOOLS:
                 value = default
             else:
                 value = float(default)
@@ -177,7 +183,12 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
+        c = self.ctrl
+        if c.extended:  # stages or the tether cut: the law's status and the cut travel too
+            answer = cdr.encode_command_status(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release, cmd.cut_tether,
+                                               *c.status())
+        else:
+            answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release)
         self._pub.publish(answer if token is None else cdr.with_run_token(answer, token))
         self.n_answered += 1
 

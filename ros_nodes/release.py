@@ -8,7 +8,9 @@ Rules (``release_rule``):
 * ``time``     release at the first sample with t >= ``release_time`` [s];
 * ``vertical`` release at the first sample where the station-capsule chord has crossed the
   local vertical swinging back (chord angle ``theta_P`` [rad], positive ahead, was > 0 at the
-  previous sample and is <= 0 now) while pay-out has stopped (``dL_dep == 0`` m/s).
+  previous sample and is <= 0 now) while pay-out has stopped (``dL_dep == 0`` m/s) and the
+  rule is armed: with law ``deployment`` only after the law's last stage has finished (the
+  controller passes ``armed``), never during a hold; other laws are always armed.
 
 The inputs come from the joint states: joint ``chord_pitch`` (position ``theta_P`` [rad],
 velocity its rate [rad/s]) and joint ``spool`` (position ``L_dep`` [m], velocity ``dL_dep``
@@ -92,9 +94,10 @@ class ReleaseDecider:
         """True if a sample can release (a rule is set, a hand release is pending, or released)."""
         return self.rule != "never" or self._requested or self.released
 
-    def decide(self, t: float, theta_P: float = 0.0, dL_dep: float = 0.0) -> bool:
+    def decide(self, t: float, theta_P: float = 0.0, dL_dep: float = 0.0, armed: bool = True) -> bool:
         """The release answer for the sample at t [s] (chord angle theta_P [rad], pay-out rate
-        dL_dep [m/s])."""
+        dL_dep [m/s]; ``armed``: the deployment law has finished its stages -- the rule
+        ``vertical`` waits for it, a hand release and the rule ``time`` do not)."""
         if self._t_prev is not None:
             if t == self._t_prev:
                 return self.released
@@ -110,7 +113,7 @@ class ReleaseDecider:
             if rule == "time":
                 rel = t >= self.release_time
             elif rule == "vertical":
-                rel = th_prev is not None and th_prev > 0.0 and theta_P <= 0.0 and dL_dep == 0.0
+                rel = armed and th_prev is not None and th_prev > 0.0 and theta_P <= 0.0 and dL_dep == 0.0
         if rel:
             self.released = True
             self.t_decided = t

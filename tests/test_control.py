@@ -95,9 +95,9 @@ def test_param_ranges_accept_their_bounds_and_refuse_beyond():
     parameter and the valid range), and the defaults are valid."""
     from ros_nodes import deployment as D
 
-    # every parameter is a choice (law, release_rule, deployer), a ranged number, or one of the
-    # deployment law's arrays
-    assert set(C.PARAM_RANGES) | set(C.CHOICES) | set(D.ARRAYS) == set(C.PARAM_NAMES)
+    # every parameter is a choice (law, release_rule, deployer), a ranged number, one of the
+    # deployment law's arrays, its stages text (deploy_stages) or a boolean (cut_tether)
+    assert set(C.PARAM_RANGES) | set(C.CHOICES) | set(D.ARRAYS) | set(C.TEXTS) | set(C.BOOLS) == set(C.PARAM_NAMES)
     C.validate_params(None, **C.DEFAULTS)
     for name, r in C.PARAM_RANGES.items():
         assert r.check(name, r.hi) == r.hi
