@@ -284,7 +284,7 @@ def stages(run: RunData) -> dict | None:
     text = ((cfg.get("deployment") or {}).get("deploy_stages")
             or json.loads(run.metadata.get("deploy_stages", "null") or "null"))
     if text:
-        from ros_nodes.deployment import parse_stages
+        from control.deployment import parse_stages
 
         try:
             kinds = tuple(d["kind"] for d in parse_stages(text))
