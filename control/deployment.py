@@ -38,7 +38,7 @@ today's law). Each stage is one mapping:
   tether paid out faster than the capsule can follow goes slack); ends when ``L - L_dep <= tol_L``;
 * ``{hold: T [s]}`` -- the brake blocked for ``T`` seconds (winch: ``v_reel = 0``, ``F_act = 0``;
   brake: ``F_act = f_max``); ends at the first sample ``>= T`` after the stage began;
-* ``{table: [[t, L], ...], k_L: [1/s], v_pay: [m/s]}`` -- track a (t, L) table, t [s] counted
+* ``{table: [[t, L], ...], k_L: [1/s], v_pay: [m/s], a_stop: [m/s^2]}`` -- track a (t, L) table, t [s] counted
   from the stage's start, ``L`` non-decreasing; then taper onto its last length and end as a
   pay-out stage.
 
@@ -78,7 +78,7 @@ STAGES_PARAM = "deploy_stages"
 STAGES_DESCRIPTION = ("deployment law stages, a YAML/JSON list of {payout: L, v_pay, a_stop} | {hold: T} | "
                       "{table: [[t, L], ...], k_L, v_pay}; empty = the single stage L_target/v_pay/a_stop")
 STAGE_KINDS = ("payout", "hold", "table")
-_STAGE_KEYS = {"payout": {"payout", "v_pay", "a_stop", "a_pay"}, "hold": {"hold"}, "table": {"table", "k_L", "v_pay"}}
+_STAGE_KEYS = {"payout": {"payout", "v_pay", "a_stop", "a_pay"}, "hold": {"hold"}, "table": {"table", "k_L", "v_pay", "a_stop"}}
 
 
 def check_array(name: str, value) -> tuple:

@@ -220,3 +220,120 @@ def test_deployment_scenario_controller_releases_at_the_vertical():
     assert cfg.fmu_overrides()["release_rule"] == "never"
     assert controller_parameters(RunConfig(scenario="deployment", law="deployment",
                                            release_rule="never"))["release_rule"] == "never"
+
+
+# ---- stages (deploy_stages)
+def test_single_payout_stage_equals_the_single_stage_law_bit_for_bit():
+    """[{payout: L_target}] with the law's v_pay/a_stop answers exactly what the law without
+    stages answers (same rate, same stop sample, same hand-over)."""
+    p = dict(v_pay=5.0, a_stop=0.05, L_target=600.0, k1=-2.0, k2=30.0, l_ref=28.0)
+    a = C.WinchController(law="deployment", **p)
+    b = C.WinchController(law="deployment", deploy_stages='[{"payout": 600}]', **p)
+    ra, rb = _fly(a, 100.0, 200.0), _fly(b, 100.0, 200.0)
+    for x, y in zip(ra, rb):
+        assert np.array_equal(x, y)
+    assert a.deploy.t_stop == b.deploy.t_stop and b.deploy.finished
+    assert b.deploy.events[-1][2] == "finished"
+
+
+def test_stages_pay_out_hold_and_pay_out_again_with_a_ramp():
+    """payout 300 m, hold 20 s (v_reel 0, F_act 0), payout 600 m ramped at 0.5 m/s^2: the stage
+    times and lengths follow from the kinematics; the release rule is armed only at the end."""
+    st = "[{payout: 300, v_pay: 5, a_stop: 0.5}, {hold: 20}, {payout: 600, v_pay: 4, a_stop: 0.5, a_pay: 0.5}]"
+    ctrl = C.WinchController(law="deployment", deploy_stages=st, k1=0.0, k2=0.0)
+    t, L, v, F = _fly(ctrl, 100.0, 200.0)
+    ev = ctrl.deploy.events
+    assert [e[1:3] for e in ev] == [(0, "payout"), (1, "hold"), (2, "payout"), (3, "finished")]
+    # stage 1: cruise at 5 m/s, stop taper of 5/0.5 = 10 s (25 m): ends at 35 s + 10 s
+    assert ev[1][0] == pytest.approx((200.0 - 25.0) / 5.0 + 10.0, abs=0.15)  # sampled taper: a little early
+    assert ev[1][3] == pytest.approx(300.0, abs=1e-3)
+    hold = (t >= ev[1][0]) & (t < ev[2][0])
+    assert ev[2][0] - ev[1][0] == pytest.approx(20.0, abs=H + 1e-9)
+    assert np.all(v[hold] == 0.0) and np.all(F[hold] == 0.0) and np.all(L[hold] == L[hold][0])
+    # stage 3 ramps up at a_pay: v = 0.5 (t - t_start) until 4 m/s
+    i3 = int(np.searchsorted(t, ev[2][0]))
+    assert v[i3 + 300] == pytest.approx(0.5 * 3.0, abs=1e-9)
+    assert v[i3 + 1000] == 4.0
+    assert ev[3][3] == pytest.approx(600.0, abs=1e-3) and np.all(L <= 600.0 + 1e-9)
+    armed = np.array([tt >= ev[3][0] for tt in t])
+    assert not armed[t < ev[3][0]].any()
+
+
+def test_vertical_release_waits_for_the_last_stage_never_fires_in_a_hold():
+    """The chord crosses the vertical swinging back during the hold (pay-out stopped): no release;
+    the same crossing after the last stage releases at that sample. A hand release works in the hold."""
+    st = [{"payout": 200.0, "v_pay": 5.0, "a_stop": 1.0}, {"hold": 30.0}]
+
+    def run(hand_at=None):
+        c = C.WinchController(law="deployment", deploy_stages=D.stages_text(st), release_rule="vertical")
+        L, dL, out = 100.0, 0.0, []
+        for k in range(int(100.0 / H)):
+            t = k * H
+            th = 0.1 * math.cos(2 * math.pi * t / 20.0)  # crosses back through 0 at t = 5, 25, 45, ... s
+            if hand_at is not None and abs(t - hand_at) < H / 2:
+                c.release.request()
+            cmd = c.command(t, L / 21, 0.0, 0.0, 0.0, 0.0, 0.0, L, dL, th)
+            out.append((t, cmd.release, c.deploy.stage))
+            L += cmd.v_reel * H
+            dL = cmd.v_reel
+        return c, out
+
+    c, out = run()
+    t_hold, t_end = c.deploy.events[1][0], c.deploy.events[2][0]
+    assert 20.0 < t_hold < 25.0 and t_end == pytest.approx(t_hold + 30.0, abs=1.5 * H)
+    first = next(t for t, rel, _ in out if rel)
+    # crossings back at 25 and 45 s fall in the hold; the first one after it is at 65 s
+    assert first == pytest.approx(65.0, abs=H + 1e-9) and first > t_end
+    c2, out2 = run(hand_at=30.0)
+    assert next(t for t, rel, _ in out2 if rel) == pytest.approx(30.0, abs=H)
+
+
+def test_cut_tether_follows_the_release_by_one_sample():
+    c = C.WinchController(law="passive", release_rule="time", release_time=1.0, cut_tether=True)
+    ans = [(k * H, c.command(k * H, 1.0, 0.0, 0.0, 0.0)) for k in range(200)]
+    t_rel = next(t for t, a in ans if a.release)
+    t_cut = next(t for t, a in ans if a.cut_tether)
+    assert t_rel == pytest.approx(1.0) and t_cut == pytest.approx(1.0 + H)
+    assert all(a.cut_tether for t, a in ans if t >= t_cut)  # latched
+    c = C.WinchController(law="passive", release_rule="time", release_time=1.0)
+    assert not any(c.command(k * H, 1.0, 0.0, 0.0, 0.0).cut_tether for k in range(200))
+
+
+def test_brake_stage_tracks_the_reference_and_reports_the_error():
+    """deployer brake: the brake tension F = F0 + k (dL_dep - v_ref) (never negative) on a spool
+    that a constant tether pull would overspeed; the status reports v_ref and the error."""
+    c = C.WinchController(law="deployment", deployer="brake", deploy_stages='[{"payout": 500, "v_pay": 2}]',
+                          k_brake=5.0, brake_F0=0.0)
+    m, pull, L, dL = 1.0, 3.0, 100.0, 0.0
+    for k in range(int(60.0 / H)):
+        cmd = c.command(k * H, L / 21, 0.0, 0.0, 0.0, 0.0, 0.0, L, dL)
+        assert cmd.F_act >= 0.0 and cmd.v_reel == 0.0
+        dL = max(0.0, dL + (pull - cmd.F_act) / m * H)
+        L += dL * H
+    stage, v_ref, err = c.status()
+    assert stage == 0.0 and v_ref == 2.0
+    assert dL == pytest.approx(2.0 + pull / 5.0, abs=1e-3)  # the P controller's steady offset F = pull
+    assert err == pytest.approx(dL - 2.0, abs=1e-2)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("[{payout: -1}]", "out of range"), ("[{hold: 5, payout: 3}]", "exactly one"),
+    ("[{table: [[0, 10], [5, 8]]}]", "non-decreasing"), ("{payout: 3}", "list of stages"),
+    ("[{payout: 300, speed: 3}]", "unknown keys"), ("[{table: [[0, 10]]}]", "at least 2"),
+    ("[: x", "neither JSON nor YAML")])
+def test_bad_stages_are_refused_with_a_reason(bad, match):
+    with pytest.raises(ValueError, match=match):
+        C.validate_params(None, deploy_stages=bad)
+    c = C.WinchController(law="deployment")
+    with pytest.raises(ValueError):
+        c.set_params(deploy_stages=bad)
+    assert c.params()["deploy_stages"] == ""
+
+
+def test_table_stage_times_count_from_the_stage_start():
+    st = '[{"hold": 10}, {"table": [[0, 100], [10, 150], [20, 150]], "k_L": 0.5, "v_pay": 20, "a_stop": 10}]'
+    c = C.WinchController(law="deployment", deploy_stages=st)
+    t, L, v, _ = _fly(c, 100.0, 40.0)
+    i = int(round(15.0 / H))  # 5 s into the table: L_ref = 125 m
+    assert L[i] == pytest.approx(125.0, abs=0.5)
+    assert c.deploy.finished and abs(L[-1] - 150.0) <= 1e-3
