@@ -146,6 +146,8 @@ class PlantFMU:
         self._F = (c_double * self._n_in)()
         self._vr_release = vr["release"] if "release" in variables else None
         self._release = False
+        self._vr_cut = vr["cut_tether"] if "cut_tether" in variables else None
+        self._cut = False
         self._sens = (c_double * len(SENSOR_NAMES))()
         self._msens = (c_double * len(MISSION_SENSOR_NAMES))()
         self._out = np.zeros(len(self.output_names))
@@ -256,7 +258,8 @@ class PlantFMU:
             raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
         self._h, self._h_ns, self._h_s = h, h_ns, h_ns / 1e9
 
-    def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False) -> bool:
+    def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False,
+             cut_tether: bool = False) -> bool:
         """Hold F_act [N] (and, if the FMU declares them, the pay-out rate ``v_reel`` [m/s] and
         the ``release`` input) over [t, t+h] and advance. False: fmi2Discard (diverged, state
         unchanged).
@@ -278,6 +281,11 @@ class PlantFMU:
             F[1] = v_reel
             if self._vr_release is not None:
                 self._set_release(bool(release))
+        if cut_tether != self._cut:  # the tether cut (latched in the FMU), set when it changes
+            if self._vr_cut is None:
+                raise PlantError("this FMU has no cut_tether input (rebuild it: tether build-fmu)")
+            self._fmu.setBoolean([self._vr_cut], [bool(cut_tether)])
+            self._cut = bool(cut_tether)
         st = self._fSetReal(self._c, self._vr_in, self._n_in, F)
         if st > 1:
             self._fail("fmi2SetReal", st)

@@ -124,12 +124,17 @@ SCENARIOS["yes2"] = dict(
     J_P_xx=0.08, J_P_yy=0.08, J_P_zz=0.08, a_P=0.2,
     deployer="winch", release_rule="vertical",
     incl_orbit=math.radians(63.0), raan_orbit=0.0, u0_orbit=0.0, epoch="2007-09-25T05:00:00Z",
-    _n=20, _t_end=9000.0, _t_end_unit="s", _law="deployment",
+    _n=20, _t_end=9600.0, _t_end_unit="s", _law="deployment",
     _deployment=dict(
         deploy_stages=[{"table": _YES2_STAGE1},
                        {"hold": 240.0},
                        {"payout": 31.7e3, "v_pay": 12.0, "a_stop": 0.02, "a_pay": 0.01}],
         cut_tether=True, v_pay=3.0, a_stop=0.002),
+    # Fotino: 6 kg, 40 cm sphere (A = 0.126 m^2), C_D ~ 1 (hypersonic sphere): beta = m/(C_D A) ~ 48 kg/m^2
+    _entry=dict(beta=48.0),
+    # Monte Carlo 1-sigma defaults of this case: capsule mass 0.3 kg (of 6), ejection 0.1 m/s; the
+    # law's v_pay is only stage 1's rate cap here (the stages carry their own rates): off
+    _sigmas=dict(M_P=0.3, v_pay=0.0),
     _doc="YES2 / Foton-M3: 6 kg capsule on 31.7 km of 0.5 mm Dyneema, stage 1 to 3.5 km in 90 min, "
          "hold, stage 2 fast, release at the vertical, tether cut",
 )

@@ -193,11 +193,211 @@ def make_aim(base: RunConfig, target_perigee: float, executor, **kw) -> Aim:
     return cls(base, target_perigee, executor, **kw)
 
 
+# ------------------------------------------------------------------ landing
+H_INTERFACE = 120.0e3  # m: a release whose perigee is above this does not enter directly
+L_SPAN = 3000.0  # m: the stage-2 end length may move this much from the base's
+T_SPAN = 120.0  # s: the release instant may move this much from the base's
+LAND_FD = (100.0, 2.0)  # m, s: finite-difference steps of (L_end, t_release)
+
+
+class AimLanding:
+    """``tether optimise SCENARIO --target landing=LAT,LON``: tune the last pay-out stage's end
+    length ``L_end`` [m] and the release instant ``t_release`` [s] so that the capsule lands at
+    the target, through the entry propagation (:func:`optimisation.mission.fly` with the entry).
+
+    The base run (the case as given, e.g. ``yes2``: the controller's rule ``vertical``) gives
+    the start: its ``L_end`` and its release instant; every evaluation then releases by the
+    controller's rule ``time`` at ``t_release`` (bounds: ``L_end`` +- :data:`L_SPAN`,
+    ``t_release`` +- :data:`T_SPAN`, never before the base run's last stage ended... for the
+    start; ``L_end`` at most the tether on the spool). A case whose base release has its perigee
+    above the 120 km entry interface cannot land where aimed (a decay, not an entry): refused.
+
+    Method: damped Gauss-Newton on the landing offset ``(down-range, cross-range)`` [m] from the
+    target (azimuthal equidistant about it, :func:`optimisation.mission.down_cross_range`) with
+    forward differences; the base point and its two perturbed runs of an iteration are one
+    executor batch (in parallel on 2 workers). The two variables both move the landing mostly
+    along the ground track (the orbit plane is fixed), so the least-squares step lands on the
+    point of the track nearest the target; the miss distance is reported."""
+
+    NAMES = ("L_end", "t_release")
+
+    def __init__(self, base: RunConfig, target: tuple[float, float], executor, *, maxiter: int = 10,
+                 tol: float = 10.0e3, entry: dict | None = None, progress=None, x0: tuple | None = None):
+        from control import deployment as D
+
+        if base.law != "deployment":
+            raise ValueError(f"a landing target tunes the deployment law's last pay-out; the run's law is {base.law!r}")
+        st = list(base.stages())
+        if not st or not any(d["kind"] == "payout" for d in st):
+            raise ValueError("a landing target needs deployment stages with a pay-out stage (deploy_stages)")
+        self.i_last = max(i for i, d in enumerate(st) if d["kind"] == "payout")
+        self.base, self.ex, self.D = base, executor, D
+        self.lat, self.lon = float(target[0]), float(target[1])
+        self.maxiter, self.tol, self.progress = int(maxiter), float(tol), progress
+        self.entry = dict(entry or {})
+        self.L_max = float(base.plant_values()["L_max"])
+        self.history: list[dict] = []
+        self.runs = 0
+        self.cache: dict = {}
+        self.x0 = tuple(x0) if x0 is not None else None
+        self.nominal = None
+
+    # ---- configurations
+    def stages_with(self, L_end: float) -> str:
+        st = [dict(d) for d in self.base.stages()]
+        st[self.i_last]["L"] = float(L_end)
+        rows = []
+        for d in st:
+            if d["kind"] == "payout":
+                r = {"payout": d["L"]}
+            elif d["kind"] == "hold":
+                r = {"hold": d["T"]}
+            else:
+                r = {"table": [[a, b] for a, b in zip(d["t"], d["Lt"])]}
+            r.update({k: d[k] for k in ("v_pay", "a_stop", "a_pay", "k_L") if k in d})
+            rows.append(r)
+        return self.D.stages_text(rows)
+
+    def config(self, L_end: float, t_release: float | None) -> RunConfig:
+        dep = dict(self.base.deployment, deploy_stages=self.stages_with(L_end))
+        c = replace(self.base, deployment=dep)
+        if t_release is not None:
+            c = replace(c, release_rule="time", release_time=float(t_release),
+                        t_end=max(c.horizon(), math.ceil((t_release + 10.0) / c.step) * c.step))
+        return c.validate()
+
+    def _eval(self, xs: list[tuple]) -> list[dict]:
+        todo = [x for x in xs if x not in self.cache]
+        if todo:
+            items = [mission_item(self.config(*x), entry=self.entry, tag=list(x)) for x in todo]
+            for x, r in zip(todo, self.ex.map(run_mission_item, items)):
+                self.cache[x] = r
+            self.runs += len(todo)
+        return [self.cache[x] for x in xs]
+
+    def offset(self, r: dict) -> np.ndarray | None:
+        """(down-range, cross-range) [m] of a run's landing from the target (None: no landing)."""
+        from optimisation.mission import down_cross_range, landing_heading
+
+        if r["status"] != "ok" or not r["landed"] or r["landing"] is None:
+            return None
+        la = r["landing"]
+        # the reference direction: the flight direction at the landing (down-range along the track)
+        return np.array(down_cross_range(la["lat"], la["lon"], self.lat, self.lon, landing_heading(r)))
+
+    def miss(self, r: dict) -> float:
+        from optimisation.mission import great_circle
+
+        if r["status"] != "ok" or not r["landed"] or r["landing"] is None:
+            return math.inf
+        return 6371.0e3 * great_circle(r["landing"]["lat"], r["landing"]["lon"], self.lat, self.lon)[0]
+
+    # ---- solving
+    def start(self) -> tuple:
+        """Fly the base case (its own release rule): the start point, or ValueError when the
+        case cannot reach a landing target (perigee above the entry interface, not released)."""
+        L0 = self.base.stages()[self.i_last]["L"]
+        # the closed loop alone first: a case that cannot enter is refused before any entry flight
+        r = run_mission_item(mission_item(self.config(L0, None), entry=False))
+        self.runs += 1
+        if r["status"] != "ok" or not r["released"]:
+            raise ValueError(f"{self.base.scenario}: the base run did not release ({r['message']}); no landing to aim")
+        if r["perigee_alt"] > H_INTERFACE:
+            raise ValueError(f"{self.base.scenario} cannot reach a landing target: its release perigee "
+                             f"{r['perigee_alt'] / 1e3:.1f} km is above the {H_INTERFACE / 1e3:g} km entry interface")
+        x0 = (L0, round(r["t_release"] / self.base.step) * self.base.step)
+        self.nominal = self._eval([(L0, None)])[0]
+        return x0
+
+    def _clip(self, x) -> tuple:
+        (L0, t0), h = self.x0, self.base.step
+        L = min(max(x[0], L0 - L_SPAN), min(L0 + L_SPAN, self.L_max))
+        t = min(max(x[1], t0 - T_SPAN), t0 + T_SPAN)
+        return (round(float(L), 3), round(round(float(t) / h) * h, 9))
+
+    def solve(self) -> dict:
+        t_wall = time.perf_counter()
+        if self.x0 is None:
+            self.x0 = self.start()
+        else:
+            self.start()
+        x = self._clip(self.x0)
+        best = None
+        lam = 1e-3
+        for it in range(self.maxiter):
+            pts = [x, self._clip((x[0] + LAND_FD[0], x[1])), self._clip((x[0], x[1] + LAND_FD[1]))]
+            res = self._eval(pts)
+            f0 = self.offset(res[0])
+            miss = self.miss(res[0])
+            h = {"iteration": it, "L_end": x[0], "t_release": x[1], "miss": miss,
+                 "perigee_alt": res[0]["perigee_alt"], "landing": res[0]["landing"]}
+            self.history.append(h)
+            if self.progress:
+                self.progress(h)
+            if best is None or miss < best[1]:
+                best = (x, miss)
+            if f0 is None or miss <= 1.0e3:
+                break
+            J = np.zeros((2, 2))
+            ok = True
+            for j in range(2):
+                fj = self.offset(res[j + 1])
+                dx = pts[j + 1][j] - x[j]
+                if fj is None or dx == 0.0:
+                    ok = False
+                    break
+                J[:, j] = (fj - f0) / dx
+            if not ok:
+                break
+            # damped least squares in scaled variables (1 km, 10 s)
+            S = np.diag([1.0e3, 10.0])
+            Js = J @ S
+            A = Js.T @ Js
+            step = -np.linalg.solve(A + lam * np.trace(A) * np.eye(2), Js.T @ f0)
+            x_new = self._clip(tuple(np.asarray(x) + S @ step))
+            if x_new == x:
+                break
+            x = x_new
+        x_best, miss = best
+        r = self._eval([x_best])[0]
+        return {"target": {"lat": self.lat, "lon": self.lon}, "L_end": x_best[0], "t_release": x_best[1],
+                "start": {"L_end": self.x0[0], "t_release": self.x0[1], "miss": self.miss(self.nominal),
+                          "landing": self.nominal["landing"], "perigee_alt": self.nominal["perigee_alt"]},
+                "miss": miss, "hit": miss <= self.tol, "landing": r["landing"], "perigee_alt": r["perigee_alt"],
+                "iterations": len(self.history), "runs": self.runs, "history": self.history,
+                "variables": list(self.NAMES), "wall": time.perf_counter() - t_wall}
+
+
+def parse_landing(text: str) -> tuple[float, float]:
+    """``landing=LAT,LON`` [deg] -> (lat, lon); ValueError with the reason."""
+    k, _, v = str(text).partition("=")
+    parts = v.split(",")
+    if k.strip() != "landing" or len(parts) != 2:
+        raise ValueError(f"--target {text!r}: expected landing=LAT,LON (degrees)")
+    try:
+        lat, lon = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"--target {text!r}: LAT,LON must be numbers of degrees") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and -90.0 <= lat <= 90.0 and -360.0 <= lon <= 360.0):
+        raise ValueError(f"--target {text!r}: latitude must be in [-90, 90] deg, longitude in [-360, 360] deg")
+    return lat, lon
+
+
+def format_landing(r: dict) -> str:
+    s, la = r["start"], r["landing"] or {}
+    return "\n".join([
+        f"target landing {r['target']['lat']:.4f}, {r['target']['lon']:.4f} deg: landed at "
+        f"{la.get('lat', math.nan):.4f}, {la.get('lon', math.nan):.4f} (miss {r['miss'] / 1e3:.2f} km, "
+        f"{'hit' if r['hit'] else 'NOT hit'}) after {r['iterations']} iterations, {r['runs']} missions, {r['wall']:.1f} s",
+        f"  L_end {s['L_end']:.6g} -> {r['L_end']:.6g} m, t_release {s['t_release']:.6g} -> {r['t_release']:.6g} s; "
+        f"start miss {s['miss'] / 1e3:.1f} km, perigee {s['perigee_alt'] / 1e3:.2f} -> {r['perigee_alt'] / 1e3:.2f} km"])
+
+
 def parse_target(text: str) -> float:
     """``perigee=ALT_KM`` -> the target perigee altitude [m]; ValueError with the reason."""
     k, _, v = str(text).partition("=")
     if k.strip() != "perigee" or not v:
-        raise ValueError(f"--target {text!r}: expected perigee=ALT_KM (landing targets are not supported yet)")
+        raise ValueError(f"--target {text!r}: expected perigee=ALT_KM or landing=LAT,LON")
     try:
         km = float(v)
     except ValueError:

@@ -43,6 +43,7 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     if entry is False:
         return {"config": asdict(cfg), "entry": False, "tag": tag}
     e = dict(ENTRY_DEFAULTS)
+    e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))  # the scenario's capsule (e.g. yes2's beta)
     e.update(entry or {})
     unknown = sorted(set(e) - set(ENTRY_DEFAULTS))
     if unknown:
@@ -63,6 +64,7 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     """
     cfg.validate()
     e = dict(ENTRY_DEFAULTS)
+    e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))
     e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
     plant = plant_for(cfg, plant)

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.config import RunConfig
+from fmu_tether import params as P
 from optimisation.mission import (down_cross_range, landing_heading, mission_item, run_mission_item)
 
 #: name -> (1-sigma default, unit, description)
@@ -80,6 +81,8 @@ def sigmas_for(cfg: RunConfig, sigmas: dict | None = None) -> dict[str, float]:
     """The 1-sigma of every applicable dispersion: defaults, overridden by ``sigmas``."""
     names = applicable(cfg)
     out = {k: DISPERSIONS[k][0] for k in names}
+    # the scenario's own 1-sigma defaults (e.g. yes2: a 6 kg capsule, +-0.3 kg)
+    out.update({k: float(s) for k, s in P.SCENARIOS[cfg.scenario].get("_sigmas", {}).items() if k in names})
     for k, s in (sigmas or {}).items():
         if k not in DISPERSIONS:
             raise ValueError(f"unknown dispersion {k!r}; known: {', '.join(DISPERSIONS)}")

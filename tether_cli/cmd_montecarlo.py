@@ -31,7 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     m.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     m.add_argument("--sigma", action="append", default=[], metavar="NAME=VALUE",
                    help="1-sigma of a dispersion (repeatable)")
-    m.add_argument("--beta", type=float, default=100.0, help="nominal ballistic coefficient [kg/m^2] (default 100)")
+    m.add_argument("--beta", type=float, default=None,
+                   help="nominal ballistic coefficient [kg/m^2] (default: the scenario's, e.g. yes2 48, else 100)")
+    m.add_argument("--aimed", metavar="AIM.json", default=None,
+                   help="fly about an aimed point: the aim.json of tether optimise SCENARIO --target landing=LAT,LON "
+                        "(its last pay-out length and release instant become the nominal)")
     m.add_argument("--atmosphere", default="msis-table", help="entry density model (default msis-table)")
     m.add_argument("--max-days", type=float, default=30.0, help="longest flight to propagate [d] (default 30)")
     x = m.add_mutually_exclusive_group()
@@ -54,16 +58,38 @@ def _sigmas(items: list[str]) -> dict:
     return out
 
 
+def _aimed(cfg, path):
+    """``cfg`` flown at an aim.json's point: its last pay-out stage's end length ``L_end`` and its
+    release instant ``t_release`` (rule time); ValueError naming the file."""
+    import json
+    from pathlib import Path
+
+    from optimisation.aim import AimLanding
+
+    try:
+        doc = json.loads(Path(path).read_text())
+        L_end, t_rel = float(doc["L_end"]), float(doc["t_release"])
+    except OSError as e:
+        raise ValueError(f"--aimed {path}: {e.strerror}") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"--aimed {path}: not an aim.json of a landing target ({e})") from None
+    return AimLanding(cfg, (0.0, 0.0), None).config(L_end, t_rel)
+
+
 def run(args: argparse.Namespace) -> int:
     from optimisation import montecarlo as MC
     from optimisation.executor import make_executor
 
     try:
         cfg = config_from_args(args)
+        if args.aimed:
+            cfg = _aimed(cfg, args.aimed)
         sig = MC.sigmas_for(cfg, _sigmas(args.sigma))
         if args.runs < 2:
             raise ValueError(f"--runs must be >= 2, not {args.runs}")
-        entry = {"beta": args.beta, "atmosphere": args.atmosphere, "max_days": args.max_days}
+        entry = {"atmosphere": args.atmosphere, "max_days": args.max_days}
+        if args.beta is not None:
+            entry["beta"] = args.beta
         check_output_dir(args.output, "-o folder")  # before any run (OutputError: a ValueError)
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError) as e:

@@ -66,11 +66,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="output directory (default optimise_<scenario>)")
     p.add_argument("--no-record", action="store_true", help="skip initial/optimised recordings and the overlay")
     a = p.add_argument_group("aiming the release (optimisation.aim)")
-    a.add_argument("--target", metavar="perigee=ALT_KM", default=None,
+    a.add_argument("--target", metavar="perigee=ALT_KM|landing=LAT,LON", default=None,
                    help="instead of the gains alone: tune the release swing theta_0 and k2/d1 (law deployment: "
                         "the pay-out rate v_pay and stop deceleration a_stop) so that the "
                         "perigee after the release hits ALT_KM, J_L kept low (SLSQP, J_L objective, "
-                        "perigee equality constraint); e.g. tether optimise dynamic_release --target perigee=170")
+                        "perigee equality constraint); e.g. tether optimise dynamic_release --target perigee=170; "
+                        "landing=LAT,LON [deg]: tune the last pay-out stage's end length and the release instant "
+                        "so that the capsule lands there (entry propagation), e.g. tether optimise yes2 "
+                        "--target landing=48.0,66.0")
     a.add_argument("--aim-start", nargs=2, type=float, metavar=("X1", "X2"), default=None,
                    help="start of the aiming: THETA_0 K2N (default: the scenario's theta_0 and k2/d1 = 101.08); "
                         "law deployment: V_PAY A_STOP (default: the law's)")
@@ -92,9 +95,46 @@ def problem_from_args(args) -> O.Problem:
     return prob.check()
 
 
+def run_aim_landing(args) -> int:
+    from optimisation import aim as A
+
+    try:
+        target = A.parse_landing(args.target)
+        base = config_from_args(args)
+        outdir = check_output_dir(Path(args.output or f"optimise_{args.scenario}"), "-o folder")
+        ex = make_executor(workers=args.workers, scheduler=args.scheduler)
+    except (ValueError, RuntimeError, OSError) as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
+        return 2
+
+    def show(h):
+        if not args.quiet:
+            la = h["landing"] or {}
+            print(f"  L_end {h['L_end']:.6g} m, t_release {h['t_release']:.6g} s: landed "
+                  f"{la.get('lat', float('nan')):.4f}, {la.get('lon', float('nan')):.4f}, miss {h['miss'] / 1e3:.2f} km, "
+                  f"perigee {h['perigee_alt'] / 1e3:.2f} km", flush=True)
+
+    try:
+        prob = A.AimLanding(base, target, ex, maxiter=args.maxiter, progress=show)
+        print(f"tether optimise {args.scenario} --target landing={target[0]:g},{target[1]:g} on {ex.describe()}",
+              flush=True)
+        res = prob.solve()
+    except ValueError as e:
+        print(f"tether optimise: {e}", file=sys.stderr)
+        return 2
+    finally:
+        ex.close()
+    print(A.format_landing(res))
+    (outdir / "aim.json").write_text(json.dumps(res, indent=1))
+    print(f"  aim.json  {outdir / 'aim.json'}")
+    return 0 if res["hit"] else 3
+
+
 def run_aim(args) -> int:
     from optimisation import aim as A
 
+    if str(args.target).strip().startswith("landing"):
+        return run_aim_landing(args)
     try:
         target = A.parse_target(args.target)
         base = config_from_args(args)
