@@ -50,7 +50,8 @@ _UNITS = {
     "m": dict(m=1), "m/s": dict(m=1, s=-1), "rad": dict(rad=1), "rad/s": dict(rad=1, s=-1),
     "N": dict(kg=1, m=1, s=-2), "N.s": dict(kg=1, m=1, s=-1), "J": dict(kg=1, m=2, s=-2),
     "J.s": dict(kg=1, m=2, s=-1), "kg": dict(kg=1), "kg/m": dict(kg=1, m=-1), "s": dict(s=1),
-    "kg.m2": dict(kg=1, m=2), "1": dict(),
+    "kg.m2": dict(kg=1, m=2), "1": dict(), "m2": dict(m=2),
+    "sfu": dict(kg=1, s=-2, factor=1.0e-22),  # solar flux unit: 1e-22 W m^-2 Hz^-1
 }
 
 

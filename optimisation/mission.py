@@ -51,7 +51,8 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     return {"config": asdict(cfg), "entry": e, "tag": tag}
 
 
-def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True) -> dict:
+def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True,
+        watch=None) -> dict:
     """Run one mission (module docstring) and return its result as a plain dict.
 
     Keys: ``status`` (ok | not released | diverged | error), ``message``, ``released``,
@@ -60,7 +61,7 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     ``J_E``/``J_L`` [J s] (vibration criteria up to t_state), ``state`` (x_P..vz_P),
     ``entered``/``landed``, ``entry`` (t [s after release], lat/lon [deg], speed_rel [m/s],
     fpa_rel [deg]), ``landing`` (t, lat, lon), ``lifetime_days``, ``lifetime_method``,
-    ``wall_loop``/``wall_entry`` [s].
+    ``wall_loop``/``wall_entry`` [s]. ``watch(plant, controller)``: called after every step.
     """
     cfg.validate()
     e = dict(ENTRY_DEFAULTS)
@@ -71,13 +72,15 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     decider = transport.controller.release
 
     def check():
-        if decider.released:
+        if watch is not None:  # e.g. sampling the plant's outputs (bench/run_yes2.py)
+            watch(plant, transport.controller)
+        if stop_at_release and decider.released:
             raise _Released
 
     t0 = time.perf_counter()
     status, message = "ok", ""
     try:
-        res = run_loop(cfg, plant, transport, check=check if stop_at_release else None)
+        res = run_loop(cfg, plant, transport, check=check if (stop_at_release or watch is not None) else None)
         if res.status != "ok":
             status, message = res.status, res.message
     except _Released:
