@@ -106,7 +106,7 @@ def run_aim_landing(args) -> int:
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError, OSError) as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
     def show(h):
         if not args.quiet:
@@ -122,13 +122,13 @@ def run_aim_landing(args) -> int:
         res = prob.solve()
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         ex.close()
     print(A.format_landing(res))
     (outdir / "aim.json").write_text(json.dumps(res, indent=1))
     print(f"  aim.json  {outdir / 'aim.json'}")
-    return 0 if res["hit"] else 3
+    return EXIT_OK if res["hit"] else EXIT_MISSED
 
 
 def run_aim(args) -> int:
