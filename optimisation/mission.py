@@ -69,10 +69,10 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
     with checkout(cfg, plant) as plant:
-        return _fly(cfg, plant, e, entry, transport, stop_at_release)
+        return _fly(cfg, plant, e, entry, transport, stop_at_release, watch)
 
 
-def _fly(cfg, plant, e, entry, transport, stop_at_release):
+def _fly(cfg, plant, e, entry, transport, stop_at_release, watch=None):
     decider = transport.controller.release
 
     def check():
