@@ -99,6 +99,7 @@ def test_cut_waits_for_the_release_then_the_station_flies_free():
     _, _, (x0u, v0u), (x1u, _) = run(False)
     ref_u = solve_ivp(kepler, (30.0, 230.0), np.concatenate([x0u, v0u]), method="DOP853", rtol=1e-12, atol=1e-6)
     err_uncut = np.linalg.norm(x1u - ref_u.y[:3, -1])
+    print(f"cut: station vs two-body after 200 s {err_cut:.3g} m (uncut {err_uncut:.3g} m)")
     assert err_cut < 1e-3
     assert err_uncut > 20 * err_cut
 
@@ -137,11 +138,13 @@ def test_station_orbit_decay_matches_a_point_mass_propagation():
 
     da_plant = sma(X0, V0) - sma(X1, V1)
     da_ref = sma(R @ X0, R @ V0) - sma(ref.y[:3, -1], ref.y[3:, -1])
-    assert da_ref > 100.0  # the case decays measurably (~280 m)
+    print(f"decay: semi-major axis loss plant {da_plant:.5g} m, scipy {da_ref:.5g} m ({da_plant / da_ref - 1:+.2e})")
+    assert da_ref > 100.0  # the case decays measurably (~510 m)
     assert da_plant == pytest.approx(da_ref, rel=0.01)
     # the work lost to drag is the system's orbital energy loss (to the elastic/kinetic wiggles)
     dE_orb = M * MU_EARTH / 2 * (1 / sma(X1, V1) - 1 / sma(X0, V0))
     m.refresh_outputs()
+    print(f"decay: W_aero {m.out[O['W_aero']]:.5g} J, orbital energy loss {dE_orb:.5g} J")
     assert m.out[O["W_aero"]] == pytest.approx(dE_orb, rel=0.01)
 
 
@@ -209,9 +212,11 @@ def test_j2_nodal_regression_and_perigee_drift(e):
     assert len(s) >= 6
     dW, dw = _secular(values)
     slope_W = np.polyfit(s[:, 0], np.unwrap(s[:, 1]), 1)[0]
+    slope_w = np.polyfit(s[:, 0], np.unwrap(s[:, 2]), 1)[0]
+    print(f"J2 e={e}: node {slope_W:.5g} rad/s vs {dW:.5g} ({slope_W / dW - 1:+.2e}); "
+          f"perigee {slope_w:.5g} vs {dw:.5g} ({slope_w / dw - 1:+.2e})")
     assert slope_W == pytest.approx(dW, rel=0.01)
     if e > 0:
-        slope_w = np.polyfit(s[:, 0], np.unwrap(s[:, 2]), 1)[0]
         assert slope_w == pytest.approx(dw, rel=0.01)
 
 
@@ -222,7 +227,7 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
     rod's libration under the eccentric forcing, (1 + e cos nu) th'' - 2 e sin nu (1 + th') +
     3 sin th cos th = 0 (th about the orbit normal, so th = -theta_P), within 2 % of its swing."""
     e = 0.05
-    values = dict(P.scenario_values("backswing"), **LONE, M_S=1.0e5, EA_T=500.0, h_orbit=400.0e3,
+    values = dict(P.scenario_values("backswing"), **dict(LONE, M_S=1.0e5, EA_T=500.0), h_orbit=400.0e3,
                   e_orbit=e, nu0_orbit=0.0)
     m = TetherModel(values, 2)
     r_p = R_EARTH + 400.0e3
@@ -235,14 +240,15 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
         assert m.advance(h, 0.0)
         m.refresh_outputs()
         Mn = nmean * m.time
-        E = fsolve(lambda E: E - e * math.sin(E) - Mn, Mn)[0]
+        E = Mn
+        for _ in range(30):  # Kepler's equation by Newton's method
+            E -= (E - e * math.sin(E) - Mn) / (1.0 - e * math.cos(E))
         r_kep = a * (1 - e * math.cos(E))
         nu = 2 * math.atan2(math.sqrt(1 + e) * math.sin(E / 2), math.sqrt(1 - e) * math.cos(E / 2))
         r_err.append(np.linalg.norm(station(m)[0]) - r_kep)
         ts.append(m.time)
         nus.append(nu)
         ths.append(-m.out[O["theta_P"]])
-    assert np.max(np.abs(r_err)) < 1.0
     nus = np.unwrap(nus)
 
     def rod(nu, s):
@@ -252,6 +258,9 @@ def test_eccentric_orbit_follows_kepler_and_librates_like_a_rigid_rod():
     ref = solve_ivp(rod, (0.0, nus[-1]), [0.0, 0.0], t_eval=nus, rtol=1e-10, atol=1e-12)
     ths = np.array(ths)
     swing = np.max(np.abs(ref.y[0]))
+    print(f"eccentric: max |r - r_Kepler| {np.max(np.abs(r_err)):.3g} m; libration swing {swing:.4g} rad, "
+          f"max |th - th_rod| {np.max(np.abs(ths - ref.y[0])):.3g} rad")
+    assert np.max(np.abs(r_err)) < 1.0
     assert swing > 0.05  # the forcing drives a real libration
     assert np.max(np.abs(ths - ref.y[0])) < 0.02 * swing
 
@@ -313,26 +322,93 @@ def test_drag_lag_of_a_hanging_tether_matches_a_quasi_static_string():
         assert m.advance(10.0, 0.0)
         m.refresh_outputs()
         ths.append(m.out[O["theta_P"]])
+    print(f"drag lag: plant mean chord angle {np.mean(ths):.5g} rad, string {th_ref:.5g} rad "
+          f"({np.mean(ths) / th_ref - 1:+.2e})")
     assert np.mean(ths) == pytest.approx(th_ref, rel=0.05)
 
 
 # ------------------------------------------------------------------ energy balance with drag
-def test_energy_balance_closes_with_drag_and_j2():
-    """Back-swing at 300 km with J2, the exponential atmosphere on tether, station and capsule
-    and a winch force: E - E0 = W_act + W_reel - W_diss - W_aero + E_paid to 1e-3 of peak W_T,
-    while the drag work is many times that."""
-    values = dict(P.scenario_values("backswing"), h_orbit=300.0e3, gravity="j2", atmosphere="exponential",
-                  CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
-    m = TetherModel(values, 20)
+@pytest.mark.parametrize("case", ["stationkeeping", "deployment"])
+def test_energy_balance_closes_with_drag_and_j2(case):
+    """At 300 km with J2 and the exponential atmosphere on tether, station and capsule:
+    E - E0 = W_act - W_diss - W_reel + E_paid - W_aero to 1e-3 of peak W_T, while the drag
+    work is many times that. ``stationkeeping`` (n = 50, as the vacuum balance test of
+    test_fmu_physics): a winch force at fixed length, 600 s; ``deployment``: paying out at
+    8 m/s from 5 km for 300 s with a lightly damped tether (D_T = 100 N s: RK4 steps; the
+    stabilised RKC2 steps of the overdamped short tether close the balance only to ~1e-3 of
+    E_paid, vacuum or not, docs/model.md), the J2 potential riding in E_paid; the tether pays
+    out nearly slack (peak W_T ~ 2 J), so there the bound is 1e-3 of |E_paid|."""
+    over = dict(h_orbit=300.0e3, gravity="j2", atmosphere="exponential", CdA_S=10.0, CdA_P=0.5, d_T=2.0e-3)
+    if case == "deployment":
+        over.update(L_T=5.0e3, D_T=100.0)
+    values = dict(P.scenario_values(case), **over)
+    m = TetherModel(values, 50 if case == "stationkeeping" else 20)
     m.refresh_outputs()
     E0 = m.out[O["E_mech"]]
     W_T = 0.0
     worst = 0.0
-    for k in range(300):
-        assert m.advance(1.0, 30.0 * math.sin(0.02 * k))
+    for k in range(600 if case == "stationkeeping" else 300):
+        if case == "stationkeeping":
+            assert m.advance(1.0, 50.0 * math.sin(0.05 * k))
+        else:
+            assert m.advance(1.0, 0.0, None, 8.0)
         o = m.refresh_outputs()
         W_T = max(W_T, o[O["W_T"]])
-        bal = (o[O["E_mech"]] - E0) - (o[O["W_act"]] + o[O["W_reel"]] - o[O["W_diss"]] - o[O["W_aero"]] + o[O["E_paid"]])
+        bal = (o[O["E_mech"]] - E0) - (o[O["W_act"]] - o[O["W_diss"]] - o[O["W_reel"]] + o[O["E_paid"]] - o[O["W_aero"]])
         worst = max(worst, abs(bal))
-    assert m.out[O["W_aero"]] > 50 * W_T
-    assert worst < 1e-3 * W_T
+    assert m.out[O["W_aero"]] > 10 * W_T
+    scale = W_T
+    if case == "deployment":  # a slack pay-out: W_T stays ~1 J; the energy through it is E_paid
+        assert m.out[O["L_dep"]] > 7000.0 and abs(m.out[O["E_paid"]]) > 100 * W_T
+        scale = abs(m.out[O["E_paid"]])
+    print(f"{case}: balance {worst:.3g} J, peak W_T {W_T:.4g} J, E_paid {m.out[O['E_paid']]:.4g} J, "
+          f"W_aero {m.out[O['W_aero']]:.4g} J")
+    assert worst < 1e-3 * scale
+
+
+# ------------------------------------------------------------------ the entry and the analysis
+def test_the_entry_takes_the_plants_environment():
+    from analysis.entry import plant_environment
+
+    assert plant_environment({"gravity": "kepler", "atmosphere": "none"}) == {}  # today's entry
+    env = plant_environment({"gravity": "j2", "atmosphere": "msis", "density_scale": "1.3", "F107": 200.0,
+                             "F107a": 180.0, "Ap": 4.0})
+    assert env == {"j2": True, "atmosphere": "msis-table", "density_scale": 1.3, "f107": 200.0, "f107a": 180.0,
+                   "ap": 4.0}
+    assert plant_environment({"gravity": "kepler", "atmosphere": "exponential"}) == {"j2": False,
+                                                                                       "atmosphere": "exponential"}
+
+
+# ------------------------------------------------------------------ through the FMU (fmpy)
+def test_fmu_cut_tether_input_and_tether_cut_output():
+    """The real FMU: cut_tether set before the release waits; the release at 3 s, the cut at
+    the next step: tether_cut 0 -> 1, T_S 0 and the spool stopped from then on."""
+    from fmu_tether.host import PlantFMU, ensure_fmu
+
+    with PlantFMU(ensure_fmu(20), "static_release", {"release_time": 3.0}) as plant:
+        rows = []
+        for k in range(8):
+            assert plant.step(0.0, 1.0, 0.0, False, k >= 1)
+            rows.append(plant.scalars())
+    rows = np.array(rows)
+    assert list(rows[:, O["released"]]) == [0, 0, 1, 1, 1, 1, 1, 1]
+    assert list(rows[:, O["tether_cut"]]) == [0, 0, 0, 1, 1, 1, 1, 1]
+    assert np.all(rows[3:, O["T_S"]] == 0.0) and np.all(rows[:2, O["T_S"]] > 1.0)
+
+
+@pytest.mark.parametrize("name, value, text", [
+    ("e_orbit", "0.95", "invalid parameter e_orbit = 0.95: valid range [0, 0.9) 1"),
+    ("gravity", "j3", "invalid parameter gravity = 'j3': must be one of kepler, j2"),
+])
+def test_fmpy_names_a_bad_environment_parameter(name, value, text, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from fmu_tether.host import ensure_fmu
+
+    fmpy = Path(sys.executable).parent / "fmpy"
+    r = subprocess.run([str(fmpy), "simulate", str(ensure_fmu(20)), "--start-values", name, value,
+                        "--stop-time", "1"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert r.returncode != 0
+    assert text in r.stderr
