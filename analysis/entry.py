@@ -28,7 +28,8 @@ from orbit.twobody import mean_elements, orbit_summary
 
 __all__ = [
     "EntryError", "EntryInterface", "Landing", "EntryReport", "EntryResult", "entry_from_state", "ReleaseCase",
-    "release_from_outputs", "plant_environment", "format_report", "plot_entry",
+    "release_from_outputs", "plant_environment", "format_report", "plot_entry", "entry_figures", "entry_case",
+    "read_release_recording", "parse_state",
     # the settings' defaults (from the orbit package), for the command line and the mission
     "ATMOSPHERES", "DEFAULT_AP", "DEFAULT_F107", "DEFAULT_F107A", "DEFAULT_BETA", "DEFAULT_MAX_DAYS",
     "DEFAULT_EPOCH", "DEFAULT_INCL", "DEFAULT_RAAN", "DEFAULT_U0", "H_ENTRY",
@@ -296,14 +297,13 @@ def format_report(rep: EntryReport) -> str:
     return "\n".join(lines)
 
 
-def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
-    """``<stem>_ground_track.png`` (longitude/latitude, the entry interface and landing marked) and
-    ``<stem>_altitude.png`` (geodetic altitude vs time) in ``outdir``; returns the paths."""
+def entry_figures(result: EntryResult) -> list:
+    """The figures of :func:`plot_entry` as ``[(suffix, Figure)]`` (``ground_track``: longitude /
+    latitude with the entry interface and landing marked; ``altitude``: geodetic altitude vs
+    time), drawn with matplotlib's object API (no pyplot state: safe in notebooks and workers)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
     tr, rep = result.trajectory, result.report
     lon = np.array(tr.lon, float)
     jumps = np.flatnonzero(np.abs(np.diff(lon)) > 180.0)
@@ -324,8 +324,6 @@ def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
     ax.set_title("capsule ground track (WGS84)")
     ax.grid(True, lw=0.3)
     ax.legend(loc="lower left", fontsize=8)
-    p1 = out / f"{stem}_ground_track.png"
-    fig.savefig(p1, dpi=110)
     fig2 = Figure(figsize=(9, 4.2))
     FigureCanvasAgg(fig2)
     ax2 = fig2.add_subplot(1, 1, 1)
@@ -338,6 +336,128 @@ def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
     ax2.set_title("capsule altitude profile")
     ax2.grid(True, lw=0.3)
     ax2.legend(fontsize=8)
-    p2 = out / f"{stem}_altitude.png"
-    fig2.savefig(p2, dpi=110)
-    return [p1, p2]
+    return [("ground_track", fig), ("altitude", fig2)]
+
+
+def plot_entry(result: EntryResult, outdir, stem: str = "entry") -> list[Path]:
+    """``<stem>_ground_track.png`` and ``<stem>_altitude.png`` (:func:`entry_figures`) in
+    ``outdir``; returns the paths."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for suffix, fig in entry_figures(result):
+        p = out / f"{stem}_{suffix}.png"
+        fig.savefig(p, dpi=110)
+        paths.append(p)
+    return paths
+
+
+# ---------------------------------------------------------------------------- the tether entry command's case
+OUTPUTS_TOPIC = "/tether/plant/outputs"
+
+
+def read_release_recording(path, problems: list | None = None) -> tuple[dict, dict]:
+    """(plant outputs ``{name: array}``, plant parameters) of a recording, via the project's reader
+    (the placement ``incl_orbit``, ``raan_orbit``, ``u0_orbit``, ``epoch`` from its metadata where the
+    parameters lack them); :class:`EntryError` naming the file otherwise. Only the plant outputs
+    are read, decoded while read (``stream=True``). ``problems``: a list that gets one line per
+    thing the recording's samples say against its metadata (truncated, another step, NaN
+    outputs: :func:`analysis.report.recording_problems`) and the reader's warnings."""
+    import json
+
+    from msgs_conv.reader import RecordingError, read_recording
+
+    p = Path(path)
+    if not p.is_file():
+        raise EntryError(f"{p}: no such file")
+    try:
+        rec = read_recording(p, topics=(OUTPUTS_TOPIC,), stream=True)
+        outputs = rec.series(OUTPUTS_TOPIC)
+    except (RecordingError, KeyError, OSError, ValueError, EOFError) as e:
+        raise EntryError(f"{p}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    md = dict(rec.metadata or {})
+    params = {}
+    try:
+        params.update(json.loads(md.get("plant_params", "{}")))
+    except (TypeError, ValueError):
+        pass
+    for k in ("incl_orbit", "raan_orbit", "u0_orbit", "epoch"):
+        if k in md:
+            params.setdefault(k, md[k])
+    if problems is not None:
+        from analysis.report import recording_problems
+
+        found = [w.split(": ", 1)[1] if w.startswith(str(p)) else w for w in rec.warnings]
+        found += recording_problems(outputs, md, None, rec.complete)
+        problems += [f"{p}: {w}" for w in found]
+    return outputs, params
+
+
+def parse_state(state) -> tuple[list, list]:
+    """``x,y,z,vx,vy,vz`` [m, m/s] (a comma-separated string or six numbers) -> (r, v);
+    :class:`EntryError` unless six finite numbers."""
+    text = state if isinstance(state, str) else ",".join(repr(v) for v in state)
+    try:
+        vals = [float(v) for v in text.replace(" ", "").split(",")]
+    except (TypeError, ValueError):
+        raise EntryError(f"--state {text!r}: six comma-separated numbers x,y,z,vx,vy,vz [m, m/s]") from None
+    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
+        raise EntryError(f"--state {text!r}: six finite comma-separated numbers x,y,z,vx,vy,vz [m, m/s]")
+    return vals[:3], vals[3:]
+
+
+def entry_case(recording=None, *, state=None, t_state: float = 0.0, incl: float | None = None,
+               raan: float | None = None, u0: float | None = None, epoch: str | None = None,
+               beta: float = DEFAULT_BETA, atmosphere: str | None = None, f107: float | None = None,
+               f107a: float | None = None, ap: float | None = None, density_scale: float | None = None,
+               j2: bool | None = None, max_days: float = DEFAULT_MAX_DAYS) -> EntryResult:
+    """What ``tether entry`` computes: the capsule's entry and landing from a ``recording`` (the
+    first sample with ``released`` true, the placement from its parameters) or from ``state``
+    (x, y, z, vx, vy, vz in N [m, m/s] at plant time ``t_state`` [s]). ``incl``, ``raan``, ``u0``
+    [deg] and ``epoch`` (ISO 8601 UTC) override the placement; the flight options are those of
+    :func:`entry_from_state`; those left None come from the recording plant's environment if it had
+    one (:func:`plant_environment`), else the entry's defaults (msis-table, F10.7 150, 150, Ap 15,
+    density factor 1, J2). :class:`EntryError` with the command's one-line message on bad input;
+    the report's ``warnings`` name the placement defaults used."""
+    if (recording is None) == (state is None):
+        raise EntryError("give either a recording REC.mcap or --state x,y,z,vx,vy,vz")
+    if atmosphere is not None and atmosphere not in ATMOSPHERES:
+        raise EntryError(f"atmosphere must be one of {', '.join(ATMOSPHERES)}, not {atmosphere!r}")
+    warns: list[str] = []
+    place = {"incl": DEFAULT_INCL, "raan": DEFAULT_RAAN, "u0": DEFAULT_U0, "epoch": DEFAULT_EPOCH}
+    if recording is not None:
+        problems: list[str] = []
+        outputs, params = read_release_recording(recording, problems)
+        warns += problems
+        try:
+            case = release_from_outputs(outputs, params)
+        except EntryError as e:
+            cut = sorted((w for w in problems if "truncated" in w or "incomplete" in w),
+                         key=lambda w: "truncated: " not in w)
+            if cut:  # say why: the release may be in the part that is missing
+                raise EntryError(f"{e}; but the recording is cut short ({cut[0].split(': ', 1)[-1]})") from None
+            raise
+        r, v, t_rel, t_st = case.r_N, case.v_N, case.t_release, case.t_state
+        place.update(incl=case.incl, raan=case.raan, u0=case.u0, epoch=case.epoch)
+        if case.defaults_used:
+            warns.append(f"the recording lacks {', '.join(case.defaults_used)}: using the defaults")
+    else:
+        r, v = parse_state(state)
+        t_rel = t_st = float(t_state)
+    for name, deg in (("incl", incl), ("raan", raan), ("u0", u0)):
+        if deg is not None:
+            place[name] = math.radians(deg)
+    if epoch is not None:
+        place["epoch"] = epoch
+    env = {"atmosphere": "msis-table", "f107": DEFAULT_F107, "f107a": DEFAULT_F107A, "ap": DEFAULT_AP,
+           "density_scale": 1.0, "j2": True}
+    if recording is not None:  # the tethered phase's environment (explicit options win)
+        env.update(plant_environment(params))
+    for key, val in (("atmosphere", atmosphere), ("f107", f107), ("f107a", f107a), ("ap", ap),
+                     ("density_scale", density_scale), ("j2", j2)):
+        if val is not None:
+            env[key] = val
+    return entry_from_state(r, v, t_release=t_rel, t_state=t_st, incl=place["incl"], raan=place["raan"],
+                            u0=place["u0"], epoch=place["epoch"], beta=beta, atmosphere=env["atmosphere"],
+                            f107=env["f107"], f107a=env["f107a"], ap=env["ap"], density_scale=env["density_scale"],
+                            j2=bool(env["j2"]), max_days=max_days, warnings=warns)

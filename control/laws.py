@@ -335,9 +335,13 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         release decision (:class:`control.release.ReleaseDecider`: rule ``release_rule`` on
         the chord angle theta_P [rad] and the pay-out rate dL_dep [m/s], armed after the
         deployment law's last stage, latched) and the tether cut (:meth:`decide_cut`) as a
-        :class:`Command`."""
+        :class:`Command`. From the release on the spool holds (``v_reel = 0``): a release
+        during the pay-out stops the pay-out there (the capsule is gone; the deployment law
+        would otherwise go on paying out towards L_target)."""
         F = self.update(t, l_S, dl_S, theta, dtheta, phi, dphi, L_dep, dL_dep)
         rel = self.release.decide(t, theta_P, dL_dep, self.armed)
+        if rel:
+            self.v_reel = 0.0
         return Command(F, self.v_reel, rel, self.decide_cut(t))
 
     def filtered(self) -> tuple:

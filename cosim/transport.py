@@ -71,7 +71,10 @@ class InProcess(Transport):
         c = self.controller
         t = stamp * 1e-9
         F = self._update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-        return _new_tuple(Command, (F, c.v_reel, c.release.decide(t, s[9], s[8], c.armed), c.decide_cut(t)))
+        rel = c.release.decide(t, s[9], s[8], c.armed)
+        if rel:  # the spool holds from the release on (as WinchController.command)
+            c.v_reel = 0.0
+        return _new_tuple(Command, (F, c.v_reel, rel, c.decide_cut(t)))
 
     def bind(self, plant):
         c, update, new, cls = self.controller, self._update, _new_tuple, Command
@@ -92,7 +95,10 @@ class InProcess(Transport):
             s = msensors()
             t = stamp * 1e-9
             F = update(t, s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8])
-            return new(cls, (F, c.v_reel, decide(t, s[9], s[8], c.armed), cut(t)))
+            rel = decide(t, s[9], s[8], c.armed)
+            if rel:  # the spool holds from the release on (as WinchController.command)
+                c.v_reel = 0.0
+            return new(cls, (F, c.v_reel, rel, cut(t)))
 
         return answer_mission
 

@@ -91,6 +91,9 @@ def run(args: argparse.Namespace) -> int:
         entry = {"atmosphere": args.atmosphere, "max_days": args.max_days}
         if args.beta is not None:
             entry["beta"] = args.beta
+        from optimisation.mission import check_entry
+
+        check_entry(entry)  # as tether entry refuses them: before any run
         check_output_dir(args.output, "-o folder")  # before any run (OutputError: a ValueError)
         ex = make_executor(workers=args.workers, scheduler=args.scheduler)
     except (ValueError, RuntimeError) as e:

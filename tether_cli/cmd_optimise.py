@@ -85,15 +85,9 @@ def problem_from_args(args) -> optim.Problem:
     for flag in ("k1", "k2", "k1n", "k2n"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag} is not used by optimise: give the start gains with --start K1N K2N")
-    base = config_from_args(args)
-    b = args.bounds
-    prob = optim.Problem(base=base, criterion=args.criterion, start=tuple(args.start), bounds=((b[0], b[1]), (b[2], b[3])),
-                     scale=tuple(args.scale), fd_step=args.fd_step, fd=args.fd, maxiter=args.maxiter, ftol=args.ftol)
-    if args.robust:
-        prob.cases = optim.robust_cases(base)
-    if args.maxiter < 1:
-        raise ValueError("--maxiter must be >= 1")
-    return prob.check()
+    return optim.make_problem(config_from_args(args), criterion=args.criterion, start=args.start,
+                              bounds=args.bounds, scale=args.scale, fd_step=args.fd_step, fd=args.fd,
+                              maxiter=args.maxiter, ftol=args.ftol, robust=args.robust)
 
 
 def run_aim_landing(args) -> int:

@@ -26,8 +26,16 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``tether CMD: error: ... (tether CMD --help)``, EXIT_USAGE
+    (the usage block stays in ``--help``)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="tether",
         description="tether-sim: tethered satellite system plant (FMU), ROS 2 winch control, "
         "MCAP recordings, analysis and gain optimisation.",
