@@ -135,12 +135,13 @@ def load_run(path, label: str | None = None) -> RunData:
     if not p.is_file():
         raise AnalysisError(f"{p}: not a file")
     try:
-        # the topics analysed and those whose sample order is checked, decoded while read
-        # (memory: the decoded arrays, not the message bytes)
-        want = (OUTPUTS_TOPIC, BEADS_TOPIC, *ORDERED_TOPICS)
+        # the topics analysed (the commands for the deployment law's stages) and those whose
+        # sample order is checked, decoded while read (memory: the decoded arrays, not the
+        # message bytes)
+        want = (OUTPUTS_TOPIC, BEADS_TOPIC, COMMAND_TOPIC, *ORDERED_TOPICS)
         rec = read_recording(p, topics=[t for t in dict.fromkeys(want)
                                         if t in read_recording(p, topics=()).topics], stream=True,
-                             times_only=[t for t in ORDERED_TOPICS if t != OUTPUTS_TOPIC])
+                             times_only=[t for t in ORDERED_TOPICS if t not in (OUTPUTS_TOPIC, COMMAND_TOPIC)])
     except RecordingError as e:  # its message names the file
         raise AnalysisError(str(e).splitlines()[0]) from None
     except (OSError, ValueError, EOFError) as e:
