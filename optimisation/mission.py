@@ -43,6 +43,7 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     if entry is False:
         return {"config": asdict(cfg), "entry": False, "tag": tag}
     e = dict(ENTRY_DEFAULTS)
+    e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))  # the scenario's capsule (e.g. yes2's beta)
     e.update(entry or {})
     unknown = sorted(set(e) - set(ENTRY_DEFAULTS))
     if unknown:
@@ -67,7 +68,8 @@ def check_entry(e: dict) -> dict:
     return e
 
 
-def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True) -> dict:
+def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True,
+        watch=None) -> dict:
     """Run one mission (module docstring) and return its result as a plain dict.
 
     Keys: ``status`` (ok | not released | diverged | error), ``message``, ``released``,
@@ -76,27 +78,30 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     ``J_E``/``J_L`` [J s] (vibration criteria up to t_state), ``state`` (x_P..vz_P),
     ``entered``/``landed``, ``entry`` (t [s after release], lat/lon [deg], speed_rel [m/s],
     fpa_rel [deg]), ``landing`` (t, lat, lon), ``lifetime_days``, ``lifetime_method``,
-    ``wall_loop``/``wall_entry`` [s].
+    ``wall_loop``/``wall_entry`` [s]. ``watch(plant, controller)``: called after every step.
     """
     cfg.validate()
     e = dict(ENTRY_DEFAULTS)
+    e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))
     e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
     with checkout(cfg, plant) as plant:
-        return _fly(cfg, plant, e, entry, transport, stop_at_release)
+        return _fly(cfg, plant, e, entry, transport, stop_at_release, watch)
 
 
-def _fly(cfg, plant, e, entry, transport, stop_at_release):
+def _fly(cfg, plant, e, entry, transport, stop_at_release, watch=None):
     decider = transport.controller.release
 
     def check():
-        if decider.released:
+        if watch is not None:  # e.g. sampling the plant's outputs (bench/run_yes2.py)
+            watch(plant, transport.controller)
+        if stop_at_release and decider.released:
             raise _Released
 
     t0 = time.perf_counter()
     status, message = "ok", ""
     try:
-        res = run_loop(cfg, plant, transport, check=check if stop_at_release else None)
+        res = run_loop(cfg, plant, transport, check=check if (stop_at_release or watch is not None) else None)
         if res.status != "ok":
             status, message = res.status, res.message
     except _Released:

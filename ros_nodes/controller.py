@@ -76,6 +76,12 @@ def _descriptor(name: str) -> ParameterDescriptor:
                                    description=C.DESCRIPTIONS[name],
                                    additional_constraints="one of: " + ", ".join(C.CHOICES[name]),
                                    read_only=False)
+    if name in C.TEXTS:
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING, description=C.TEXTS[name],
+                                   read_only=False, additional_constraints="YAML or JSON list of stages")
+    if name in C.BOOLS:
+        return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_BOOL, description=C.BOOLS[name],
+                                   read_only=False)
     if name in D.ARRAYS:
         unit, desc = D.ARRAYS[name]
         return ParameterDescriptor(name=name, type=ParameterType.PARAMETER_DOUBLE_ARRAY,
@@ -118,7 +124,7 @@ class TetherController(Node):
                 value = list(default) if default else Parameter.Type.DOUBLE_ARRAY
                 if not default and name not in overrides:
                     empty.append(name)
-            elif name in C.CHOICES:
+            elif name in C.CHOICES or name in C.TEXTS or name in C.BOOLS:
                 value = default
             else:
                 value = float(default)
@@ -267,7 +273,13 @@ class TetherController(Node):
         except ValueError as e:  # CdrError (a foreign or broken message) or a non-finite sample
             self.get_logger().error(f"joint-state sample not answered: {e}")
             return
-        if cmd.release:  # by hand or by the rule: the answer says which (release joint position 2 or 1)
+        c = self.ctrl
+        if c.extended:  # stages or the tether cut: the law's status and the cut travel too
+            if cmd.release:
+                self._release_answer(stamp_ns, cmd)  # says who released, once
+            answer = cdr.encode_command_status(stamp_ns, cmd.F_act, cmd.v_reel, cmd.release, cmd.cut_tether,
+                                               *c.status(), by_service=c.release.by == "service")
+        elif cmd.release:  # by hand or by the rule: the answer says which (release joint position 2 or 1)
             answer = self._release_answer(stamp_ns, cmd)
         else:
             answer = cdr.encode_command(stamp_ns, cmd.F_act, cmd.v_reel, False)
