@@ -38,6 +38,22 @@ MAX_DPI = 1000
 MAX_FPS = 240.0
 MAX_SIDE_PX = 8192
 MAX_PIXELS = 40_000_000
+
+
+def picture_problem(dpi: int, fps: float, size: tuple[float, float]) -> str | None:
+    """Why frames of ``size`` (W, H) [in] at ``dpi`` and ``fps`` cannot make a video, in the
+    words of ``tether animate``'s options, or None (checked before the recording is read)."""
+    if not (10 <= dpi <= MAX_DPI):
+        return f"--dpi must be in [10, {MAX_DPI}] (got {dpi})"
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        return f"--fps must be a number in (0, {MAX_FPS:g}] (got {fps:g})"
+    w, h = size[0] * dpi, size[1] * dpi
+    if max(w, h) > MAX_SIDE_PX or w * h > MAX_PIXELS:
+        return (f"--size {size[0]:g}x{size[1]:g} at --dpi {dpi} is {w:.0f}x{h:.0f} px; at most "
+                f"{MAX_SIDE_PX} px a side and {MAX_PIXELS / 1e6:g} Mpx a frame")
+    if w < 64 or h < 64:
+        return f"--size {size[0]:g}x{size[1]:g} at --dpi {dpi} is {w:.0f}x{h:.0f} px; at least 64 px a side"
+    return None
 #: at most this many frames (30 min of video at 20 fps); more bead samples are thinned (``every``
 #: raised) with a warning
 MAX_FRAMES = 36_000

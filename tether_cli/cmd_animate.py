@@ -4,7 +4,6 @@ Bad input is a one-line error and exit code 2."""
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from cosim.exitcodes import EXIT_OK, EXIT_USAGE
@@ -21,23 +20,6 @@ def _size(text: str) -> tuple[float, float]:
 
 
 MAX_INCHES = 100.0
-
-
-def _check_picture(args) -> str | None:
-    """Why the frame options cannot make a video, or None (before the recording is read)."""
-    from analysis.animate import MAX_DPI, MAX_FPS, MAX_PIXELS, MAX_SIDE_PX
-
-    if not (10 <= args.dpi <= MAX_DPI):
-        return f"--dpi must be in [10, {MAX_DPI}] (got {args.dpi})"
-    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
-        return f"--fps must be a number in (0, {MAX_FPS:g}] (got {args.fps:g})"
-    w, h = args.size[0] * args.dpi, args.size[1] * args.dpi
-    if max(w, h) > MAX_SIDE_PX or w * h > MAX_PIXELS:
-        return (f"--size {args.size[0]:g}x{args.size[1]:g} at --dpi {args.dpi} is {w:.0f}x{h:.0f} px; at most "
-                f"{MAX_SIDE_PX} px a side and {MAX_PIXELS / 1e6:g} Mpx a frame")
-    if w < 64 or h < 64:
-        return f"--size {args.size[0]:g}x{args.size[1]:g} at --dpi {args.dpi} is {w:.0f}x{h:.0f} px; at least 64 px a side"
-    return None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -63,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     from tether_cli.outputs import OutputError, check_output_file
 
-    why = _check_picture(args)
+    why = A.picture_problem(args.dpi, args.fps, args.size)
     if why is None:  # the output's place and format before the recording is read
         try:
             check_output_file(args.output, args.overwrite, "-o")

@@ -555,11 +555,12 @@ def animate(run_or_path: Run | str | os.PathLike, output: str | os.PathLike, *, 
 
     cmd = "animate"
     rec = run_or_path._need() if isinstance(run_or_path, Recorded) else run_or_path
-    if dpi < 10:
-        raise UsageError(f"--dpi must be >= 10 (got {dpi})", command=cmd)
     w, h = (float(v) for v in size)
     if not (w > 0 and h > 0 and math.isfinite(w) and math.isfinite(h)):
         raise UsageError(f"size {size!r}: both sides must be > 0", command=cmd)
+    why = A.picture_problem(dpi, fps, (w, h))
+    if why is not None:
+        raise UsageError(why, command=cmd)
     try:
         data = A.load(rec, t_start, t_end, every)
         if still is not None:
