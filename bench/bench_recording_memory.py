@@ -49,20 +49,38 @@ def make_recording(path: Path, mb: float) -> dict:
 
 PROBE = r"""
 import json, resource, sys, time
+
+def peak_rss_MB():
+    # this process image's own peak (VmHWM): ru_maxrss would also count the image it was exec'd
+    # from, i.e. the (large) parent a vfork/fork + exec started from
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 from msgs_conv.reader import read_recording
 t0 = time.perf_counter()
 rec = read_recording(sys.argv[1], topics=("/tether/plant/outputs", "/tether/beads"), stream=sys.argv[2] == "1")
 o = rec.series("/tether/plant/outputs")
 b = rec.series("/tether/beads")
 decoded = sum(v.nbytes for v in o.values()) + sum(v.nbytes for v in b.values())
-print(json.dumps({"peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+print(json.dumps({"peak_rss_MB": peak_rss_MB(),
                   "decoded_MB": decoded / 1e6, "samples": len(o["t"]), "wall_s": time.perf_counter() - t0}))
 """
 
 BASE = r"""
 import json, resource
+
+def peak_rss_MB():
+    # this process image's own peak (VmHWM): ru_maxrss would also count the image it was exec'd
+    # from, i.e. the (large) parent a vfork/fork + exec started from
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 import msgs_conv.reader, numpy, zstandard, mcap.reader
-print(json.dumps({"peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+print(json.dumps({"peak_rss_MB": peak_rss_MB()}))
 """
 
 
