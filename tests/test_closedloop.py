@@ -68,21 +68,35 @@ def test_plant_with_other_parameters_is_refused(plant):
 
 
 def test_divergence_is_reported_not_raised(tmp_path):
-    # internal step 0.5 s: far beyond RK4's stability limit (~0.08 s) for this tether
-    cfg = RunConfig(scenario="backswing", n=20, t_end=100.0, step=0.5, overrides={"max_step": 0.5})
-    cfg = cfg.with_normalised_gains(0.0, 10.0)
+    # internal step 0.5 s: far beyond RK4's stability limit (~0.08 s) for this tether. Run in a
+    # fresh process: a segfault inside fmi2DoStep was seen once in a pytest worker that had
+    # loaded ~150 plants before this test (not reproduced alone; see docs/fmu.md, known issues)
     rec = tmp_path / "div.mcap"
-    res = cosim_loop.simulate(cfg, record=rec)
-    assert res.diverged and res.J_E == math.inf and res.J_L == math.inf
-    assert res.diverged_at is not None and 0.0 < res.diverged_at < 100.0
-    assert res.steps == round(res.diverged_at / 0.5) and "diverged" in res.message
-    assert not math.isnan(res.J_E) and not math.isnan(res.J_L)
+    code = (
+        "import json, sys\n"
+        "from cosim import loop\n"
+        "from cosim.config import RunConfig\n"
+        "cfg = RunConfig(scenario='backswing', n=20, t_end=100.0, step=0.5, overrides={'max_step': 0.5})\n"
+        "cfg = cfg.with_normalised_gains(0.0, 10.0)\n"
+        "res = loop.simulate(cfg, record=sys.argv[1])\n"
+        "print(json.dumps(dict(diverged=res.diverged, J_E=repr(res.J_E), J_L=repr(res.J_L),\n"
+        "                      diverged_at=res.diverged_at, steps=res.steps, message=res.message)))\n")
+    p = subprocess.run([sys.executable, "-c", code, str(rec)], capture_output=True, text=True, timeout=600,
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert p.returncode == 0, p.stderr[-2000:]
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    J_E, J_L = float(res["J_E"]), float(res["J_L"])
+    assert res["diverged"] and J_E == math.inf and J_L == math.inf
+    assert res["diverged_at"] is not None and 0.0 < res["diverged_at"] < 100.0
+    assert res["steps"] == round(res["diverged_at"] / 0.5) and "diverged" in res["message"]
+    assert not math.isnan(J_E) and not math.isnan(J_L)
+    steps = res["steps"]
     from msgs_conv.reader import read_recording
 
     r = read_recording(rec)
     assert r.complete and r.metadata["status"] == "diverged"
-    assert int(r.metadata["steps_done"]) == res.steps
-    assert len(r.series("/tether/plant/outputs")["t"]) == res.steps + 1  # the refused step's sample too
+    assert int(r.metadata["steps_done"]) == steps
+    assert len(r.series("/tether/plant/outputs")["t"]) == steps + 1  # the refused step's sample too
 
 
 def test_recording_format_and_criteria(plant, tmp_path):
