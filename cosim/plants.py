@@ -81,9 +81,17 @@ def load_plant(cfg: RunConfig, instance_name: str = "plant") -> PlantFMU:
     return plant
 
 
+#: FMU instances of this process are loaded and closed one at a time: pythonfmu 0.7.0's runtime
+#: keeps process-global Python state per loaded library copy, and instantiating or freeing two
+#: at once from two threads is not something it was written for (a checked-out plant still
+#: steps in its own thread)
+_LIFECYCLE = threading.RLock()
+
+
 def _close_quietly(plant) -> None:
     try:
-        plant.close()
+        with _LIFECYCLE:
+            plant.close()
     except Exception:  # noqa: BLE001 - closing a stale instance must not fail a run
         pass
 
@@ -115,7 +123,8 @@ class PlantPool:
             plant = idle.pop() if idle else None
             if idle is not None and not idle:
                 del self.free[key]
-        return plant_for(cfg, plant) if plant is not None else load_plant(cfg)
+        with _LIFECYCLE:
+            return plant_for(cfg, plant) if plant is not None else load_plant(cfg)
 
     def give_back(self, cfg: RunConfig, plant: PlantFMU) -> None:
         """Keep ``plant`` (loaded for ``cfg``) for later runs; closes the oldest beyond ``size``."""
