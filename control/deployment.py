@@ -210,8 +210,14 @@ def stages_text(value) -> str:
     st = parse_stages(value)
     if not st:
         return ""
+    return json.dumps(stage_rows(st))
+
+
+def stage_rows(stages) -> list[dict]:
+    """Parsed stages (:func:`parse_stages`) back in their parameter form, one mapping a stage
+    (``{payout: L, ...}``, ``{hold: T}``, ``{table: [[t, L], ...], ...}``)."""
     rows = []
-    for d in st:
+    for d in stages:
         if d["kind"] == "payout":
             r = {"payout": d["L"]}
         elif d["kind"] == "hold":
@@ -220,7 +226,7 @@ def stages_text(value) -> str:
             r = {"table": [[a, b] for a, b in zip(d["t"], d["Lt"])]}
         r.update({k: d[k] for k in ("v_pay", "a_stop", "a_pay", "k_L") if k in d})
         rows.append(r)
-    return json.dumps(rows)
+    return rows
 
 
 def final_length(stages: tuple, default: float) -> float:

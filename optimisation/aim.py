@@ -246,17 +246,7 @@ class AimLanding:
     def stages_with(self, L_end: float) -> str:
         st = [dict(d) for d in self.base.stages()]
         st[self.i_last]["L"] = float(L_end)
-        rows = []
-        for d in st:
-            if d["kind"] == "payout":
-                r = {"payout": d["L"]}
-            elif d["kind"] == "hold":
-                r = {"hold": d["T"]}
-            else:
-                r = {"table": [[a, b] for a, b in zip(d["t"], d["Lt"])]}
-            r.update({k: d[k] for k in ("v_pay", "a_stop", "a_pay", "k_L") if k in d})
-            rows.append(r)
-        return self.D.stages_text(rows)
+        return self.D.stages_text(self.D.stage_rows(st))
 
     def config(self, L_end: float, t_release: float | None) -> RunConfig:
         dep = dict(self.base.deployment, deploy_stages=self.stages_with(L_end))
