@@ -47,18 +47,20 @@ def make_recording(path: Path, mb: float) -> dict:
             "copies": copies, "output_samples": n_out}
 
 
-PROBE = r"""
-import json, resource, sys, time
-
+#: the probes' own peak RSS (VmHWM): ru_maxrss would also count the image a probe was exec'd
+#: from, i.e. the (large) parent a vfork/fork + exec started it from
+_PEAK = r"""
 def peak_rss_MB():
-    # this process image's own peak (VmHWM): ru_maxrss would also count the image it was exec'd
-    # from, i.e. the (large) parent a vfork/fork + exec started from
     with open("/proc/self/status") as f:
         for line in f:
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-from msgs_conv.reader import read_recording
+"""
+
+PROBE = r"""
+import json, resource, sys, time
+""" + _PEAK + r"""from msgs_conv.reader import read_recording
 t0 = time.perf_counter()
 rec = read_recording(sys.argv[1], topics=("/tether/plant/outputs", "/tether/beads"), stream=sys.argv[2] == "1")
 o = rec.series("/tether/plant/outputs")
@@ -70,16 +72,7 @@ print(json.dumps({"peak_rss_MB": peak_rss_MB(),
 
 BASE = r"""
 import json, resource
-
-def peak_rss_MB():
-    # this process image's own peak (VmHWM): ru_maxrss would also count the image it was exec'd
-    # from, i.e. the (large) parent a vfork/fork + exec started from
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-import msgs_conv.reader, numpy, zstandard, mcap.reader
+""" + _PEAK + r"""import msgs_conv.reader, numpy, zstandard, mcap.reader
 print(json.dumps({"peak_rss_MB": peak_rss_MB()}))
 """
 
