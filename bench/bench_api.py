@@ -1,5 +1,5 @@
 """What the Python API adds to a run: ``tether_sim.simulate`` against the library call of
-``tether simulate`` (:func:`cosim.config.config_from_args` on the command's parsed options, the
+``tether simulate`` (:func:`tether_cli.arguments.config_from_args` on the command's parsed options, the
 output check, :func:`cosim.loop.simulate`), the same run in the same process, interleaved.
 
     python bench/bench_api.py [--t-end 200] [--repeats 7]
@@ -40,7 +40,7 @@ def main(argv=None) -> int:
 
     import tether_sim as ts
     from cosim import loop
-    from cosim.config import config_from_args
+    from tether_cli.arguments import config_from_args
     from msgs_conv.outputs import check_output_file
     from tether_cli.main import build_parser
 

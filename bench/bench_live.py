@@ -24,6 +24,7 @@ import statistics
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
     cfg = RunConfig(scenario="backswing", n=20, t_end=args.t_end, step=0.01)
     cfg = cfg.with_normalised_gains(-0.275, 101.08).validate()
     plant = plants.load_plant(cfg)
-    C.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
+    C.simulate(replace(cfg, t_end=1.0), plant=plant)  # JIT warm-up
 
     def plain():
         res = C.simulate(cfg, plant=plant)

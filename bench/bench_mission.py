@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,7 +51,8 @@ def main(argv=None) -> int:
 
     from cosim import loop as cosim_loop
     from cosim import plants
-    from cosim.config import RunConfig, add_run_arguments, config_from_args, controller_parameters
+    from cosim.config import RunConfig, controller_parameters
+    from tether_cli.arguments import add_run_arguments, config_from_args
     from cosim.transport import InProcess, Transport
     from control.laws import Command
 
@@ -60,7 +62,7 @@ def main(argv=None) -> int:
     cfg = config_from_args(p.parse_args(["deployment"]))
     if not args.skip_mission:
         plant = plants.plant_for(cfg)
-        cosim_loop.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
+        cosim_loop.simulate(replace(cfg, t_end=1.0), plant=plant)  # JIT warm-up
         walls, marks = [], []
         for _ in range(args.repeat):
             plant = plants.plant_for(cfg, plant)
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
             return answer
 
     plant = plants.plant_for(bcfg)
-    cosim_loop.run_loop(RunConfig(**{**bcfg.__dict__, "t_end": 1.0}), plant, InProcess(params))
+    cosim_loop.run_loop(replace(bcfg, t_end=1.0), plant, InProcess(params))
     rows = {"base controller (branch point)": [], "this branch (deployment hooks)": []}
     J = {}
     cases = [("base controller (branch point)", BaseTransport),

@@ -22,6 +22,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     plant = plants.load_plant(cfg)
     t_load = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cosim_loop.simulate(RunConfig(**{**cfg.__dict__, "t_end": 1.0}), plant=plant)  # JIT warm-up
+    cosim_loop.simulate(replace(cfg, t_end=1.0), plant=plant)  # JIT warm-up
     t_warm = time.perf_counter() - t0
     s0 = plants._T0[plant][1]
 

@@ -2,7 +2,7 @@
 
 :func:`run_live` starts ``ros_nodes.controller`` (parameters from a generated YAML file:
 law, gains, ``tau``, limits and ``l_ref = RunConfig.reference_length()``) and
-``ros_nodes.bridge`` (the run as a RunConfig JSON file), each in its own process group, on an
+``tether_cli.bridge`` (the bridge node, the run as a RunConfig JSON file), each in its own process group, on an
 isolated DDS domain: a free ``ROS_DOMAIN_ID`` unless the caller's environment sets one, and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set. It follows the bridge's ``PROGRESS``
 lines (a tqdm bar over simulation time), returns the bridge's exit code, and stops both
@@ -260,7 +260,7 @@ def run_live(cfg: RunConfig, output: str | os.PathLike | None, *, timeout: float
         config = write_config(cfg, files.path("run.json"))
         ctl_cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file", str(params),
                    "--log-level", controller_log_level] + namespace_args(namespace)
-        br_cmd = [sys.executable, "-m", "ros_nodes.bridge", "--config", str(config), "--progress",
+        br_cmd = [sys.executable, "-m", "tether_cli.bridge", "--config", str(config), "--progress",
                   "--timeout", repr(float(timeout)), "--discovery-timeout", repr(float(discovery_timeout)),
                   "--run-token", token]
         if files.folder is not None:

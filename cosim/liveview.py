@@ -26,7 +26,6 @@ without the live view. After the loop, ``end`` publishes the final state t_N.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import dataclass
@@ -36,26 +35,6 @@ DEFAULT_RATE = 20.0  # Hz of wall time
 #: machine the display rate drops below ``rate`` rather than slowing the loop)
 CPU_BUDGET = 0.03
 HOLD_RESEND = 0.5  # s, the held state is re-sent this often while paused
-
-
-def add_live_arguments(p: argparse.ArgumentParser, *, replay: bool = False) -> None:
-    """``--live [HOST:PORT]``, ``--pace X``, ``--live-rate HZ``, ``--start-paused``."""
-    g = p.add_argument_group("live view (Foxglove WebSocket; docs/visualisation.md)")
-    if replay:
-        g.add_argument("--live", nargs="?", const="127.0.0.1:8765", default="127.0.0.1:8765", metavar="HOST:PORT",
-                       help="serve the replay on ws://HOST:PORT (default 127.0.0.1:8765; port 0 = a free one)")
-        g.add_argument("--pace", type=float, default=1.0, metavar="X",
-                       help="replay at X times real time (default 1)")
-    else:
-        g.add_argument("--live", nargs="?", const="127.0.0.1:8765", default=None, metavar="HOST:PORT",
-                       help="stream the run to Foxglove on ws://HOST:PORT (default 127.0.0.1:8765 when "
-                            "given without an address; port 0 = a free one, printed)")
-        g.add_argument("--pace", type=float, default=None, metavar="X",
-                       help="run at X times real time (default: as fast as it goes)")
-    g.add_argument("--live-rate", type=float, default=DEFAULT_RATE, metavar="HZ",
-                   help=f"display rate of the live view in Hz of wall time (default {DEFAULT_RATE:g})")
-    g.add_argument("--start-paused", action="store_true",
-                   help="hold at the first sample until a client calls the service resume")
 
 
 @dataclass
@@ -94,12 +73,6 @@ class LiveOptions:
         if self.start_paused:
             a.append("--start-paused")
         return a
-
-
-def live_options(args: argparse.Namespace) -> LiveOptions:
-    """LiveOptions from parsed :func:`add_live_arguments` (ValueError if invalid)."""
-    return LiveOptions(live=args.live, pace=args.pace, rate=args.live_rate,
-                       start_paused=args.start_paused).check()
 
 
 def start_server(opts: LiveOptions, *, can_release: bool = True, prog: str = "tether", err=sys.stderr):
@@ -296,4 +269,10 @@ def replay(path, server, pace: float = 1.0, rate: float = DEFAULT_RATE, *, t_sta
     return sent
 
 
-__all__ = ["LiveOptions", "LiveView", "add_live_arguments", "live_options", "replay", "start_server"]
+__all__ = ["LiveOptions", "LiveView", "replay", "start_server"]
+
+
+def __getattr__(name):
+    if name in ("add_live_arguments", "live_options"):  # the command line's (the core has no argparse)
+        raise ImportError(f"cosim.liveview.{name} moved to tether_cli.arguments.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -29,7 +29,6 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import asdict
 from typing import Any, Callable, Iterable
 
 from cosim.config import RunConfig
@@ -40,7 +39,7 @@ from cosim.plants import POOL
 # ----------------------------------------------------------------------------- work items
 def config_to_item(cfg: RunConfig) -> dict:
     """A RunConfig as a plain dict (the work item sent to a worker)."""
-    return asdict(cfg)
+    return cfg.to_dict()
 
 
 def item_to_config(item: dict) -> RunConfig:

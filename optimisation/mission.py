@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict
 
 from cosim.config import RunConfig, controller_parameters
 from cosim.loop import run_loop
@@ -41,7 +40,7 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     """The work item of one mission: the run configuration (plain dict) and the entry settings
     (``False``: the closed loop only, no entry flight)."""
     if entry is False:
-        return {"config": asdict(cfg), "entry": False, "tag": tag}
+        return {"config": cfg.to_dict(), "entry": False, "tag": tag}
     e = dict(ENTRY_DEFAULTS)
     e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))  # the scenario's capsule (e.g. yes2's beta)
     e.update(entry or {})
@@ -49,7 +48,7 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     if unknown:
         raise ValueError(f"unknown entry settings {unknown}; known: {sorted(ENTRY_DEFAULTS)}")
     check_entry(e)
-    return {"config": asdict(cfg), "entry": e, "tag": tag}
+    return {"config": cfg.to_dict(), "entry": e, "tag": tag}
 
 
 def check_entry(e: dict) -> dict:

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -74,11 +74,10 @@ class Case:
     step: float | None = None  # None = the base run's step
 
     def config(self, base: RunConfig, k1n: float, k2n: float) -> RunConfig:
-        d = asdict(base)
-        d["overrides"] = {**base.overrides, **self.overrides}
+        changes = {"overrides": {**base.overrides, **self.overrides}} if self.overrides else {}
         if self.step is not None:
-            d["step"] = self.step
-        return RunConfig(**d).with_normalised_gains(k1n, k2n)
+            changes["step"] = self.step
+        return replace(base, **changes).with_normalised_gains(k1n, k2n)
 
 
 def robust_cases(base: RunConfig) -> list[Case]:

@@ -46,7 +46,7 @@ def write_outputs(outdir: Path, prob: optim.Problem, result: optim.OptimResult, 
     cfg1 = prob.base.with_normalised_gains(result.k1n, result.k2n)
     paths = {"gains": outdir / "gains.yaml", "history": outdir / "history.json"}
     paths["gains"].write_text(gains_yaml(cfg1, result))
-    info = {"problem": {"base": asdict(prob.base), "criterion": prob.criterion, "start": prob.start,
+    info = {"problem": {"base": prob.base.to_dict(), "criterion": prob.criterion, "start": prob.start,
                         "bounds": prob.bounds, "scale": prob.scale, "fd": prob.fd, "fd_step": prob.fd_step,
                         "cases": [asdict(c) for c in prob.cases], "maxiter": prob.maxiter, "ftol": prob.ftol},
             "result": {k: v for k, v in result.to_json().items() if k != "history"},

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.usefixtures("free_domain")
 
 
 def bridge_cmd(*args):
-    return [sys.executable, "-m", "ros_nodes.bridge", *args]
+    return [sys.executable, "-m", "tether_cli.bridge", *args]
 
 
 def finish(p, timeout=60):

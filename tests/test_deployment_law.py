@@ -149,7 +149,8 @@ def test_cli_defaults_and_params_yaml(tmp_path):
     import argparse
     from pathlib import Path
 
-    from cosim.config import add_run_arguments, config_from_args, controller_parameters
+    from cosim.config import controller_parameters
+    from tether_cli.arguments import add_run_arguments, config_from_args
 
     p = argparse.ArgumentParser()
     add_run_arguments(p)

@@ -27,9 +27,9 @@ def load_launch_module():
 def test_launch_arguments_map_to_what_tether_run_passes(tmp_path):
     import argparse
 
-    from cosim.config import add_run_arguments, config_from_args
+    from tether_cli.arguments import add_run_arguments, config_from_args
     from cosim.live import namespace_args, write_controller_yaml
-    from ros_nodes.bridge import config_and_options
+    from tether_cli.bridge import config_and_options
 
     mod = load_launch_module()
     plan = mod.node_plan({"scenario": "backswing", "namespace": "sat1", "t_end": "20", "k1n": "-0.275",

@@ -393,7 +393,7 @@ def test_second_controller_appearing_while_the_bridge_steps_ends_the_run(tmp_pat
     br = second = None
     try:
         wait_for_graph(1)
-        br = subprocess.Popen([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "800",
+        br = subprocess.Popen([sys.executable, "-m", "tether_cli.bridge", "backswing", "--t-end", "800",
                                "--progress", "-o", str(rec)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, start_new_session=True)
         line = ""
@@ -423,7 +423,7 @@ def test_second_holder_of_the_run_key_ends_the_run(tmp_path):
     ctls = [_controller(env, *args) for _ in range(2)]
     try:
         wait_for_graph(2)
-        r = subprocess.run([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "800",
+        r = subprocess.run([sys.executable, "-m", "tether_cli.bridge", "backswing", "--t-end", "800",
                             "--run-token", "rtwice01", "-o", str(tmp_path / "k.mcap")], capture_output=True,
                            text=True, timeout=600, env=env)
     finally:
@@ -438,7 +438,7 @@ def test_second_holder_of_the_run_key_ends_the_run(tmp_path):
 @pytest.mark.usefixtures("free_domain")
 def test_run_key_without_token_is_refused(tmp_path):
     env = dict(os.environ, TETHER_RUN_KEY=os.urandom(cdr.RUN_KEY_LEN).hex())
-    r = subprocess.run([sys.executable, "-m", "ros_nodes.bridge", "backswing", "--t-end", "1", "-o",
+    r = subprocess.run([sys.executable, "-m", "tether_cli.bridge", "backswing", "--t-end", "1", "-o",
                         str(tmp_path / "x.mcap")], capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 1 and "TETHER_RUN_KEY is set" in r.stderr and "Traceback" not in r.stderr
     c = subprocess.run([sys.executable, "-m", "ros_nodes.controller"], capture_output=True, text=True,

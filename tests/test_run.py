@@ -251,7 +251,7 @@ def test_sigint_exits_130_without_stray_processes(tmp_path):
             time.sleep(0.1)
         kids = children_of(p.pid) or kids
         assert len(kids) >= 2, kids
-        assert any("ros_nodes.bridge" in cmdline(k) for k in kids)
+        assert any("tether_cli.bridge" in cmdline(k) for k in kids)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=60)
     finally:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim.config import add_run_arguments, config_from_args
+from tether_cli.arguments import add_run_arguments, config_from_args
 from tether_cli.outputs import check_output_dir
 from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 

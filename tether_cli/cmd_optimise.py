@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from cosim.config import add_run_arguments, config_from_args
+from tether_cli.arguments import add_run_arguments, config_from_args
 from optimisation import optimise as optim
 from optimisation.executor import make_executor, preflight
 from optimisation.results import write_outputs

@@ -12,7 +12,7 @@ import sys
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from cosim.liveview import add_live_arguments
+    from tether_cli.arguments import add_live_arguments
 
     p.add_argument("recording", metavar="REC.mcap", help="a recording with /tether/beads and /tether/plant/outputs")
     p.add_argument("--t-start", type=float, default=None, metavar="S", help="start at this recorded time [s]")

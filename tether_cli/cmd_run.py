@@ -10,9 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim.config import add_run_arguments, config_from_args
 from cosim.live import run_live
-from cosim.liveview import add_live_arguments, live_options
+from tether_cli.arguments import add_live_arguments, add_run_arguments, config_from_args, live_options
 from tether_cli.outputs import check_output_file
 from cosim.exitcodes import EXIT_ERROR
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim.config import add_run_arguments, config_from_args
 from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_OK, EXIT_USAGE
-from cosim.liveview import LiveView, add_live_arguments, live_options, start_server
+from cosim.liveview import LiveView, start_server
+from tether_cli.arguments import add_live_arguments, add_run_arguments, config_from_args, live_options
 from cosim.loop import format_summary, simulate
 from cosim.plants import clear_cache
 from fmu_tether.host import PlantError

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.config import add_run_arguments, config_from_args
+from tether_cli.arguments import add_run_arguments, config_from_args
 from fmu_tether import params as P
 from optimisation import optimise as optim
 from optimisation.executor import make_executor, preflight

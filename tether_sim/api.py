@@ -5,12 +5,12 @@ command runs (``cosim.loop.simulate``, ``cosim.live.run_live``, ``analysis.repor
 
 Run options are the command-line options as keywords (``--t-end`` -> ``t_end``, ``--set
 D_T=0`` -> ``set={"D_T": 0}``, ``--k2n 101.08`` -> ``gains={"k2n": 101.08}``); a run is built
-by the command's own :func:`cosim.config.config_from_args`, so defaults and validation are the
-command's.
+by the commands' own builder, :func:`cosim.config.config_from_options` (what the commands'
+``tether_cli.arguments.config_from_args`` calls with the parsed options), so defaults and
+validation are the command's.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import shutil
@@ -38,20 +38,6 @@ GAIN_KEYS = ("k1", "k2", "k1n", "k2n", "k3", "k4", "ks")
 #: --L-target, --v-pay, --a-stop, --deploy-params
 RUN_OPTIONS = ("tau", "f_min", "f_max", "release_rule", "release_time", "n", "beads_every", "fmu",
                "L_target", "v_pay", "a_stop", "deploy_params")
-
-_DEFAULTS: dict | None = None
-
-
-def _defaults() -> dict:
-    """The run options' defaults, from the commands' own parser (``add_run_arguments``)."""
-    global _DEFAULTS
-    if _DEFAULTS is None:
-        from cosim.config import add_run_arguments
-
-        p = argparse.ArgumentParser(add_help=False)
-        add_run_arguments(p, scenario_positional=False)
-        _DEFAULTS = vars(p.parse_args([]))
-    return _DEFAULTS
 
 
 def scenarios() -> list[str]:
@@ -94,8 +80,8 @@ def _gains(gains) -> dict:
 def config(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] | None = None,
            law: str | None = None, gains: Mapping[str, float] | tuple[float, float] | None = None,
            t_end: float | None = None, step: float | None = None, **options) -> RunConfig:
-    """The validated :class:`cosim.config.RunConfig` of a run, built by the command's
-    :func:`cosim.config.config_from_args` from the same options as :func:`simulate` (a
+    """The validated :class:`cosim.config.RunConfig` of a run, built by the commands'
+    :func:`cosim.config.config_from_options` from the same options as :func:`simulate` (a
     ``RunConfig`` is validated and returned, with ``t_end``/``step`` replaced if given).
     :class:`UsageError` with the command's message on bad input."""
     return _config(scenario, set=set, law=law, gains=gains, t_end=t_end, step=step, **options)
@@ -103,7 +89,7 @@ def config(scenario: str | RunConfig, *, set: Mapping[str, Any] | Sequence[str] 
 
 def _config(scenario, *, set=None, law=None, gains=None, t_end=None, step=None, _command: str = "simulate",
             _code: int = 2, **options) -> RunConfig:
-    from cosim.config import RunConfig, config_from_args
+    from cosim.config import RunConfig, config_from_options
 
     if isinstance(scenario, RunConfig):
         extra = [k for k, v in (("set", set), ("law", law), ("gains", gains)) if v is not None] + sorted(options)
@@ -123,19 +109,17 @@ def _config(scenario, *, set=None, law=None, gains=None, t_end=None, step=None, 
     unknown = sorted(frozenset(options) - frozenset(RUN_OPTIONS))
     if unknown:
         raise TypeError(f"unknown run options {unknown}; known: {', '.join(RUN_OPTIONS)} (gains: gains=...)")
-    ns = argparse.Namespace(**_defaults())
-    ns.scenario = scenario
+    kw = {}
     try:
-        ns.set = _set_items(set)
-        for k, v in _gains(gains).items():
-            setattr(ns, k, v)
+        kw["set"] = _set_items(set)
+        kw.update(_gains(gains))
     except UsageError as e:
         raise UsageError(str(e), command=_command, exit_code=_code) from None
     for k, v in (("law", law), ("t_end", t_end), ("step", step), *options.items()):
         if v is not None:
-            setattr(ns, k, v)
+            kw[k] = v
     try:
-        return config_from_args(ns)
+        return config_from_options(scenario, **kw)
     except ValueError as e:  # ParameterError is a ValueError
         raise UsageError(str(e), command=_command, exit_code=_code) from e
 

@@ -36,7 +36,8 @@ def node_plan(values: dict) -> dict:
     ``remappings`` (list of pairs) and ``bridge_arguments`` (list of str). ValueError for bad values."""
     import argparse
 
-    from cosim.config import add_run_arguments, config_from_args, controller_parameters
+    from cosim.config import controller_parameters
+    from tether_cli.arguments import add_run_arguments, config_from_args
     from msgs_conv.topics import check_namespace
 
     v = {k: str(values.get(k, d)) for k, (d, _) in ARGUMENTS.items()}
