@@ -22,15 +22,16 @@ from pathlib import Path
 
 from cosim.config import RunConfig
 from fmu_tether.host import PlantError, PlantFMU, ensure_fmu
-from fmu_tether.params import ParameterError, resolve
+from fmu_tether.params import ParameterError
 
 #: at most this many idle plants (distinct parameter sets or concurrent runs) stay loaded
 POOL_SIZE = 16
 
 
 def resolved_parameters(cfg: RunConfig) -> dict:
-    """The FMU's resolved parameters of ``cfg`` (scenario preset + :meth:`RunConfig.fmu_overrides`)."""
-    return resolve(cfg.scenario, cfg.fmu_overrides(), cfg.n)
+    """The FMU's resolved parameters of ``cfg`` (scenario preset + :meth:`RunConfig.fmu_overrides`;
+    resolved once per plant part, :attr:`cosim.config.PlantConfig.fmu_values`): a copy."""
+    return dict(cfg.plant.fmu_values)
 
 
 class PlantLoadError(ValueError):
@@ -48,6 +49,12 @@ def param_key(cfg: RunConfig) -> str:
                       sort_keys=True)
 
 
+#: one thread at a time finds (or builds) the FMU: its source hash parses the model's sources,
+#: and ast.parse in two threads at once can fail in CPython 3.11 ("SystemError: AST constructor
+#: recursion depth mismatch", python/cpython#106905), e.g. two runs borrowing their plants at once
+_FIND_FMU = threading.Lock()
+
+
 def fmu_path(cfg: RunConfig) -> Path:
     """The FMU for ``cfg``: ``cfg.fmu`` or the cached build for ``cfg.n`` beads."""
     if cfg.fmu:
@@ -55,7 +62,8 @@ def fmu_path(cfg: RunConfig) -> Path:
         if not p.is_file():
             raise PlantLoadError(f"FMU not found: {p}")
         return p
-    return Path(ensure_fmu(n=cfg.n))
+    with _FIND_FMU:
+        return Path(ensure_fmu(n=cfg.n))
 
 
 def load_plant(cfg: RunConfig, instance_name: str = "plant") -> PlantFMU:

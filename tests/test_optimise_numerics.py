@@ -6,6 +6,7 @@ real closed loop (FMU + controller) is tested in test_optimise.py.
 """
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -188,12 +189,11 @@ def test_work_items_are_checked():
 @pytest.mark.parametrize("v", [1e-5, -16.5375, 3.0, 0.0, 9999.999999999998, -2.5e-300, 279.41666666666663])
 def test_gains_yaml_floats_read_back_exactly(v):
     cfg = BASE.with_normalised_gains(0.0, 10.0)
-    cfg.gains["k1"] = v
+    cfg = replace(cfg, gains=dict(cfg.gains, k1=v))
     got = yaml.safe_load(gains_yaml(cfg))["tether_controller"]["ros__parameters"]["k1"]
     assert isinstance(got, float) and got == v
-    cfg.gains["k1"] = math.nan
     with pytest.raises(ValueError, match="k1"):
-        gains_yaml(cfg)
+        gains_yaml(replace(cfg, gains=dict(cfg.gains, k1=math.nan)))
 
 
 def test_gains_yaml_structure():
