@@ -142,3 +142,13 @@ def test_exit_codes_have_one_home():
                 if type(code) is int and pkg != "cosim":
                     bad.append(f"{path.relative_to(ROOT)}:{node.lineno} exits with the number {code}")
     assert not bad, "\n".join(bad)
+
+
+def test_only_the_command_line_parses_arguments():
+    """argparse is the command line's (tether_cli: the ``tether`` commands and ``tether-bridge``);
+    the core, the nodes and the Python API build a run from keywords
+    (``cosim.config.config_from_options``)."""
+    bad = [f"{path.relative_to(ROOT)}:{line}" for pkg in FLOORS if pkg != "tether_cli"
+           for path in sorted((ROOT / pkg).rglob("*.py")) for top, line in static_imports(path, pkg) if top == "argparse"]
+    assert not bad, "argparse outside tether_cli:\n" + "\n".join(bad)
+    assert any(top == "argparse" for top, _ in static_imports(ROOT / "tether_cli" / "arguments.py", "tether_cli"))
