@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
 import json
 import sys
 import math
@@ -161,8 +162,13 @@ class PlantConfig:
         """The quasi-static equilibrium of the plant (:func:`fmu_tether.params.equilibrium`), at
         the unstretched length ``L_T`` [m] if given (law deployment: its target length); once
         per length. Read it, do not change it: it is shared by every config of this plant."""
-        values = self.values if L_T is None else dict(self.values, L_T=L_T)
-        return _once(self, ("equilibrium", L_T), lambda: P.equilibrium(values, self.n))
+        def compute():
+            eq = P.equilibrium(self.values if L_T is None else dict(self.values, L_T=L_T), self.n)
+            for a in (eq.rho, eq.tension, eq.seg_len):
+                a.flags.writeable = False  # shared by every config of this plant
+            return eq
+
+        return _once(self, ("equilibrium", L_T), compute)
 
     def orbital_period(self) -> float:
         """Period of the equilibrium rigid rotation [s] (:func:`fmu_tether.params.orbital_period`)."""
@@ -757,6 +763,18 @@ def config_from_options(scenario: str, *, t_end: float | None = None, step: floa
              "ks": ks if ks is not None else g0["ks"]}
     return dataclasses.replace(cfg, gains=gains).validate()
 
+
+def _signature() -> inspect.Signature:
+    """``RunConfig(scenario=..., ..., *, plant=None, controller=None, run=None)`` for help(): the
+    flat fields with the parts' defaults."""
+    defaults = {**PLANT_DEFAULTS, **CONTROLLER_DEFAULTS, **RUN_DEFAULTS}
+    kind, kw = inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY
+    return inspect.Signature([inspect.Parameter("self", kind)]
+                             + [inspect.Parameter(k, kind, default=defaults[k]) for k in FIELDS]
+                             + [inspect.Parameter(k, kw, default=None) for k in ("plant", "controller", "run")])
+
+
+RunConfig.__init__.__signature__ = _signature()
 
 #: moved to the command line's package (the core has no argparse)
 _MOVED = {"add_run_arguments": "tether_cli.arguments", "config_from_args": "tether_cli.arguments"}
