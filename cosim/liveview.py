@@ -177,6 +177,7 @@ class LiveView:
                             finally:
                                 ctl.cond.acquire()
                     ctl.held_at = None
+                    ctl.cond.notify_all()  # a resume waits for this
                     self.held += perf() - t_hold
                     next_pub = perf() + period
                 want = ctl.release_wanted
@@ -279,6 +280,7 @@ def replay(path, server, pace: float = 1.0, rate: float = DEFAULT_RATE, *, t_sta
                             server.publish(stamp, scal[idx[i]], beads["r"][i], beads["u"][i], beads["w"][i])
                         ctl.cond.wait(HOLD_RESEND)
                     ctl.held_at = None
+                    ctl.cond.notify_all()  # a resume waits for this
                     held += perf() - t_hold
         while True:  # sleep in slices: Ctrl-C and pause stay responsive
             ahead = t0 + (stamp - s0) * 1e-9 / pace + held - perf()

@@ -37,7 +37,7 @@ def _compiled_layout(mod):
         if k.startswith("__"):
             continue
         if callable(v) and (k.startswith("off_") or k in ("n_bodies", "state_size")):
-            v = nb.njit(cache=True, inline="always")(v)
+            v = nb.njit(cache=True)(v)
         setattr(m, k, v)
     return m
 
@@ -50,6 +50,8 @@ for _name, _i in L.O.items():
     globals()["O_" + _name] = _i
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+# Constant arguments to other kernels are written int(0), bool(False), ...: a bare literal makes
+# numba compile the callee (and its whole call tree) once more for that literal value.
 
 
 @nb.njit(**_JIT)
@@ -365,7 +367,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     G_S, G_P = work[42:45], work[45:48]  # gravity (and drag) forces on the rigid bodies
     for k in range(30, 48):
         work[k] = 0.0
-    _rigid_body(y, p, n, iqs, iws, 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, iqs, iws, int(0), L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, iqp, iwp, n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
 
     all_pull = True  # every (uncut) segment pulling
@@ -517,7 +519,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
 
     # rigid bodies
     M_P = p[L.P_MP]
-    _rigid_gravity(y, p, n, 0, L.P_IS, M_S, R_S, G_S, tau_S)
+    _rigid_gravity(y, p, n, int(0), L.P_IS, M_S, R_S, G_S, tau_S)
     _rigid_gravity(y, p, n, n + 1, L.P_IP, M_P, R_P, G_P, tau_P)
     if j2:
         for (ib, m, G) in ((0, M_S, G_S), (n + 1, M_P, G_P)):
@@ -529,7 +531,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
             G[2] += m * q2
     if atm:
         if p[L.P_CDA_S] > 0.0:
-            P_aero += _body_drag(y, n, 0, p[L.P_CDA_S], p, G_S)
+            P_aero += _body_drag(y, n, int(0), p[L.P_CDA_S], p, G_S)
         if p[L.P_CDA_P] > 0.0:
             P_aero += _body_drag(y, n, n + 1, p[L.P_CDA_P], p, G_P)
     _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
@@ -619,7 +621,7 @@ def segment_regimes(y, p, u, n, work, reg_in, reg_out, psi_out):
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S = work[18:21], work[21:24]
     att_P, vatt_P = work[24:27], work[27:30]
-    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), int(0), L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
     c_seg, d_seg, inv_EA = EA / l0, D / l0, 1.0 / EA
     F_par = 0.0 if brake else u[L.U_F_ACT]
@@ -675,7 +677,7 @@ def rk4_step(t, y, p, u, n, dt, buf, env):
     e = buf[ROW_REC][0:0]
     mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
     deriv_mode(t, y0, p, u, n, buf[0], buf[5], mode, e, e, env)
-    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], mode, 0, env)
+    return _stages(t, y0, y, p, u, n, dt, buf, buf[0], mode, int(0), env)
 
 
 @nb.njit(**_JIT)
@@ -996,7 +998,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, 
         y[L.off_dsc(n) + L.DSC_SNAPPED] = 1.0
         t += b
         rem -= b
-        k1_row = -1
+        k1_row = int(-1)
         if rem <= EV_T_TOL * dt:
             if want_k1:
                 stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
@@ -1022,7 +1024,7 @@ def rk4_step_events(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, en
     t1 = t + (dt - rem)
     for i in range(m):
         st, k1_row, _r = _step_events_core(t1 + i * h, y, p, u, n, h, buf, k1_row,
-                                           want_k1 or i < m - 1, brake, L_max, 0, env)
+                                           want_k1 or i < m - 1, brake, L_max, int(0), env)
         if st == 0:
             break
     if st == 0:
@@ -1077,7 +1079,7 @@ def _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env):
         y[idep + 1] = winch_rate(y, p, u, n)
     dt = h / nsub
     t = t0
-    k1_row = -1
+    k1_row = int(-1)
     for s in range(nsub):
         Ldot = y[idep + 1]
         rem = dt
@@ -1087,7 +1089,7 @@ def _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env):
             if t_hit < dt:
                 if t_hit > 0.0:
                     if events:
-                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, False, brake, L_max, s_rkc, env)
+                        st, k1_row = rk4_step_events(t, y, p, u, n, t_hit, buf, k1_row, bool(False), brake, L_max, s_rkc, env)
                         if st == 0:
                             return 1
                     else:
@@ -1098,7 +1100,7 @@ def _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env):
                     rem = dt - t_hit
                 y[idep] = lim
                 y[idep + 1] = 0.0
-                k1_row = -1
+                k1_row = int(-1)
         if events:
             st, k1_row = rk4_step_events(t, y, p, u, n, rem, buf, k1_row, s < nsub - 1, brake, L_max, s_rkc, env)
             if st == 0:
@@ -1117,8 +1119,8 @@ def rk4_advance(y, p, u, n, h, nsub, buf, t0=0.0, s_rkc=0, locate=True, env=None
     """Advance y in place by nsub steps of h/nsub from time t0 [s] with the inputs u held
     (:func:`_advance`, whose docstring has the details; ``env`` None: vacuum, else p)."""
     if env is None:
-        return _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
-    return _advance(y, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
+        return _advance(y, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), None)
+    return _advance(y, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), env)
 
 
 @nb.njit(**_JIT)
@@ -1128,8 +1130,8 @@ def rk4_try(y, y_new, p, u, n, h, nsub, buf, t0=0.0, s_rkc=0, locate=True, env=N
     for i in range(y.shape[0]):
         y_new[i] = y[i]
     if env is None:
-        return _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
-    return _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
+        return _advance(y_new, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), None)
+    return _advance(y_new, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), env)
 
 
 @nb.njit(**_JIT)
@@ -1139,9 +1141,9 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0, s_rkc=
     for i in range(y.shape[0]):
         y_new[i] = y[i]
     if env is None:
-        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
+        st = _advance(y_new, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), None)
     else:
-        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
+        st = _advance(y_new, p, u, n, h, nsub, buf, float(t0), int(s_rkc), bool(locate), env)
     if st == 0:
         compute_outputs_work(y_new, p, u[L.U_F_ACT], n, l_S_eq, out, OUT_SENSORS, buf[5])
     return st
@@ -1171,7 +1173,7 @@ def mechanical_energy_work(y, p, n, work):
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
-    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), int(0), L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
     E = 0.0
     for i in range(nb_):
@@ -1240,7 +1242,7 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     R_S = work[0:9].reshape(3, 3)
     R_P = work[9:18].reshape(3, 3)
     att_S, vatt_S, att_P, vatt_P = work[18:21], work[21:24], work[24:27], work[27:30]
-    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), 0, L.P_IS, L.P_AS, R_S, att_S, vatt_S)
+    _rigid_body(y, p, n, L.off_q_s(n), L.off_w_s(n), int(0), L.P_IS, L.P_AS, R_S, att_S, vatt_S)
     _rigid_body(y, p, n, L.off_q_p(n), L.off_w_p(n), n + 1, L.P_IP, L.P_AP, R_P, att_P, vatt_P)
     # station orbital frame O: e_r, e_t = e_n x e_r, e_n = h/|h|; frame rate h/|R|^2 (about e_n)
     XS = y[0:3]

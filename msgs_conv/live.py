@@ -268,8 +268,12 @@ class LiveControls:
             if not self.running:
                 return self._answer(False, "the run has ended")
             was = self.held_at
+            carries = self.release_wanted
             self.paused = False
             self.cond.notify_all()
+            if was is not None:  # answer once the loop has left the held sample (and sent its release)
+                self.cond.wait_for(lambda: (self.held_at is None and (not carries or self.released_at is not None))
+                                   or not self.running, ANSWER_WAIT)
             return self._answer(True, "resumed" + (f" at the sample t = {was:.9g} s" if was is not None else ""))
 
     def release(self) -> bytes:

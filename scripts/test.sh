@@ -9,6 +9,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/ruff check .
+# The plant's numba kernels, compiled once and side by side before the workers start (cold, each
+# process that first steps a plant pays about a minute of CPU per variant, and concurrent ones pay twice).
+.venv/bin/python -m fmu_tether.warm --fmu & warm_fmu=$!
+.venv/bin/python -m fmu_tether.warm --model & warm_model=$!
+wait "$warm_fmu"
+wait "$warm_model"
 marks=()
 if [ "${1:-}" = "--fast" ]; then
     shift

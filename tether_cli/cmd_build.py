@@ -16,6 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", default=".", metavar="DIR",
                    help="directory to write TetherPlant.fmu into (default: current directory)")
     p.add_argument("--validate", action="store_true", help="also run fmpy's model-description validation")
+    p.add_argument("--compile", action="store_true",
+                   help="also compile the FMU's numba kernels into the user cache, so that the first "
+                        "simulation in every process starts at once (about a minute of CPU, once per build)")
     p.epilog = ("Run it with fmpy, e.g.: fmpy simulate TetherPlant.fmu --start-values scenario "
                 "stationkeeping --stop-time 16633 --output-interval 1")
 
@@ -30,6 +33,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"tether build-fmu: cannot write to {args.output}: {exc}", file=sys.stderr)
         return EXIT_ERROR
     print(f"wrote {path} (n = {args.n}, GUID {fmu_guid(args.n)})")
+    if args.compile:
+        from fmu_tether.warm import warm_fmu
+
+        print(f"compiled its kernels into the user cache in {warm_fmu(args.n, path):.1f} s")
     if args.validate:
         from fmpy.validation import validate_fmu  # only with --validate: loads the XML schema machinery
 
