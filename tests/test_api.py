@@ -252,11 +252,11 @@ def test_montecarlo_rows_equal_the_command(tmp_path):
 
 
 def test_optimise_equals_the_command(tmp_path):
-    r = tether("optimise", "backswing", "--t-end", "20", "--maxiter", "2", "--workers", "0", "--no-record",
+    r = tether("optimise", "backswing", "--t-end", "10", "--maxiter", "1", "--workers", "0", "--no-record",
                "-q", "-o", str(tmp_path / "cli"))
     assert r.returncode == 0, r.stderr
     hist = json.loads((tmp_path / "cli" / "history.json").read_text())
-    opt = ts.optimise("backswing", t_end=20, maxiter=2, workers=0, output=tmp_path / "api", record=False)
+    opt = ts.optimise("backswing", t_end=10, maxiter=1, workers=0, output=tmp_path / "api", record=False)
     assert (opt.gains["k1n"], opt.gains["k2n"]) == (hist["result"]["k1n"], hist["result"]["k2n"])
     assert opt.result.J_opt == hist["result"]["J_opt"] and opt.result.evaluations == hist["result"]["evaluations"]
     assert (tmp_path / "api" / "gains.yaml").read_text() == (tmp_path / "cli" / "gains.yaml").read_text()

@@ -31,7 +31,8 @@ N = 20
 PROBE = textwrap.dedent("""
     import json, sys
     from fmu_tether.host import PlantFMU, ensure_fmu
-    with PlantFMU(ensure_fmu(int(sys.argv[1]))) as p:
+    overrides = json.loads(sys.argv[2]) if len(sys.argv) > 2 else None
+    with PlantFMU(ensure_fmu(int(sys.argv[1])), "stationkeeping" if overrides else "backswing", overrides) as p:
         assert p.step(1.0, 0.01)
         p.outputs()
     stats = {}
@@ -52,8 +53,9 @@ def _env(cache: Path) -> dict:
     return env
 
 
-def probe(cache: Path):
-    res = subprocess.run([sys.executable, "-c", PROBE, str(N)], env=_env(cache), capture_output=True,
+def probe(cache: Path, overrides: dict | None = None):
+    extra = [json.dumps(overrides)] if overrides else []
+    res = subprocess.run([sys.executable, "-c", PROBE, str(N), *extra], env=_env(cache), capture_output=True,
                          text=True, timeout=600, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     return json.loads(res.stdout.strip().splitlines()[-1]), res.stderr
@@ -66,8 +68,11 @@ def snapshot(folder: Path) -> dict:
 @pytest.fixture(scope="module")
 def warm_cache(tmp_path_factory):
     """A private copy of a warm cache (key, numba entries of this bundle, the FMU): the
-    user's cache is warmed first (cheap when other tests already ran the FMU)."""
-    probe(cache_root())
+    user's cache is warmed first by ``python -m fmu_tether.warm --fmu``, as the test script does
+    (cheap when it already ran)."""
+    res = subprocess.run([sys.executable, "-m", "fmu_tether.warm", "--fmu", "--n", str(N)], env=_env(cache_root()),
+                         capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert res.returncode == 0 and "FMU kernels ready" in res.stdout, res.stderr[-3000:]
     pkg = build.package_name()
     src = cache_root()
     dst = tmp_path_factory.mktemp("cache") / "tether-sim"
@@ -98,13 +103,22 @@ def test_fresh_process_loads_the_kernels_from_the_cache(warm_cache, tmp_path):
     assert err == ""
 
 
+def test_the_warm_up_covers_the_environment_variant(warm_cache, tmp_path):
+    """J2 + drag compile a second variant of the kernels (fmu_tether.warm): loaded, not compiled."""
+    cache, numba_dir = fresh_copy(warm_cache, tmp_path)
+    stats, err = probe(cache, {"gravity": "j2", "atmosphere": "exponential", "CdA_S": 1.0})
+    misses = {k: v[1] for k, v in stats.items() if v[1]}
+    assert stats["dynamics.rk4_try_sensors"][0] >= 1 and not misses and err == "", (misses, err)
+
+
 def test_corrupt_entries_are_rebuilt_not_fatal(warm_cache, tmp_path):
     cache, numba_dir = fresh_copy(warm_cache, tmp_path)
     data = sorted(numba_dir.glob("dynamics.rk4_try_sensors-*.nbc"))
     index = sorted(numba_dir.glob("dynamics.compute_outputs_work-*.nbi"))
-    assert len(data) == 1 and len(index) == 1
-    blob = data[0].read_bytes()
-    data[0].write_bytes(blob[:len(blob) // 2])  # truncated data file
+    assert len(data) in (1, 2) and len(index) == 1  # one data file per variant (vacuum, environment)
+    for f in data:
+        blob = f.read_bytes()
+        f.write_bytes(blob[:len(blob) // 2])  # truncated data files
     raw = bytearray(index[0].read_bytes())
     raw[-20] ^= 0xFF  # one flipped byte in an index
     index[0].write_bytes(bytes(raw))

@@ -23,7 +23,9 @@ import pytest
 from fmu_tether.host import ensure_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = 20
+#: runs per check: before the fix 8-12 of 20 aborted, so 10 clean runs miss a return of that rate
+#: with probability 0.6**10 < 1 %
+RUNS = 10
 #: allowed non-zero exits in RUNS
 MAX_ABORTS = 0
 

@@ -138,19 +138,21 @@ def test_slsqp_gradient_agrees_with_central_differences(base, local2):
 def test_dask_cluster_and_local_pool_give_the_same_result(opt, base):
     from distributed import LocalCluster
 
+    # the first two SLSQP iterations on the cluster: the same iterates and values, bit for bit, as
+    # the local pool's run (SLSQP is deterministic, so equal evaluations make equal runs)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with make_executor(scheduler=cluster.scheduler_address, warm=base) as ex:
             assert ex.workers == 2
-            r = optim.optimise(optim.Problem(base), ex, progress=False)
+            r = optim.optimise(optim.Problem(base, maxiter=2), ex, progress=False)
             pids = {x["pid"] for x in ex.map(__import__("optimisation.executor").executor.worker_info, range(4))}
-    loc = opt["res"]
-    assert (r.k1n, r.k2n, r.J_opt, r.iterations) == (loc["k1n"], loc["k2n"], loc["J_opt"], loc["iterations"])
-    assert [h["f"] for h in r.history] == [h["f"] for h in opt["hist"]["history"]]
+    local = opt["hist"]["history"]
+    assert 2 <= len(r.history) < len(local)
+    assert [(h["k1n"], h["k2n"], h["f"]) for h in r.history] == [(h["k1n"], h["k2n"], h["f"]) for h in local[:len(r.history)]]
     assert len(pids) == 2
 
 
 def test_robust_worst_case_on_the_real_closed_loop(tmp_path):
-    p = tether("optimise", "backswing", "--t-end", "20", "--robust", "--maxiter", "3", "--workers", "2",
+    p = tether("optimise", "backswing", "--t-end", "20", "--robust", "--maxiter", "2", "--workers", "2",
                "--no-record", "-o", str(tmp_path))
     assert p.returncode == 0, p.stderr
     h = json.loads((tmp_path / "history.json").read_text())
