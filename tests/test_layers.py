@@ -144,11 +144,18 @@ def test_exit_codes_have_one_home():
     assert not bad, "\n".join(bad)
 
 
+#: developer tools inside a package, run as ``python -m``, that parse their own few options
+ARGPARSE_TOOLS = {
+    "fmu_tether/warm.py": "the kernels' compile warm-up before the suite (scripts/test.sh), not a command",
+}
+
+
 def test_only_the_command_line_parses_arguments():
     """argparse is the command line's (tether_cli: the ``tether`` commands and ``tether-bridge``);
     the core, the nodes and the Python API build a run from keywords
-    (``cosim.config.config_from_options``)."""
+    (``cosim.config.config_from_options``). Exempt: :data:`ARGPARSE_TOOLS`."""
     bad = [f"{path.relative_to(ROOT)}:{line}" for pkg in FLOORS if pkg != "tether_cli"
-           for path in sorted((ROOT / pkg).rglob("*.py")) for top, line in static_imports(path, pkg) if top == "argparse"]
+           for path in sorted((ROOT / pkg).rglob("*.py")) if str(path.relative_to(ROOT)) not in ARGPARSE_TOOLS
+           for top, line in static_imports(path, pkg) if top == "argparse"]
     assert not bad, "argparse outside tether_cli:\n" + "\n".join(bad)
     assert any(top == "argparse" for top, _ in static_imports(ROOT / "tether_cli" / "arguments.py", "tether_cli"))
