@@ -4,10 +4,17 @@ from git into a temporary package, compiled in this process) against today's, sa
 1. Identity: every scenario below is run through both plants (``TetherModel``) with the same
    inputs; every output the old plant has and the state's common blocks must be equal bit for
    bit at every communication point (exit status 1 otherwise).
-2. Cost, everything off: the same runs, interleaved repeats, minimum times; ratio new / old.
+2. Cost, everything off: the same runs; ratio new / old.
 3. Cost of the environment (new plant only): ``gravity = j2`` + ``atmosphere = exponential``
    with drag on the tether and both bodies, and ``atmosphere = msis`` (if pymsis is
    installed), on the stationkeeping and backswing loops; ratio to everything off.
+
+Timing on a shared, loaded machine: the variants of a case run side by side, interleaved in
+chunks of a few communication steps (a few ms each); every chunk and every kernel call is the
+same work in every repeat, so each one's minimum over the repeats is kept and the minima are
+summed. Two figures per variant: ``loop`` (``TetherModel.advance``, the Python around the
+kernel included) and ``kernel`` (the time inside the kernel calls ``rk4_try`` /
+``rk4_try_sensors`` alone).
 
     PYTHONPATH=. python bench/bench_kernel.py [--repeats 5] [--quick]
 """
@@ -16,6 +23,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -101,24 +109,79 @@ def identity(old, new, quick):
     return ok
 
 
+class _TimedKernel:
+    """The model module's ``dyn`` with the kernel entry points timed: every call's duration
+    [s] appended to ``times`` (all other attributes are the module's own)."""
+
+    def __init__(self, mod):
+        self.__dict__.update(vars(mod))
+        self.times = []
+        for name in ("rk4_try", "rk4_try_sensors"):
+            self.__dict__[name] = self._timed(getattr(mod, name))
+
+    def _timed(self, f):
+        times, clock = self.times, time.perf_counter
+
+        def call(*args):
+            t0 = clock()
+            r = f(*args)
+            times.append(clock() - t0)
+            return r
+        return call
+
+
+def interleaved(variants, n, h, steps, inputs, repeats):
+    """{label: (loop [s], kernel [s])} of the variants {label: (model module, layout module,
+    scenario, overrides)} run side by side in chunks, minima over the repeats (see above)."""
+    chunk = max(1, steps // 60)
+    loop = {k: None for k in variants}
+    kern = {k: None for k in variants}
+    for _ in range(repeats):
+        models, timers = {}, {}
+        for k, (mm, _lm, sc, ov) in variants.items():
+            P = sys.modules[mm.__name__.rsplit(".", 1)[0] + ".params"]
+            values = P.scenario_values(sc)
+            values.update(ov)
+            models[k] = mm.TetherModel(values, n)
+            timers[k] = _TimedKernel(mm.dyn)
+        chunks = {k: [] for k in variants}
+        for k0 in range(0, steps, chunk):
+            for k, m in models.items():
+                mm = variants[k][0]
+                real, mm.dyn = mm.dyn, timers[k]
+                try:
+                    t0 = time.perf_counter()
+                    for i in range(k0, min(steps, k0 + chunk)):
+                        F, v = inputs(i)
+                        if not m.advance(h, F, None, v):
+                            raise RuntimeError(f"{k}: diverged at step {i}")
+                    chunks[k].append(time.perf_counter() - t0)
+                finally:
+                    mm.dyn = real
+        for k in variants:
+            c, t = np.array(chunks[k]), np.array(timers[k].times)
+            loop[k] = c if loop[k] is None else np.minimum(loop[k], c)
+            if kern[k] is not None and kern[k].shape != t.shape:
+                raise RuntimeError(f"{k}: the kernel calls differ between repeats")
+            kern[k] = t if kern[k] is None else np.minimum(kern[k], t)
+    return {k: (float(loop[k].sum()), float(kern[k].sum())) for k in variants}
+
+
 def timing(old, new, repeats, quick):
     cases = [c for c in CASES if c[0] in ("backswing", "stationkeeping", "deployment winch", "swing3d slack")]
-    best = {}
-    for _ in range(repeats):
-        for name, sc, ov, n, h, steps, inp in cases:
-            steps = steps // 5 if quick else steps
-            for label, mods in (("old", old), ("new", new)):
-                dt, *_ = run(*mods, sc, ov, n, h, steps, inp, record=False)
-                key = (name, label)
-                best[key] = min(best.get(key, 1e300), dt)
-    tot = {"old": 0.0, "new": 0.0}
-    for name, *_ in cases:
-        o, nw = best[(name, "old")], best[(name, "new")]
-        tot["old"] += o
-        tot["new"] += nw
-        print(f"  {name:20s} old {o:7.3f} s  new {nw:7.3f} s  ratio {nw / o:.3f}")
-    print(f"  {'total':20s} old {tot['old']:7.3f} s  new {tot['new']:7.3f} s  ratio {tot['new'] / tot['old']:.3f}")
-    return tot["new"] / tot["old"]
+    tot = {"old": np.zeros(2), "new": np.zeros(2)}
+    for name, sc, ov, n, h, steps, inp in cases:
+        steps = steps // 5 if quick else steps
+        r = interleaved({"old": (*old, sc, ov), "new": (*new, sc, ov)}, n, h, steps, inp, repeats)
+        (lo, ko), (ln, kn) = r["old"], r["new"]
+        tot["old"] += r["old"]
+        tot["new"] += r["new"]
+        print(f"  {name:18s} loop old {lo:7.3f} s new {ln:7.3f} s ratio {ln / lo:.3f}   "
+              f"kernel old {ko:7.3f} s new {kn:7.3f} s ratio {kn / ko:.3f}")
+    (lo, ko), (ln, kn) = tot["old"], tot["new"]
+    print(f"  {'total':18s} loop old {lo:7.3f} s new {ln:7.3f} s ratio {ln / lo:.3f}   "
+          f"kernel old {ko:7.3f} s new {kn:7.3f} s ratio {kn / ko:.3f}")
+    return ln / lo, kn / ko
 
 
 ENV = {
@@ -135,20 +198,24 @@ def env_timing(new, repeats, quick):
     except ImportError:
         envs.pop("msis table")
         print("  (pymsis not installed: no msis case)")
-    best = {}
-    for _ in range(repeats):
-        for name, sc, ov, n, h, steps, inp in cases:
-            steps = steps // 5 if quick else steps
-            for env, kw in envs.items():
-                ov2 = dict(ov, **kw)
-                if kw:
-                    ov2["h_orbit"] = 300.0e3
-                dt, *_ = run(*new, sc, ov2, n, h, steps, inp, record=False)
-                best[(name, env)] = min(best.get((name, env), 1e300), dt)
-    for name, *_ in cases:
-        off = best[(name, "off")]
-        print(f"  {name:20s} off {off:7.3f} s  " + "  ".join(
-            f"{env} {best[(name, env)]:7.3f} s ({best[(name, env)] / off:.3f}x)" for env in envs if env != "off"))
+    worst = 0.0
+    for name, sc, ov, n, h, steps, inp in cases:
+        steps = steps // 5 if quick else steps
+        variants = {}
+        for env, kw in envs.items():
+            ov2 = dict(ov, **kw)
+            if kw:
+                ov2["h_orbit"] = 300.0e3
+            variants[env] = (*new, sc, ov2)
+        r = interleaved(variants, n, h, steps, inp, repeats)
+        lo, ko = r["off"]
+        print(f"  {name:18s} off: loop {lo:7.3f} s kernel {ko:7.3f} s")
+        for env in envs:
+            if env != "off":
+                le, ke = r[env]
+                worst = max(worst, ke / ko)
+                print(f"  {'':18s} {env}: loop {le:7.3f} s ({le / lo:.3f}x)  kernel {ke:7.3f} s ({ke / ko:.3f}x)")
+    return worst
 
 
 def main(argv=None):
@@ -163,11 +230,14 @@ def main(argv=None):
         run(*mods, "deployment", {"deployer": "brake", "v_eject": 3.0}, 20, 0.1, 2, CASES[5][6])
     print(f"identity: plant of {OLD_REV} vs today's, bit for bit")
     ok = identity(old, new, args.quick)
-    print(f"kernel cost, everything off, minimum of {args.repeats} interleaved repeats (same process)")
-    ratio = timing(old, new, args.repeats, args.quick)
-    print(f"environment cost (today's plant, h_orbit 300 km), minimum of {args.repeats} repeats")
-    env_timing(new, args.repeats, args.quick)
-    print(f"RESULT identity={'ok' if ok else 'FAILED'} ratio_off={ratio:.3f}")
+    print(f"load average {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
+    print(f"kernel cost, everything off, minima of {args.repeats} repeats (same process, interleaved chunks)")
+    ratio, kratio = timing(old, new, args.repeats, args.quick)
+    print(f"environment cost (today's plant, h_orbit 300 km), minima of {args.repeats} repeats")
+    worst = env_timing(new, args.repeats, args.quick)
+    print(f"load average {os.getloadavg()[0]:.2f}")
+    print(f"RESULT identity={'ok' if ok else 'FAILED'} ratio_off loop={ratio:.3f} kernel={kratio:.3f} "
+          f"environment kernel <= {worst:.3f}x")
     return 0 if ok else 1
 
 

@@ -237,25 +237,92 @@ def _j2_potential(x0, x1, x2, p):
     return 0.5 * p[L.P_MU] * p[L.P_J2R2] / (r2 * r) * (3.0 * z * z / r2 - 1.0)
 
 
+#: scratch of :func:`deriv` with an environment, after its first 64 cells: per point (station
+#: attachment 0, beads 1..n, capsule attachment n+1) gravity g [m/s^2] and density [kg/m^3]
+#: (n + 2 cells each)
+W_ENV = 64
+W_GX, W_GY, W_GZ, W_RHO = range(4)
+N_W_ENV = 4
+
+#: Taylor coefficients of exp(x) on a table interval (|x| <= 0.25: relative error < 4e-7)
+_E2, _E3, _E4, _E5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
+
+
+@nb.njit(**_JIT)
+def _table_coordinate(rr, s2, e2, R_b, h0, dh):
+    """Table coordinate q >= 0 (node units) of the point at radius rr [m] with geocentric
+    sin^2(lat_c) = s2. Altitude above the WGS84 ellipsoid, ``h = r - b / sqrt(1 - e^2
+    cos^2(lat_c))`` (the ellipsoid's radius at the point's geocentric latitude; within ~5 m of
+    the geodetic height in low orbit), the square root as its binomial series to x^4, x = e^2
+    cos^2(lat_c) <= e^2 (error < 2e-5 m); e2, R_b: the ellipsoid's e^2 and b [m], h0 [m], dh
+    [m]: the table's first node and spacing."""
+    x = e2 * (1.0 - s2)
+    Re = R_b * (1.0 + x * (0.5 + x * (0.375 + x * (0.3125 + x * 0.2734375))))
+    q = (rr - Re - h0) / dh
+    return q if q > 0.0 else 0.0
+
+
+@nb.njit(**_JIT)
+def _table_density(q, p):
+    """Air density [kg/m^3] at table coordinate q >= 0 (:func:`_table_coordinate`): ln(rho)
+    linear between the nodes (rho_i exp(w d_i), d_i = ln(rho_i+1/rho_i), w the fraction of the
+    interval; the exp as its Taylor polynomial to w^5 d^5, |d_i| <= 0.25: relative error < 4e-7),
+    above the last node continued with the top layer's slope; times ``density_scale``. The
+    table: pairs (rho_i, d_i) from p[P_ATM_TABLE] (:func:`fmu_tether.environment.kernel_table`)."""
+    t = L.P_ATM_TABLE
+    i = int(q)
+    nh = int(p[L.P_ATM_N])
+    if i < nh - 1:
+        x = (q - i) * p[t + 2 * i + 1]
+        return p[L.P_RHO_SCALE] * p[t + 2 * i] * (1.0 + x * (1.0 + x * (_E2 + x * (_E3 + x * (_E4 + x * _E5)))))
+    i = nh - 2
+    return p[L.P_RHO_SCALE] * p[t + 2 * i] * math.exp((q - i) * p[t + 2 * i + 1])
+
+
 @nb.njit(**_JIT)
 def density(x0, x1, x2, r, p):
-    """Air density [kg/m^3] at x [m] (|x| = r) of the tabulated atmosphere: ln(rho) linear in
-    the altitude between the table's nodes, above the last node continued with the top
-    layer's slope, below the first node constant; times ``density_scale``. Altitude above the
-    WGS84 ellipsoid, ``h = r - b / sqrt(1 - e^2 cos^2(lat_c))`` (the ellipsoid's radius at the
-    point's geocentric latitude lat_c; within ~5 m of the geodetic height in low orbit)."""
-    s = (x0 * p[L.P_KN] + x1 * p[L.P_KN + 1] + x2 * p[L.P_KN + 2]) / r
-    h = r - p[L.P_RB] / math.sqrt(1.0 - p[L.P_E2] * (1.0 - s * s))
-    q = (h - p[L.P_ATM_H0]) / p[L.P_ATM_DH]
-    nh = int(p[L.P_ATM_N])
-    t0 = L.P_ATM_TABLE
-    if q <= 0.0:
-        return p[L.P_RHO_SCALE] * math.exp(p[t0])
-    i = int(q)
-    if i >= nh - 1:
-        i = nh - 2
-    w = q - i
-    return p[L.P_RHO_SCALE] * math.exp(p[t0 + i] + w * (p[t0 + i + 1] - p[t0 + i]))
+    """Air density [kg/m^3] at x [m] (|x| = r) of the tabulated atmosphere
+    (:func:`_table_coordinate`, :func:`_table_density`); below the first node constant."""
+    z = x0 * p[L.P_KN] + x1 * p[L.P_KN + 1] + x2 * p[L.P_KN + 2]
+    q = _table_coordinate(r, z * z / (r * r), p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], p[L.P_ATM_DH])
+    return _table_density(q, p)
+
+
+@nb.njit(**_JIT)
+def _bead_gravity(y, p, n, work, j2, atm):
+    """Gravity of every bead (point mass, + J2 with ``j2``) into work[W_G*] [m/s^2] and, with
+    ``atm``, the density at the beads into work[W_RHO] [kg/m^3]. One division and one square
+    root per bead, in a loop without branches (LLVM vectorises it); the table look-up in a
+    second loop."""
+    m = n + 2
+    gx = work[W_ENV + W_GX * m:W_ENV + (W_GX + 1) * m]
+    gy = work[W_ENV + W_GY * m:W_ENV + (W_GY + 1) * m]
+    gz = work[W_ENV + W_GZ * m:W_ENV + (W_GZ + 1) * m]
+    rho = work[W_ENV + W_RHO * m:W_ENV + (W_RHO + 1) * m]
+    mu = p[L.P_MU]
+    k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
+    K = -1.5 * mu * p[L.P_J2R2] if j2 else 0.0
+    e2, R_b, h0, dh = p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], p[L.P_ATM_DH]
+    for j in range(1, n + 1):
+        b = 3 * j
+        x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+        r2 = x0 * x0 + x1 * x1 + x2 * x2
+        rr = math.sqrt(r2)
+        t = 1.0 / (r2 * rr)
+        ir2 = t * rr
+        z = x0 * k0 + x1 * k1 + x2 * k2
+        s2 = z * z * ir2
+        c = K * t * ir2  # J2: -(3 mu J2 R^2 / 2 r^5) ((1 - 5 z^2/r^2) x + 2 z k)
+        a = c * (1.0 - 5.0 * s2) - mu * t
+        bb = 2.0 * c * z
+        gx[j] = a * x0 + bb * k0
+        gy[j] = a * x1 + bb * k1
+        gz[j] = a * x2 + bb * k2
+        if atm:
+            rho[j] = _table_coordinate(rr, s2, e2, R_b, h0, dh)
+    if atm:
+        for j in range(1, n + 1):
+            rho[j] = _table_density(rho[j], p)
 
 
 @nb.njit(**_JIT)
@@ -284,24 +351,29 @@ def _body_drag(y, n, ib, CdA, p, F):
 
 
 @nb.njit(**_JIT)
-def _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l, rho_ab, p):
-    """Cross-flow drag on a segment (a cylinder of diameter d_T, length l [m], unit vector e
-    from A to B, mean density rho_ab [kg/m^3]): ``-1/2 rho Cd_T d_T l |v_n| v_n`` with v_n the
-    component normal to the segment of its midpoint's velocity relative to the air. Returns
-    half of it (each end's share) [N]."""
-    w0, w1, w2 = _air_velocity(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz),
-                               0.5 * (avx + bvx), 0.5 * (avy + bvy), 0.5 * (avz + bvz), p)
+def _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l, rho_ab, CdD, o0, o1, o2):
+    """Cross-flow drag on the segment from A to B [m, m/s] (a cylinder of diameter d_T, length
+    l [m], unit vector e from A to B, mean density rho_ab [kg/m^3], CdD = Cd_T d_T [m]):
+    ``-1/2 rho Cd_T d_T l |v_n| v_n`` with v_n the component normal to the segment of its
+    midpoint's velocity relative to the air (rotating at o = omega_E k [rad/s]). Returns half
+    of it (each end's share) [N] and the power of both halves [W]."""
+    x0, x1, x2 = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
+    w0 = 0.5 * (avx + bvx) - (o1 * x2 - o2 * x1)
+    w1 = 0.5 * (avy + bvy) - (o2 * x0 - o0 * x2)
+    w2 = 0.5 * (avz + bvz) - (o0 * x1 - o1 * x0)
     we = w0 * ex + w1 * ey + w2 * ez
     n0, n1, n2 = w0 - we * ex, w1 - we * ey, w2 - we * ez
-    c = -0.25 * rho_ab * p[L.P_CDD_T] * l * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-    return c * n0, c * n1, c * n2
+    c = -0.25 * rho_ab * CdD * l * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    h0, h1, h2 = c * n0, c * n1, c * n2
+    return h0, h1, h2, h0 * (avx + bvx) + h1 * (avy + bvy) + h2 * (avz + bvz)
 
 
 @nb.njit(**_JIT)
 def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     """Time derivative dy of state y at time t [s] under the inputs u (layout ``INPUT_NAMES``:
     ``F_act`` [N], ``v_reel`` [m/s]), n >= 1 beads, with the segments' regimes chosen by the
-    mode (:func:`deriv_mode`). ``work``: scratch, len >= 64. The one derivative of the model:
+    mode (:func:`deriv_mode`). ``work``: scratch, len >= 64 (with an environment
+    ``W_ENV + N_W_ENV (n + 2)``, :func:`make_buffers`). The one derivative of the model:
     the plain steps, the stabilised steps and the slack-event steps all call it.
 
     Tension law (slack on): segment j carries ``T_j = max(0, f_j)`` while ``l_j > l0`` and
@@ -332,9 +404,11 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
 
     Environment (``env``: None, the default, compiles the vacuum point-mass Earth without a
     trace of the rest; else the parameter vector, with ``gravity`` and ``atmosphere``): J2 on every
-    body's CM and bead (:func:`_j2_accel`); drag of the co-rotating atmosphere on every uncut
-    segment (:func:`_segment_drag`, half on each end; the density the mean of its ends') and
-    on the station and capsule CMs (:func:`_body_drag`); its power integrates into W_aero.
+    body's CM and bead (:func:`_j2_accel`; the beads' gravity in one pass before the segment
+    loop, :func:`_bead_gravity`, with the density at the beads); drag of the co-rotating
+    atmosphere on every uncut segment (:func:`_segment_drag`, half on each end; the density
+    the mean of its ends') and on the station and capsule CMs
+    (:func:`_body_drag`); its power integrates into W_aero.
     """
     nb_ = n + 2
     iv = L.off_v(n)
@@ -390,10 +464,18 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
+    m = n + 2  # offsets of the environment's per-point scratch (W_ENV ...)
+    gx, gy, gz, irho = W_ENV + W_GX * m, W_ENV + W_GY * m, W_ENV + W_GZ * m, W_ENV + W_RHO * m
     pdx, pdy, pdz = 0.0, 0.0, 0.0  # drag share of the previous segment's B end
-    rho_a = 0.0
-    if atm:
-        rho_a = density(ax, ay, az, math.sqrt(ax * ax + ay * ay + az * az), p)
+    CdD, o0, o1, o2 = 0.0, 0.0, 0.0, 0.0
+    if env is not None:
+        _bead_gravity(y, p, n, work, j2, atm)
+        if atm:  # the density at the attachment points (the beads': _bead_gravity)
+            work[irho] = density(ax, ay, az, math.sqrt(ax * ax + ay * ay + az * az), p)
+            bx, by, bz = att_P[0], att_P[1], att_P[2]
+            work[irho + n + 1] = density(bx, by, bz, math.sqrt(bx * bx + by * by + bz * bz), p)
+            CdD, w = p[L.P_CDD_T], p[L.P_OMEGA_E]
+            o0, o1, o2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
     do_rec = rec.shape[0] >= 3
     min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
     n_seg = n if released else n + 1
@@ -456,13 +538,10 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
             P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
         fx, fy, fz = f * ex, f * ey, f * ez
         hx, hy, hz = 0.0, 0.0, 0.0  # drag share of this segment's ends
-        if atm:
-            rho_b = density(bx, by, bz, math.sqrt(bx * bx + by * by + bz * bz), p)
-            if attached:
-                hx, hy, hz = _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz,
-                                           ex, ey, ez, l, 0.5 * (rho_a + rho_b), p)
-                P_aero += hx * (avx + bvx) + hy * (avy + bvy) + hz * (avz + bvz)
-            rho_a = rho_b
+        if atm and attached:
+            hx, hy, hz, pw = _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l,
+                                           0.5 * (work[irho + j] + work[irho + j + 1]), CdD, o0, o1, o2)
+            P_aero += pw
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
@@ -473,21 +552,19 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
                 F_S[2] += hz
         else:
             b = 3 * j  # bead j: this segment pulls it forward, the previous one back
-            x0, x1, x2 = y[b], y[b + 1], y[b + 2]
-            r2 = x0 * x0 + x1 * x1 + x2 * x2
-            rr = math.sqrt(r2)
-            k = -mu / (r2 * rr)
             a0, a1, a2 = fx - pfx, fy - pfy, fz - pfz
-            if atm:
-                a0 += hx + pdx
-                a1 += hy + pdy
-                a2 += hz + pdz
-            g0, g1, g2 = k * x0, k * x1, k * x2
-            if j2:
-                q0, q1, q2 = _j2_accel(x0, x1, x2, r2, rr, p)
-                g0 += q0
-                g1 += q1
-                g2 += q2
+            if env is None:  # point-mass gravity
+                x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+                r2 = x0 * x0 + x1 * x1 + x2 * x2
+                rr = math.sqrt(r2)
+                k = -mu / (r2 * rr)
+                g0, g1, g2 = k * x0, k * x1, k * x2
+            else:  # point mass (+ J2): work[W_G*], from _bead_gravity
+                g0, g1, g2 = work[gx + j], work[gy + j], work[gz + j]
+                if atm:
+                    a0 += hx + pdx
+                    a1 += hy + pdy
+                    a2 += hz + pdz
             dy[iv + b] = a0 * inv_mb + g0
             dy[iv + b + 1] = a1 * inv_mb + g1
             dy[iv + b + 2] = a2 * inv_mb + g2
@@ -1150,8 +1227,9 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0, s_rkc=
 def make_buffers(n: int) -> np.ndarray:
     """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work, rows 6-12: event
     location, see ROW_REG ...; each row at least 128 long, so row 5 also serves
-    :func:`compute_outputs_work`)."""
-    return np.zeros((N_BUF_ROWS, max(L.state_size(n), 128)))
+    :func:`compute_outputs_work`, and long enough for the environment's scratch of
+    :func:`deriv`)."""
+    return np.zeros((N_BUF_ROWS, max(L.state_size(n), 128, W_ENV + N_W_ENV * (n + 2))))
 
 
 @nb.njit(**_JIT)

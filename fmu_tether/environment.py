@@ -9,8 +9,9 @@ rotation axis in N is the third row of that rotation. J2 and the altitude-only d
 are axisymmetric, so the Earth's rotation angle does not enter; the atmosphere co-rotates at
 ``OMEGA_EARTH`` about the axis.
 
-Density table: ln(rho) at 1 km nodes from 0 to 1000 km geodetic altitude, log-linear between
-them (the kernel), continued above with the top layer's slope. ``exponential``: the entry's
+Density table: rho at 1 km nodes from 0 to 1000 km geodetic altitude, log-linear between
+them (the kernel: ``rho_i exp(w d_i)`` with the exp as a polynomial, :func:`kernel_table`),
+continued above with the top layer's slope. ``exponential``: the entry's
 piecewise-exponential table (its band edges are whole kilometres, so the nodes reproduce it
 except within the 1 km below an edge, where the table itself jumps by < 0.2 %). ``msis``: the
 entry's ``msis-table`` (NRLMSIS 2.1 via pymsis with F107, F107a, Ap given: never downloads;
@@ -103,6 +104,24 @@ def msis_table(values: dict) -> np.ndarray:
     return np.log(table.profile(h))
 
 
+#: the largest ln-density step between nodes the kernel's polynomial exp takes (relative error
+#: of the density < 4e-7; the exponential table has at most 0.19, at 90 km)
+MAX_LN_STEP = 0.25
+
+
+def kernel_table(ln_rho: np.ndarray) -> np.ndarray:
+    """The kernel's density table of ln(rho [kg/m^3]) at the nodes: pairs (rho_i, d_i), d_i =
+    ln rho_i+1 - ln rho_i (the last node repeats the top layer's d), flattened
+    (:func:`fmu_tether.dynamics._table_density`)."""
+    ln_rho = np.asarray(ln_rho, dtype=float)
+    d = np.diff(ln_rho)
+    d = np.append(d, d[-1])
+    if not np.all(np.isfinite(ln_rho)) or np.max(np.abs(d)) > MAX_LN_STEP:
+        raise ValueError(f"density table: ln-density steps up to {np.max(np.abs(d)):.3g} between nodes "
+                         f"(the kernel takes <= {MAX_LN_STEP})")
+    return np.column_stack([np.exp(ln_rho), d]).ravel()
+
+
 def environment_params(values: dict, p: np.ndarray) -> np.ndarray:
     """The kernel's parameter vector p with the environment filled in (returned extended by the
     density table when an atmosphere is on); with the defaults p is returned unchanged."""
@@ -125,4 +144,4 @@ def environment_params(values: dict, p: np.ndarray) -> np.ndarray:
     table = exponential_table() if atm == "exponential" else msis_table(values)
     p[L.P_ATM] = 1.0
     p[L.P_ATM_H0], p[L.P_ATM_DH], p[L.P_ATM_N] = TABLE_H0, TABLE_DH, float(TABLE_N)
-    return np.concatenate([p[:L.N_PARAM], table])
+    return np.concatenate([p[:L.N_PARAM], kernel_table(table)])

@@ -119,7 +119,7 @@ PARAM_NAMES = (
     "e2",        # ellipsoid eccentricity squared [1]
     "atm_h0",    # altitude of the table's first node [m]
     "atm_dh",    # node spacing [m]
-    "atm_n",     # number of nodes; ln(density [kg/m^3]) at the nodes follows the parameters
+    "atm_n",     # number of nodes; (density [kg/m^3], ln-step to the next node) per node follow
 )
 P = {name: i for i, name in enumerate(PARAM_NAMES)}
 P_MU, P_MS, P_MP, P_RHO, P_EA, P_D, P_LMAX, P_LT, P_SLACK = range(9)
@@ -129,7 +129,7 @@ P_GRAV, P_J2R2, P_KN, P_ATM, P_OMEGA_E, P_RHO_SCALE, P_CDD_T, P_CDA_S, P_CDA_P =
 P_RB, P_E2, P_ATM_H0, P_ATM_DH, P_ATM_N = 36, 37, 38, 39, 40
 assert P["Omega"] == P_OMEGA and P["I_S1"] == P_IS and P["a_P1"] == P_AP and P["m_spool"] == P_MSPOOL
 assert P["gravity"] == P_GRAV and P["k_N1"] == P_KN and P["CdA_P"] == P_CDA_P and P["atm_n"] == P_ATM_N
-#: the density table (ln rho at atm_n nodes) follows the named parameters: p[N_PARAM:]
+#: the density table (atm_n pairs: rho_i, ln(rho_i+1/rho_i)) follows the named parameters: p[N_PARAM:]
 P_ATM_TABLE = N_PARAM = len(PARAM_NAMES)
 
 #: the kernel's input vector u (held over a communication step)

@@ -366,6 +366,101 @@ def test_energy_balance_closes_with_drag_and_j2(case):
     assert worst < 1e-3 * scale
 
 
+# ------------------------------------------------------------------ atmosphere = msis
+MSIS = dict(atmosphere="msis", F107=180.0, F107a=160.0, Ap=12.0)
+
+
+def _entry_msis_table(m: TetherModel):
+    """The entry's own msis-table (orbit.atmosphere) for the plant's initial orbit and solar
+    and geomagnetic inputs: the table the plant's kernel should reproduce."""
+    from orbit.atmosphere import make_atmosphere
+
+    earth = ENV.earth_frame(m.values)
+    R = np.asarray(earth.R_NQ)
+    r, v_r, v_t, _ = ENV.station_orbit(m.values)
+    return make_atmosphere("msis-table", earth, r_q0=R @ np.array([r, 0.0, 0.0]), v_q0=R @ np.array([v_r, v_t, 0.0]),
+                           f107=m.values["F107"], f107a=m.values["F107a"], ap=m.values["Ap"])
+
+
+def test_msis_density_matches_the_entrys_msis_table():
+    """atmosphere = msis: the kernel's density (the entry's msis-table resampled at 1 km nodes,
+    ln-linear, the exp a polynomial: < 4e-7) at points of known geodetic altitude (over the
+    equator: r - a; over the pole: r - b) vs the entry's own msis-table, from 120 km to above
+    the table's top: within 1e-6."""
+    from fmu_tether import dynamics as dyn
+    from orbit.constants import WGS84_B
+
+    m = model("backswing", n=1, h_orbit=300.0e3, **MSIS)
+    table = _entry_msis_table(m)
+    k = m.p[L.P_KN:L.P_KN + 3]
+    e = np.cross(k, [1.0, 0.0, 0.0])
+    e /= np.linalg.norm(e)  # in the equatorial plane
+    worst = 0.0
+    for h in (120.0e3, 255.5e3, 300.0e3, 433.3e3, 812.7e3, 1050.0e3):
+        for x, r in ((e * (WGS84_A + h), WGS84_A + h), (k * (WGS84_B + h), WGS84_B + h)):
+            rho_plant = dyn.density(x[0], x[1], x[2], r, m.p)
+            rho_entry = table.density(h)
+            worst = max(worst, abs(rho_plant / rho_entry - 1.0))
+    print(f"msis: plant vs entry's msis-table, worst relative difference {worst:.2e}")
+    assert worst < 1e-6
+
+
+def test_msis_plant_flies_with_the_entrys_drag():
+    """A 60 s run with atmosphere = msis (drag on the station only, d_T = 0): W_aero equals the
+    work of -1/2 rho CdA |v_rel| v_rel (v_rel against the co-rotating air) on the station's
+    inertial velocity, from its states, rho the entry's
+    msis-table at the exact geodetic altitude (trapezoid over 2 s steps): within 1e-3 (the
+    kernel's altitude is within ~5 m of the geodetic one)."""
+    m = model("backswing", n=1, **LONE, h_orbit=300.0e3, CdA_S=20.0, d_T=0.0, **MSIS)
+    table = _entry_msis_table(m)
+    R = np.asarray(ENV.earth_frame(m.values).R_NQ)
+    k = m.p[L.P_KN:L.P_KN + 3]
+
+    def drag_power():
+        x, v = station(m)
+        vr = v - OMEGA_EARTH * np.cross(k, x)
+        _, h = geodetic_scalar(*(R @ x))
+        return 0.5 * table.density(h) * 20.0 * np.linalg.norm(vr) * (vr @ v)  # -F.v, v inertial
+
+    P = [drag_power()]
+    for _ in range(30):
+        assert m.advance(2.0, 0.0)
+        P.append(drag_power())
+    m.refresh_outputs()
+    W_ref = float(np.sum(0.5 * (np.array(P[1:]) + np.array(P[:-1]))) * 2.0)
+    print(f"msis run: W_aero {m.out[O['W_aero']]:.6g} J, entry's drag work {W_ref:.6g} J "
+          f"({m.out[O['W_aero']] / W_ref - 1:+.1e})")
+    assert W_ref > 1.0e3
+    assert m.out[O["W_aero"]] == pytest.approx(W_ref, rel=1e-3)
+
+
+def test_fmu_without_pymsis_names_atmosphere_and_pymsis(tmp_path):
+    """The real FMU (fmpy) in a process where ``import pymsis`` fails (``sys.modules['pymsis'] =
+    None``: Python raises ImportError): atmosphere = msis is an FMI error whose message names
+    the parameter and the package; the host catches it and goes on."""
+    import subprocess
+    import sys
+
+    from fmu_tether.host import ensure_fmu
+
+    script = (
+        "import sys\n"
+        "sys.modules['pymsis'] = None  # import pymsis raises ImportError from here on\n"
+        "from fmpy import simulate_fmu\n"
+        "try:\n"
+        f"    simulate_fmu({str(ensure_fmu(20))!r}, start_values={{'atmosphere': 'msis'}}, stop_time=1.0)\n"
+        "except Exception as exc:\n"
+        "    print('host caught', type(exc).__name__)\n"
+        "else:\n"
+        "    print('host: no error')\n"
+        "print('host alive')\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "host caught" in r.stdout and r.stdout.rstrip().endswith("host alive"), r.stdout
+    lines = [x for x in r.stderr.splitlines() if "invalid parameter atmosphere = 'msis'" in x]
+    assert lines and "pymsis" in lines[0], r.stderr[-2000:]
+
+
 # ------------------------------------------------------------------ the entry and the analysis
 def test_the_entry_takes_the_plants_environment():
     from analysis.entry import plant_environment
