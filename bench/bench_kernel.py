@@ -17,6 +17,7 @@ kernel included) and ``kernel`` (the time inside the kernel calls ``rk4_try`` /
 ``rk4_try_sensors`` alone).
 
     PYTHONPATH=. python bench/bench_kernel.py [--repeats 5] [--quick]
+    PYTHONPATH=. python bench/bench_kernel.py --profile   # the bare derivative, term by term
 """
 from __future__ import annotations
 
@@ -218,11 +219,71 @@ def env_timing(new, repeats, quick):
     return worst
 
 
+def derivative_profile(reps=301, calls=2000):
+    """Where the environment's cost goes: the bare derivative (``dynamics.deriv``, MODE_STATE,
+    stationkeeping n = 50 at 300 km) with everything off, ``j2``, ``exponential`` and both,
+    and the beads' gravity pass alone; ns per call, minimum of ``reps`` runs of ``calls``."""
+    import numba as nb
+
+    from fmu_tether import dynamics as dyn
+    from fmu_tether import params as P
+    from fmu_tether.model import TetherModel
+
+    @nb.njit
+    def calls_env(N, y, p, u, n, dy, work, reg, env):
+        for _ in range(N):
+            dyn.deriv(0.0, y, p, u, n, dy, work, None, reg, reg[0:0], env)
+
+    @nb.njit
+    def calls_off(N, y, p, u, n, dy, work, reg):
+        for _ in range(N):
+            dyn.deriv(0.0, y, p, u, n, dy, work, None, reg, reg[0:0], None)
+
+    @nb.njit
+    def calls_gravity(N, y, p, n, work, atm):
+        for _ in range(N):
+            dyn._bead_gravity(y, p, n, work, True, atm)
+
+    n = 50
+    envs = {"off": {}, "j2": dict(gravity="j2"), "exponential": dict(atmosphere="exponential", CdA_S=20.0, CdA_P=0.5),
+            "j2 + exponential": dict(gravity="j2", atmosphere="exponential", CdA_S=20.0, CdA_P=0.5)}
+    runs = {}
+    for k, ov in envs.items():
+        values = P.scenario_values("stationkeeping")
+        values.update(ov, h_orbit=300.0e3)
+        m = TetherModel(values, n)
+        y, work, dy, reg = m.y.copy(), dyn.make_buffers(n)[5].copy(), np.zeros_like(m.y), np.zeros(n + 1)
+        if m.env is None:
+            runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg): calls_off(N, *a))
+        else:
+            runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg, m.env): calls_env(N, *a))
+            if k == "j2 + exponential":
+                runs["  beads' gravity pass (J2)"] = (lambda N, a=(y, m.p, n, work, False): calls_gravity(N, *a))
+                runs["  beads' gravity pass (J2 + density)"] = (lambda N, a=(y, m.p, n, work, True): calls_gravity(N, *a))
+    for f in runs.values():
+        f(1)
+    best = {}
+    for _ in range(reps):
+        for k, f in runs.items():
+            t0 = time.perf_counter()
+            f(calls)
+            best[k] = min(best.get(k, 1e300), time.perf_counter() - t0)
+    off = best["off"]
+    for k, b in best.items():
+        print(f"  {k:38s} {b / calls * 1e9:8.1f} ns/call  ({b / off:.3f}x off)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="a fifth of the steps (a smoke run)")
+    ap.add_argument("--profile", action="store_true",
+                    help="only the bare derivative's cost by environment term (n = 50)")
     args = ap.parse_args(argv)
+    if args.profile:
+        print(f"bare derivative, stationkeeping n = 50 at 300 km (load average {os.getloadavg()[0]:.2f})")
+        derivative_profile()
+        return 0
     old = load_old()
     new = (importlib.import_module("fmu_tether.model"), importlib.import_module("fmu_tether.layout"))
     for mods in (old, new):  # compile outside the timings

@@ -658,10 +658,13 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     return 1.0 if all_pull else 0.0
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def deriv_mode(t, y, p, u, n, dy, work, mode, reg, rec, env):
     """:func:`deriv` in mode MODE_BILATERAL, MODE_FROZEN (regimes from ``reg``) or MODE_STATE
-    (regimes written to ``reg``); ``rec`` as there."""
+    (regimes written to ``reg``); ``rec`` as there. Inlined where it is called (numba IR), so
+    each call site calls the variants directly; the stage loops call the taut law
+    (MODE_BILATERAL) directly anyway (through this dispatcher, not inlined, an RK4 step with
+    n = 20 cost ~12 % more than the kernel of 951796d, whose stages called it directly)."""
     if mode == MODE_BILATERAL:
         return deriv(t, y, p, u, n, dy, work, None, None, rec, env)
     if mode == MODE_FROZEN:
@@ -766,15 +769,26 @@ def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode, env):
     reg = buf[ROW_REG]
     e = reg[0:0]
     rec = buf[ROW_REC] if mode == MODE_BILATERAL else e
-    for i in range(N):
-        yt[i] = y0[i] + 0.5 * dt * k1[i]
-    deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg if mode == MODE_FROZEN else e, e, env)
-    for i in range(N):
-        yt[i] = y0[i] + 0.5 * dt * k2[i]
-    deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg if mode == MODE_FROZEN else e, e, env)
-    for i in range(N):
-        yt[i] = y0[i] + dt * k3[i]
-    deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg if mode == MODE_FROZEN else e, rec, env)
+    if mode == MODE_BILATERAL:  # the taut tether's law called directly (the common case)
+        for i in range(N):
+            yt[i] = y0[i] + 0.5 * dt * k1[i]
+        deriv(t + 0.5 * dt, yt, p, u, n, k2, work, None, None, e, env)
+        for i in range(N):
+            yt[i] = y0[i] + 0.5 * dt * k2[i]
+        deriv(t + 0.5 * dt, yt, p, u, n, k3, work, None, None, e, env)
+        for i in range(N):
+            yt[i] = y0[i] + dt * k3[i]
+        deriv(t + dt, yt, p, u, n, k4, work, None, None, rec, env)
+    else:
+        for i in range(N):
+            yt[i] = y0[i] + 0.5 * dt * k1[i]
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg if mode == MODE_FROZEN else e, e, env)
+        for i in range(N):
+            yt[i] = y0[i] + 0.5 * dt * k2[i]
+        deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg if mode == MODE_FROZEN else e, e, env)
+        for i in range(N):
+            yt[i] = y0[i] + dt * k3[i]
+        deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg if mode == MODE_FROZEN else e, rec, env)
     ok = True
     for i in range(N):
         y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -841,7 +855,10 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env):
         nu = -bj / bm2
         mut = 2.0 * bj * w1 / bm1
         gat = -am1 * mut
-        deriv_mode(t, Yb, p, u, n, F, work, mode, reg if mode == MODE_FROZEN else e, e, env)
+        if mode == MODE_BILATERAL:  # the taut tether's law called directly (the common case)
+            deriv(t, Yb, p, u, n, F, work, None, None, e, env)
+        else:
+            deriv_mode(t, Yb, p, u, n, F, work, mode, reg if mode == MODE_FROZEN else e, e, env)
         for i in range(N):  # increments form: a state with zero rate stays exactly constant
             y0i = y0[i]
             Yc[i] = y0i + (mu * (Yb[i] - y0i) + nu * (Ya[i] - y0i) + mut * dt * F[i] + gat * dt * k1[i])
