@@ -291,9 +291,9 @@ def density(x0, x1, x2, r, p):
 @nb.njit(**_JIT)
 def _bead_gravity(y, p, n, work, j2, atm):
     """Gravity of every bead (point mass, + J2 with ``j2``) into work[W_G*] [m/s^2] and, with
-    ``atm``, the density at the beads into work[W_RHO] [kg/m^3]. One division and one square
-    root per bead, in a loop without branches (LLVM vectorises it); the table look-up in a
-    second loop."""
+    ``atm``, the density at the beads into work[W_RHO] [kg/m^3]. J2 as in :func:`_j2_accel`,
+    with the point mass's division shared: one division and one square root per bead, in a loop
+    without data-dependent branches (LLVM vectorises it); the table look-up in a second loop."""
     m = n + 2
     gx = work[W_ENV + W_GX * m:W_ENV + (W_GX + 1) * m]
     gy = work[W_ENV + W_GY * m:W_ENV + (W_GY + 1) * m]
@@ -662,9 +662,8 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
 def deriv_mode(t, y, p, u, n, dy, work, mode, reg, rec, env):
     """:func:`deriv` in mode MODE_BILATERAL, MODE_FROZEN (regimes from ``reg``) or MODE_STATE
     (regimes written to ``reg``); ``rec`` as there. Inlined where it is called (numba IR), so
-    each call site calls the variants directly; the stage loops call the taut law
-    (MODE_BILATERAL) directly anyway (through this dispatcher, not inlined, an RK4 step with
-    n = 20 cost ~12 % more than the kernel of 951796d, whose stages called it directly)."""
+    each call site calls the variants directly (the stage loops choose the mode once:
+    :func:`_rk4_stages`)."""
     if mode == MODE_BILATERAL:
         return deriv(t, y, p, u, n, dy, work, None, None, rec, env)
     if mode == MODE_FROZEN:
@@ -762,33 +761,36 @@ def rk4_step(t, y, p, u, n, dt, buf, env):
 def _rk4_stages(t, y0, y, p, u, n, dt, buf, k1, mode, env):
     """y = y0 advanced by one RK4 step of dt [s], k1 (of y0) given; the regimes of
     MODE_FROZEN from buf[ROW_REG]; MODE_BILATERAL records the segment forces of the last
-    stage (state buf[4]) in buf[ROW_REC]. False if y became non-finite."""
+    stage (state buf[4]) in buf[ROW_REC]. False if y became non-finite. The mode chosen once
+    here (:func:`_rk4_stages_of`, compiled per mode by the arguments' types: its stages call
+    that mode's derivative directly, as fast as 951796d's; through :func:`deriv_mode` at every
+    stage an RK4 step cost 5-13 % more)."""
+    reg = buf[ROW_REG]
+    e = reg[0:0]
+    if mode == MODE_BILATERAL:
+        return _rk4_stages_of(t, y0, y, p, u, n, dt, buf, k1, None, None, buf[ROW_REC], env)
+    if mode == MODE_FROZEN:
+        return _rk4_stages_of(t, y0, y, p, u, n, dt, buf, k1, reg, None, e, env)
+    return _rk4_stages_of(t, y0, y, p, u, n, dt, buf, k1, None, e, e, env)
+
+
+@nb.njit(**_JIT)
+def _rk4_stages_of(t, y0, y, p, u, n, dt, buf, k1, reg_in, reg_out, rec, env):
+    """:func:`_rk4_stages` in the mode of ``reg_in``, ``reg_out`` (:func:`deriv`); ``rec``
+    for the last stage."""
     N = y.shape[0]
     k2, k3, k4, yt = buf[1], buf[2], buf[3], buf[4]
     work = buf[5]
-    reg = buf[ROW_REG]
-    e = reg[0:0]
-    rec = buf[ROW_REC] if mode == MODE_BILATERAL else e
-    if mode == MODE_BILATERAL:  # the taut tether's law called directly (the common case)
-        for i in range(N):
-            yt[i] = y0[i] + 0.5 * dt * k1[i]
-        deriv(t + 0.5 * dt, yt, p, u, n, k2, work, None, None, e, env)
-        for i in range(N):
-            yt[i] = y0[i] + 0.5 * dt * k2[i]
-        deriv(t + 0.5 * dt, yt, p, u, n, k3, work, None, None, e, env)
-        for i in range(N):
-            yt[i] = y0[i] + dt * k3[i]
-        deriv(t + dt, yt, p, u, n, k4, work, None, None, rec, env)
-    else:
-        for i in range(N):
-            yt[i] = y0[i] + 0.5 * dt * k1[i]
-        deriv_mode(t + 0.5 * dt, yt, p, u, n, k2, work, mode, reg if mode == MODE_FROZEN else e, e, env)
-        for i in range(N):
-            yt[i] = y0[i] + 0.5 * dt * k2[i]
-        deriv_mode(t + 0.5 * dt, yt, p, u, n, k3, work, mode, reg if mode == MODE_FROZEN else e, e, env)
-        for i in range(N):
-            yt[i] = y0[i] + dt * k3[i]
-        deriv_mode(t + dt, yt, p, u, n, k4, work, mode, reg if mode == MODE_FROZEN else e, rec, env)
+    e = buf[ROW_REG][0:0]
+    for i in range(N):
+        yt[i] = y0[i] + 0.5 * dt * k1[i]
+    deriv(t + 0.5 * dt, yt, p, u, n, k2, work, reg_in, reg_out, e, env)
+    for i in range(N):
+        yt[i] = y0[i] + 0.5 * dt * k2[i]
+    deriv(t + 0.5 * dt, yt, p, u, n, k3, work, reg_in, reg_out, e, env)
+    for i in range(N):
+        yt[i] = y0[i] + dt * k3[i]
+    deriv(t + dt, yt, p, u, n, k4, work, reg_in, reg_out, rec, env)
     ok = True
     for i in range(N):
         y[i] = y0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -822,11 +824,22 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env):
     Runge-Kutta-Chebyshev method (RKC2, Sommeijer, Shampine & Verwer 1998, eps = 2/13), k1 =
     f(y0) given: stable on the negative real axis up to :func:`rkc_beta` (~0.65 s^2) with s
     derivative evaluations, for the overdamped bead chain of a short tether. Regimes as in
-    :func:`_rk4_stages`. False if y became non-finite."""
-    N = y.shape[0]
-    work = buf[5]
+    :func:`_rk4_stages` (the mode chosen once, as there). False if y became non-finite."""
     reg = buf[ROW_REG]
     e = reg[0:0]
+    if mode == MODE_BILATERAL:
+        return _rkc_stages_of(t, y0, y, p, u, n, dt, buf, k1, None, None, s, env)
+    if mode == MODE_FROZEN:
+        return _rkc_stages_of(t, y0, y, p, u, n, dt, buf, k1, reg, None, s, env)
+    return _rkc_stages_of(t, y0, y, p, u, n, dt, buf, k1, None, e, s, env)
+
+
+@nb.njit(**_JIT)
+def _rkc_stages_of(t, y0, y, p, u, n, dt, buf, k1, reg_in, reg_out, s, env):
+    """:func:`_rkc_stages` in the mode of ``reg_in``, ``reg_out`` (:func:`deriv`)."""
+    N = y.shape[0]
+    work = buf[5]
+    e = buf[ROW_REG][0:0]
     w0 = 1.0 + RKC_EPS / (s * s)
     # w1 = T_s'(w0)/T_s''(w0)
     Tm2, Tm1, dTm2, dTm1, ddTm2, ddTm1 = 1.0, w0, 0.0, 1.0, 0.0, 0.0
@@ -855,10 +868,7 @@ def _rkc_stages(t, y0, y, p, u, n, dt, buf, k1, mode, s, env):
         nu = -bj / bm2
         mut = 2.0 * bj * w1 / bm1
         gat = -am1 * mut
-        if mode == MODE_BILATERAL:  # the taut tether's law called directly (the common case)
-            deriv(t, Yb, p, u, n, F, work, None, None, e, env)
-        else:
-            deriv_mode(t, Yb, p, u, n, F, work, mode, reg if mode == MODE_FROZEN else e, e, env)
+        deriv(t, Yb, p, u, n, F, work, reg_in, reg_out, e, env)
         for i in range(N):  # increments form: a state with zero rate stays exactly constant
             y0i = y0[i]
             Yc[i] = y0i + (mu * (Yb[i] - y0i) + nu * (Ya[i] - y0i) + mut * dt * F[i] + gat * dt * k1[i])
