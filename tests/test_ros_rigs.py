@@ -59,7 +59,12 @@ def spin_until(cond, timeout):
 cli = node.create_client(Trigger, NS1 + "/tether_controller/release")
 assert cli.wait_for_service(timeout_sec=120), "no release service in " + NS1
 assert spin_until(lambda: clock[NS1] and clock[NS2], 120), "no clocks"
-# the graph, as ros2 node list / topic list -t / service list see it
+# the graph, as ros2 node list / topic list -t / service list see it, once discovery has
+# reported both rigs' nodes (data can flow before a participant's node names arrive)
+def both_rigs_listed():
+    names = set(node.get_node_names_and_namespaces())
+    return all((nm, ns) in names for ns in (NS1, NS2) for nm in ("tether_controller", "tether_bridge"))
+spin_until(both_rigs_listed, 60)
 out["nodes"] = sorted(node.get_node_names_and_namespaces())
 out["topics"] = sorted((n, t) for n, t in node.get_topic_names_and_types())
 out["services"] = sorted(n for n, _ in node.get_service_names_and_types())
