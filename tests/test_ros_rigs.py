@@ -63,7 +63,9 @@ assert spin_until(lambda: clock[NS1] and clock[NS2], 120), "no clocks"
 # reported both rigs' nodes (data can flow before a participant's node names arrive)
 def both_rigs_listed():
     names = set(node.get_node_names_and_namespaces())
-    return all((nm, ns) in names for ns in (NS1, NS2) for nm in ("tether_controller", "tether_bridge"))
+    services = {n for n, _ in node.get_service_names_and_types()}
+    return (all((nm, ns) in names for ns in (NS1, NS2) for nm in ("tether_controller", "tether_bridge"))
+            and all(ns + "/tether_controller/release" in services for ns in (NS1, NS2)))
 spin_until(both_rigs_listed, 60)
 out["nodes"] = sorted(node.get_node_names_and_namespaces())
 out["topics"] = sorted((n, t) for n, t in node.get_topic_names_and_types())
