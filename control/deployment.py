@@ -338,19 +338,32 @@ class Deployment:
         return d["L"] - L_dep <= p["tol_L"]
 
     def _stage_rate(self, d: dict, p: dict, t: float, h: float | None, L_dep: float) -> float:
-        if d["kind"] == "hold":
+        # min(a, b) written out as `b if b < a else a` (what min returns, NaN and signed zeros
+        # alike) and max(0, x) as `x if x > 0 else 0`: once per sample, without the calls
+        kind = d["kind"]
+        if kind == "hold":
             return 0.0
         rest = d["L"] - L_dep
         if rest <= 0.0:
             return 0.0
-        v = min(d.get("v_pay", p["v_pay"]), math.sqrt(2.0 * d.get("a_stop", p["a_stop"]) * rest))
+        v = d.get("v_pay", p["v_pay"])
+        w = math.sqrt(2.0 * d.get("a_stop", p["a_stop"]) * rest)
+        if w < v:
+            v = w
         if "a_pay" in d:
-            v = min(v, d["a_pay"] * (t - self.t_stage))
-        if d["kind"] == "table":
+            w = d["a_pay"] * (t - self.t_stage)
+            if w < v:
+                v = w
+        if kind == "table":
             L_ref, dL_ref = profile_length(t - self.t_stage, d["t"], d["Lt"])
-            v = min(v, max(0.0, dL_ref + d.get("k_L", p["k_L"]) * (L_ref - L_dep)))
+            w = dL_ref + d.get("k_L", p["k_L"]) * (L_ref - L_dep)
+            w = w if w > 0.0 else 0.0
+            if w < v:
+                v = w
         if h:
-            v = min(v, rest / h)
+            w = rest / h
+            if w < v:
+                v = w
         return v
 
     def _step_stages(self, p, t, h, L_dep, dL_dep, l_S, dl_S):

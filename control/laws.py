@@ -279,13 +279,24 @@ as a :class:`Command`): t [s] sample time, l_S [m]
             return self.F_prev
         else:
             h = t - self.t_prev
-        f = self.filters
-        lf = f[0].update(l_S, h)
-        dlf = f[1].update(dl_S, h)
-        thf = f[2].update(theta, h)
-        dthf = f[3].update(dtheta, h)
-        f[4].update(phi, h)
-        f[5].update(dphi, h)
+        f0, f1, f2, f3, f4, f5 = self.filters
+        if h is not None and f0.tau == f1.tau == f2.tau == f3.tau == f4.tau == f5.tau:
+            # the six filters' Pt1.update with their common gain, computed once (the same
+            # operations: y += b*(u - y), b = 1 - exp(-h/tau))
+            b = f0.gain(h)
+            lf = f0.y = f0.y + b * (l_S - f0.y)
+            dlf = f1.y = f1.y + b * (dl_S - f1.y)
+            thf = f2.y = f2.y + b * (theta - f2.y)
+            dthf = f3.y = f3.y + b * (dtheta - f3.y)
+            f4.y = f4.y + b * (phi - f4.y)
+            f5.y = f5.y + b * (dphi - f5.y)
+        else:
+            lf = f0.update(l_S, h)
+            dlf = f1.update(dl_S, h)
+            thf = f2.update(theta, h)
+            dthf = f3.update(dtheta, h)
+            f4.update(phi, h)
+            f5.update(dphi, h)
         p = self.p
         if p["law"] == "deployment":
             if not (math.isfinite(L_dep) and math.isfinite(dL_dep)):

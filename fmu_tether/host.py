@@ -34,6 +34,7 @@ import struct
 import tempfile
 import zipfile
 from ctypes import POINTER, byref, c_double
+from math import copysign as _copysign
 from pathlib import Path
 
 import numpy as np
@@ -143,6 +144,7 @@ class PlantFMU:
         self._vr_in = arr(inputs)  # the real inputs step() sets: F_act, and v_reel if declared
         self._n_in = len(inputs)
         self._F = (c_double * self._n_in)()
+        self._sent = (math.nan, math.nan)  # (F_act, v_reel) last set in the FMU (NaN: unknown)
         self._vr_release = vr["release"] if "release" in variables else None
         self._release = False
         self._vr_cut = vr["cut_tether"] if "cut_tether" in variables else None
@@ -273,18 +275,24 @@ class PlantFMU:
             raise PlantError("the FMU instance is closed or failed")
         if h != self._h:
             self._set_step(h)
-        F = self._F
-        F[0] = F_act
-        if self._n_in > 1:
-            F[1] = v_reel
-            if self._vr_release is not None:
-                self._set_release(bool(release))
+        if self._n_in > 1 and self._vr_release is not None and release != self._release:
+            self._set_release(bool(release))
         if self._vr_cut is not None and bool(cut) != self._cut:
             self._fmu.setBoolean([self._vr_cut], [bool(cut)])
             self._cut = bool(cut)
-        st = self._fSetReal(self._c, self._vr_in, self._n_in, F)
-        if st > 1:
-            self._fail("fmi2SetReal", st)
+        # the real inputs keep their values between steps (FMI): set them only when they change
+        # (bit for bit, the sign of a zero included; after set_state always)
+        Fs, vs = self._sent
+        if not (F_act == Fs and v_reel == vs and (F_act or _copysign(1.0, F_act) == _copysign(1.0, Fs))
+                and (v_reel or _copysign(1.0, v_reel) == _copysign(1.0, vs))):
+            F = self._F
+            F[0] = F_act
+            if self._n_in > 1:
+                F[1] = v_reel
+            st = self._fSetReal(self._c, self._vr_in, self._n_in, F)
+            if st > 1:
+                self._fail("fmi2SetReal", st)
+            self._sent = (F_act, v_reel)
         t_ns = self._t_ns
         st = self._fDoStep(self._c, t_ns / 1e9, self._h_s, 0)
         if st <= 1:
@@ -354,6 +362,7 @@ class PlantFMU:
         except Exception as exc:
             raise PlantError(self._with_messages(f"fmi2SetFMUstate failed: {exc}")) from None
         self._t_ns = s.t_ns
+        self._sent = (math.nan, math.nan)  # the state carries its own F_act: set the inputs anew
 
     def serialize_state(self) -> bytes:
         """The current state as bytes (host time bookkeeping + the FMU's raw serialisation)."""

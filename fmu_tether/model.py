@@ -138,6 +138,10 @@ class TetherModel:
         #: without those terms) or the parameter vector (gravity = j2 or an atmosphere)
         self.env = self.p if (self.p[L.P_GRAV] > 0.5 or self.p[L.P_ATM] > 0.5) else None
         ms = self.values["max_step"]
+        #: the kernel parameters as Python floats: the automatic step choice (plain Python,
+        #: once per step while paying out) on floats instead of numpy scalars -- the same IEEE
+        #: double operations, so the same steps, several times faster
+        self._pf = self.p.tolist()
         self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.buf = dyn.make_buffers(n)
         #: stabilised (RKC2) steps for overdamped short tethers (automatic step only)
@@ -227,13 +231,17 @@ class TetherModel:
 
     @max_step.setter
     def max_step(self, value: float) -> None:
+        self._pf = self.p.tolist()  # a parameter (D_T) may have changed with it
+        self._set_max_step(value)
+
+    def _set_max_step(self, value: float) -> None:
         self._max_step = float(value)
         self._s_rkc = 0  # RK4 unless the automatic choice says otherwise (RKC2 stages)
         # beyond RK4's stability limit (a user max_step) slack switches are not located: an
         # unstable run must still diverge (and be discarded), not be kept finite by the
         # switches that cut its steps into pieces
-        L_dep = self.y[self._i_L] if hasattr(self, "y") else self.p[L.P_LT]
-        unstable = self._max_step * dyn.highest_rate(self.p, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
+        L_dep = float(self.y[self._i_L]) if hasattr(self, "y") else self._pf[L.P_LT]
+        unstable = self._max_step * dyn.highest_rate(self._pf, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
         self._locate = not unstable  # slack-event location
         self._h_nsub = (None, 1)
         self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
@@ -258,10 +266,11 @@ class TetherModel:
             # stabilised steps while paying out or at fixed length; reeling in (slack, chattering
             # switches) keeps RK4, see docs/model.md
             stab = self.stabilised and (self._brake or self._v >= 0.0)
-            ms, s = dyn.rkc_choice(self.p, self.n, L_lo, h) if stab else (0.0, 0)
-            if s == 0:
-                ms = dyn.auto_max_step(self.p, self.n, L_lo, snapped)
-            self.max_step = ms
+            pf = self._pf
+            ms, s = dyn.rkc_choice(pf, self.n, L_lo, h) if stab else (0.0, 0)
+            if s == 0 and (snapped or not stab):  # (rkc_choice's RK4 step is auto_max_step's unsnapped one)
+                ms = dyn.auto_max_step(pf, self.n, L_lo, snapped)
+            self._set_max_step(ms)
             self._s_rkc = s
             if s >= 2:  # the stabilised method is stable at this step
                 self._locate = True
