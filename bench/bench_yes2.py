@@ -10,8 +10,7 @@ new path is today's ``PlantFMU`` / ``InProcess`` / FMU.
 1. Identity: each phase below is flown by both paths; the scalar outputs every step and the
    commands must be equal bit for bit (exit status 1 otherwise).
 2. Cost: process CPU time per step of each phase, minimum of ``--repeats`` interleaved
-   repeats; ratio new / old; and the yes2 mission estimate (the phases weighted by their
-   share of the 9600 s horizon).
+   repeats; ratio new / old. (The whole mission: ``bench/time_yes2.py``.)
 
     PYTHONPATH=. python bench/bench_yes2.py [--repeats 3] [--seconds 20]
 
@@ -48,7 +47,7 @@ from fmu_tether.host import PlantFMU  # noqa: E402
 #: main before the yes2 speed work
 OLD_REV = "6563710"
 
-#: (name, share of the mission's 9600 s, L_T [m], stages JSON, start of the stage clock [s])
+#: (name, the phase's share of the mission (a label), L_T [m], stages JSON or None = the scenario's)
 PHASES = [
     ("ejection 50 m", 1100.0 / 9600, 50.0, None),
     ("stage 1 at 2 km", 4300.0 / 9600, 2000.0, '[{"payout": 3500, "v_pay": 0.4, "a_stop": 0.002}]'),
@@ -158,17 +157,24 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     old_path = old_fmu(args.old)
     OldController = old_control(args.old).WinchController
-    plants = {}
-    for name, _w, L_T, stages in PHASES:
-        cfg = config(L_T, stages, args.seconds)
+    plants, extra = {}, {}
+    cases = [(name, config(L_T, stages, args.seconds)) for name, _w, L_T, stages in PHASES]
+    # identity only: the paper's back-swing (its law, the force changing every step) and the
+    # deployment scenario (the single-stage law, then the back-swing law)
+    bs = RunConfig(scenario="backswing", t_end=args.seconds).with_normalised_gains(-0.275, 101.08)
+    dp = RunConfig(scenario="deployment", law="deployment", t_end=10 * args.seconds, step=0.1)
+    cases += [("backswing (paper)", bs.validate()), ("deployment scenario", dp.with_normalised_gains(
+        DEPLOYMENT_K1N, DEPLOYMENT_K2N).validate())]
+    for name, cfg in cases:
         new = load_plant(cfg)
         old = OldHost(str(old_path), cfg.scenario, cfg.fmu_overrides())
-        plants[name] = (cfg, {"old": (old, old.get_state(), OldController), "new": (new, new.get_state(), None)})
+        (plants if name in dict((p[0], 1) for p in PHASES) else extra)[name] = (
+            cfg, {"old": (old, old.get_state(), OldController), "new": (new, new.get_state(), None)})
     print(f"yes2 closed loop, old = {args.old} (FMU {old_path.parent.name}), new = this tree; "
           f"load {os.getloadavg()[0]:.2f}")
     ok = True
     print("identity (scalar outputs and commands every step):")
-    for name, (cfg, paths) in plants.items():
+    for name, (cfg, paths) in {**plants, **extra}.items():
         out = {}
         for label, (plant, s0, ctl) in paths.items():
             plant.set_state(s0)
@@ -184,17 +190,11 @@ def main(argv=None) -> int:
                 cpu, *_ = fly(cfg, plant, ctl, keep=False)
                 best[(name, label)] = min(best.get((name, label), math.inf), cpu / cfg.n_steps())
     print(f"CPU per step, minimum of {args.repeats} interleaved repeats:")
-    est = {"old": 0.0, "new": 0.0}
-    for name, w, *_ in PHASES:
+    for name, *_ in PHASES:
         o, n = best[(name, "old")], best[(name, "new")]
-        est["old"] += w * o
-        est["new"] += w * n
         print(f"  {name:20s} old {1e6 * o:7.1f} us  new {1e6 * n:7.1f} us  ratio {n / o:.3f}")
-    steps = 960000
-    print(f"  mission estimate (phases weighted by their share of 9600 s, {steps} steps): "
-          f"old {est['old'] * steps:.1f} s  new {est['new'] * steps:.1f} s  ratio {est['new'] / est['old']:.3f}")
-    print("RESULT " + json.dumps({"identity": ok, "ratio": est["new"] / est["old"],
-                                  "us_per_step": {k: 1e6 * v for k, v in est.items()}}))
+    print("RESULT " + json.dumps({"identity": ok, "us_per_step": {k: {lab: 1e6 * v for (nm, lab), v in best.items()
+                                                                    if nm == k} for k, *_ in PHASES}}))
     return 0 if ok else 1
 
 

@@ -128,20 +128,22 @@ SCENARIOS.update({
 # 31.7 km of 0.5 mm Dyneema (0.19 kg/km; EA and D_T of the braided line, see there), the 6 kg
 # Fotino capsule ejected by springs at 3 m/s towards the Earth, the deployment law's two stages
 # with a pause (`_deployment`), the release at the vertical and the tether cut by the controller.
-#: stage 1: L(t) = 50 m + 3450 m * (1 - (1 - t/5400 s)^4.7), sampled every 300 s: 3 m/s at the
+#: stage 1: L(t) = 50 m + 3450 m * (1 - (1 - t/5400 s)^4.7), sampled every 30 s: 3 m/s at the
 #: ejection (the springs' speed: no snap), decelerating smoothly to rest at 3.5 km after 90 min
-_YES2_STAGE1 = [[300.0 * i, round(50.0 + 3450.0 * (1.0 - (1.0 - i / 18.0) ** 4.7), 1)] for i in range(19)]
+#: (30 s knots: the table's rate steps between knots, ~0.07 m/s at the start, snap the short
+#: tether much less than 300 s knots did)
+_YES2_STAGE1 = [[30.0 * i, round(50.0 + 3450.0 * (1.0 - (1.0 - i / 180.0) ** 4.7), 3)] for i in range(181)]
 SCENARIOS["yes2"] = dict(
     L_T=50.0, L_max=31.7e3, rho_T=0.19e-3, M_S=6500.0, M_P=6.0, EA_T=6000.0, D_T=20.0,
     h_orbit=260.0e3, e_orbit=0.003, theta_0=0.0, phi_0=0.0, strain_0=0.0, v_eject=3.0,
     J_P_xx=0.08, J_P_yy=0.08, J_P_zz=0.08, a_P=0.2,
     deployer="winch", release_rule="vertical",
     incl_orbit=math.radians(63.0), raan_orbit=0.0, u0_orbit=0.0, epoch="2007-09-25T05:00:00Z",
-    _n=20, _t_end=9600.0, _t_end_unit="s", _law="deployment",
+    _n=20, _t_end=10000.0, _t_end_unit="s", _law="deployment",
     _deployment=dict(
         deploy_stages=[{"table": _YES2_STAGE1},
                        {"hold": 240.0},
-                       {"payout": 31.7e3, "v_pay": 12.0, "a_stop": 0.02, "a_pay": 0.01}],
+                       {"payout": 31.7e3, "v_pay": 12.0, "a_stop": 0.02, "a_pay": 0.005}],
         cut_tether=True, v_pay=3.0, a_stop=0.002),
     # Fotino: 6 kg, 40 cm sphere (A = 0.126 m^2), C_D ~ 1 (hypersonic sphere): beta = m/(C_D A) ~ 48 kg/m^2
     _entry=dict(beta=48.0),

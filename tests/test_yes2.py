@@ -8,6 +8,7 @@ vis-viva from the recorded ECI state of the capsule, and the rigid-rod libration
 length along the recorded chord length."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -28,7 +29,9 @@ STAGES = '[{"hold": 900}, {"payout": 20200, "v_pay": 1.0, "a_stop": 0.01}]'
 @pytest.fixture(scope="module")
 def staged(tmp_path_factory):
     rec = tmp_path_factory.mktemp("staged") / "staged.mcap"
-    cfg = RunConfig(scenario="dynamic_release", law="deployment", t_end=4400.0, step=0.2,
+    # 1 s communication steps: the paper's laws are off (gains 0), the FMU sub-steps internally,
+    # and the release is decided per sample (the assertions allow one step)
+    cfg = RunConfig(scenario="dynamic_release", law="deployment", t_end=4400.0, step=1.0,
                     gains={"k1": 0.0, "k2": 0.0, "k3": 0.0, "k4": 0.0, "ks": 0.0},
                     overrides={"L_max": 21000.0}, deployment={"deploy_stages": STAGES}, release_rule="vertical")
     try:
@@ -84,17 +87,26 @@ def test_perigee_from_the_release_state_matches_vis_viva(staged):
     assert abs(a * (1.0 - e) - R_EARTH - o["perigee_alt_P"][i]) < 1.0
 
 
+#: communication step of the stage-2 test [s] (the mission's is 0.01 s; the winch pay-out rate
+#: is the smooth ramp-and-taper of the stage, so 0.1 s samples give the same motion)
+STAGE2_STEP = 0.1
+
+
 @pytest.fixture(scope="module")
 def stage2():
-    """A YES2 stage 2 in short: the yes2 plant hanging at 3.5 km, a fast ramped pay-out to 12 km,
-    the stop, the back-swing to the vertical (released there)."""
-    cfg = RunConfig(scenario="yes2", law="deployment", t_end=2600.0, step=0.05,
+    """The yes2 scenario's own stage 2 from the end of the hold: the yes2 plant hanging at 3.5 km,
+    the ramped pay-out to 31.7 km, the stop, the back-swing to the vertical (released there)."""
+    from fmu_tether.params import SCENARIOS
+
+    stage = SCENARIOS["yes2"]["_deployment"]["deploy_stages"][-1]
+    assert "payout" in stage and stage["payout"] == 31.7e3
+    cfg = RunConfig(scenario="yes2", law="deployment", t_end=4600.0, step=STAGE2_STEP,
                     gains={"k1": 0.0, "k2": 0.0, "k3": 0.0, "k4": 0.0, "ks": 0.0},
                     overrides={"L_T": 3500.0, "v_eject": 0.0},
-                    deployment={"deploy_stages": '[{"payout": 12000, "v_pay": 12, "a_stop": 0.02, "a_pay": 0.01}]',
-                                "cut_tether": False})
+                    deployment={"deploy_stages": json.dumps([stage]), "cut_tether": False})
     try:
-        res = simulate(cfg, sample_every=20, sampled=("d_SP", "theta_P", "L_dep", "dL_dep", "released", "T_S"))
+        res = simulate(cfg, sample_every=int(round(1.0 / STAGE2_STEP)),
+                       sampled=("d_SP", "theta_P", "L_dep", "dL_dep", "released", "T_S"))
     finally:
         plants.clear_cache()
     assert res.status == "ok", res.message
@@ -103,15 +115,18 @@ def stage2():
 
 def test_stage2_swing_follows_the_rigid_rod_along_the_chord_length(stage2):
     """theta'' = -2 (d'/d)(theta' - Omega) - 3 Omega^2 sin(theta) cos(theta) along the recorded
-    chord length d(t) (scipy): the swing ahead during the pay-out and the back-swing after the
-    stop agree within 3 deg up to the release (slack samples are printed, see the end)."""
+    chord length d(t) (scipy): the swing ahead during the pay-out (~40 deg, the flight's) and the
+    back-swing after the stop agree within 3 deg up to the release; the tether is taut (T_S > 0)
+    at every 1 s sample from the start of the pay-out to the release."""
     cfg, s = stage2
     t, d, th, rel, T = (np.asarray(s[k], float) for k in ("t", "d_SP", "theta_P", "released", "T_S"))
     i_rel = int(np.argmax(rel > 0.5))
     assert rel[-1] > 0.5 and i_rel > 0
     m = slice(0, i_rel)
+    L = np.asarray(s["L_dep"])
     t_stop = t[np.flatnonzero(np.asarray(s["dL_dep"]) > 0)[-1]]
     assert 500.0 < t_stop < t[i_rel]
+    assert L[-1] == pytest.approx(31.7e3, abs=0.05)
     W = math.sqrt(MU_EARTH / (R_EARTH + cfg.plant_values()["h_orbit"]) ** 3)
     dd = np.gradient(d, t)
 
@@ -122,13 +137,7 @@ def test_stage2_swing_follows_the_rigid_rod_along_the_chord_length(stage2):
     sol = solve_ivp(f, (t[0], t[i_rel - 1]), [th[0], 0.0], t_eval=t[m], rtol=1e-9, atol=1e-11, max_step=2.0)
     assert sol.success
     err = np.degrees(np.abs(sol.y[0] - th[m]))
-    assert th[m].max() > math.radians(20.0)  # a real swing ahead
+    assert math.radians(35.0) < th[m].max() < math.radians(45.0)  # ~40 deg ahead, the flight's
     assert err.max() < 3.0, err.max()
-    pay = (t > 30.0) & (t <= t_stop)
-    slack_after = (t > t_stop) & (t < t[i_rel]) & (T <= 0.0)
-    slack_pay = pay & (T <= 0.0)
-    print(f"stage 2: slack samples during the pay-out {int(slack_pay.sum())} of {int(pay.sum())} "
-          f"(first at t = {t[slack_pay][0] if slack_pay.any() else float('nan'):.6g} s), after the stop: "
-          f"{int(slack_after.sum())} of {int(((t > t_stop) & (t < t[i_rel])).sum())}")
-    # not asserted: the tether is NOT taut at every 1 s sample of this pay-out (T_S = 0 at some;
-    # docs/mission.md) -- the swing above is what this test checks
+    taut = (t > 0.0) & (t < t[i_rel])
+    assert np.all(T[taut] > 0.0), f"slack at t = {t[taut & (T <= 0.0)][:5]} s"
