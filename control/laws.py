@@ -251,6 +251,33 @@ as a :class:`Command`): t [s] sample time, l_S [m]
     def params(self) -> dict:
         return dict(self.p)
 
+    #: the dynamic state of a controller (:meth:`get_state`), beside its parameters
+    _STATE = ("t_prev", "F_prev", "v_reel", "n_samples", "cut", "t_cut")
+    _DEPLOY_STATE = ("phase", "t_stop", "stage", "t_stage", "events", "v_ref", "err", "err_max")
+    _RELEASE_STATE = ("released", "t_decided", "by", "_t_prev", "_th_prev", "_requested")
+
+    def get_state(self) -> dict:
+        """The controller's dynamic state as plain data (filters, sample time, the deployment
+        law's phase and stage, the release decision, the cut), without the parameters: a
+        controller built with other parameters continues from it with :meth:`set_state` (e.g.
+        the landing aim's candidates from a common point of the mission)."""
+        return {"filters": [f.y for f in self.filters], **{k: getattr(self, k) for k in self._STATE},
+                "deploy": {k: (list(getattr(self.deploy, k)) if k in ("events", "err_max") else getattr(self.deploy, k))
+                           for k in self._DEPLOY_STATE},
+                "release": {k: getattr(self.release, k) for k in self._RELEASE_STATE}}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from a :meth:`get_state` (the parameters stay this controller's)."""
+        for f, y in zip(self.filters, state["filters"]):
+            f.y = y
+        for k in self._STATE:
+            setattr(self, k, state[k])
+        for k in self._DEPLOY_STATE:
+            v = state["deploy"][k]
+            setattr(self.deploy, k, [tuple(e) for e in v] if k == "events" else (list(v) if k == "err_max" else v))
+        for k in self._RELEASE_STATE:
+            setattr(self.release, k, state["release"][k])
+
     def reset(self) -> None:
         for f in self.filters:
             f.reset()

@@ -94,7 +94,7 @@ class SimResult:
 def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | None = None, *,
              progress: Callable[[int], None] | None = None, progress_every: int = 1,
              check: Callable[[], None] | None = None, sample_every: int = 0,
-             sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1, observer=None) -> SimResult:
+             sampled: tuple = DEFAULT_SAMPLED, record_every: int = 1, observer=None, start_k: int = 0) -> SimResult:
     """THE lock-step loop (module docstring) of ``cfg`` on ``plant`` (at t = 0).
 
     ``recorder``: where the messages go (None: no recording); ``record_every``: write the
@@ -107,12 +107,15 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
     ``bind(plant, transport, check)`` gives ``f(k, stamp)``, called at the top of every sample
     (True: the transport's state changed, the answer is bound anew), and ``end(stamp)`` follows
     the loop; it only reads the plant, so the results are the same with and without it.
+    ``start_k``: continue a run from step ``start_k`` (the plant at ``t = start_k * h``, the
+    transport's controller in the state it had there; e.g. a landing aim's candidates from a
+    common point of the mission); 0 = from t = 0.
     """
-    if plant.time_ns != 0:
-        raise ValueError(f"the plant is at t = {plant.time:g} s, the loop starts at t = 0")
     h = float(cfg.step)
     h_ns = step_ns(h)
     N = cfg.n_steps()
+    if plant.time_ns != start_k * h_ns:
+        raise ValueError(f"the plant is at t = {plant.time:g} s, the loop starts at t = {start_k * h_ns * 1e-9:g} s")
     observe = observer.bind(plant, transport, check) if observer is not None else None
     answer = transport.bind(plant)
     command_message = transport.message
@@ -136,13 +139,13 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
         return enc.step(stamp, a, beads=beads)
 
     F_min = F_max = 0.0
-    status, message, k_done = "ok", "", 0
+    status, message, k_done = "ok", "", start_k
     every = max(1, int(progress_every)) if progress is not None else N + 1
     recording = recorder is not None
     isfinite = math.isfinite
     t0, c0 = _time.perf_counter(), _time.process_time()
     try:
-        for k in range(N):
+        for k in range(start_k, N):
             stamp = k * h_ns
             if observe is not None and observe(k, stamp):
                 answer = transport.bind(plant)  # a hand release: the controller's release path

@@ -198,6 +198,7 @@ H_INTERFACE = 120.0e3  # m: a release whose perigee is above this does not enter
 L_SPAN = 3000.0  # m: the stage-2 end length may move this much from the base's
 T_SPAN = 120.0  # s: the release instant may move this much from the base's
 LAND_FD = (100.0, 2.0)  # m, s: finite-difference steps of (L_end, t_release)
+FORK_MARGIN = 200.0  # m: the common state is taken this far before the earliest stop taper
 
 
 class AimLanding:
@@ -217,12 +218,18 @@ class AimLanding:
     forward differences; the base point and its two perturbed runs of an iteration are one
     executor batch (in parallel on 2 workers). The two variables both move the landing mostly
     along the ground track (the orbit plane is fixed), so the least-squares step lands on the
-    point of the track nearest the target; the miss distance is reported."""
+    point of the track nearest the target; the miss distance is reported.
+
+    Every evaluation after the base run continues from the base run's state before the last
+    stage's earliest possible stop taper and release (``fork``, :func:`optimisation.mission.fly`),
+    where all candidates are still the same run: the same results as from t = 0, a fraction
+    of the cost (yes2: ~750 s of the ~9750 s). ``fork=False``: every evaluation from t = 0."""
 
     NAMES = ("L_end", "t_release")
 
     def __init__(self, base: RunConfig, target: tuple[float, float], executor, *, maxiter: int = 10,
-                 tol: float = 10.0e3, entry: dict | None = None, progress=None, x0: tuple | None = None):
+                 tol: float = 10.0e3, entry: dict | None = None, progress=None, x0: tuple | None = None,
+                 fork: bool = True):
         from control import deployment as D
 
         if base.law != "deployment":
@@ -241,6 +248,9 @@ class AimLanding:
         self.cache: dict = {}
         self.x0 = tuple(x0) if x0 is not None else None
         self.nominal = None
+        #: every evaluation continues from a common state of the mission (see :meth:`start`)
+        self.use_fork = bool(fork)
+        self.fork: dict | None = None
 
     # ---- configurations
     def stages_with(self, L_end: float) -> str:
@@ -259,7 +269,7 @@ class AimLanding:
     def _eval(self, xs: list[tuple]) -> list[dict]:
         todo = [x for x in xs if x not in self.cache]
         if todo:
-            items = [mission_item(self.config(*x), entry=self.entry, tag=list(x)) for x in todo]
+            items = [mission_item(self.config(*x), entry=self.entry, tag=list(x), fork=self.fork) for x in todo]
             for x, r in zip(todo, self.ex.map(run_mission_item, items)):
                 self.cache[x] = r
             self.runs += len(todo)
@@ -286,9 +296,29 @@ class AimLanding:
     def start(self) -> tuple:
         """Fly the base case (its own release rule): the start point, or ValueError when the
         case cannot reach a landing target (perigee above the entry interface, not released)."""
-        L0 = self.base.stages()[self.i_last]["L"]
-        # the closed loop alone first: a case that cannot enter is refused before any entry flight
-        r = run_mission_item(mission_item(self.config(L0, None), entry=False))
+        from optimisation.mission import fly, fork_point
+
+        d = self.base.stages()[self.i_last]
+        L0 = d["L"]
+        # the closed loop alone first: a case that cannot enter is refused before any entry flight.
+        # It also leaves the fork: the state of the mission before any candidate can differ from
+        # it (the last stage's stop taper of the shortest L_end has not begun: L_dep below
+        # L0 - L_SPAN - v_pay^2/(2 a_stop), less a margin), where every evaluation starts
+        cfg0 = self.config(L0, None)
+        dp = cfg0.deployment_params()
+        v, a = d.get("v_pay", dp["v_pay"]), d.get("a_stop", dp["a_stop"])
+        L_fork = L0 - L_SPAN - v * v / (2.0 * a) - FORK_MARGIN
+        every = round(1.0 / cfg0.step) or 1
+        h_ns = round(cfg0.step * 1e9)
+        fork = {}
+
+        def watch(plant, ctrl):
+            if "k" in fork or plant.time_ns % (every * h_ns) or ctrl.deploy.stage != self.i_last:
+                return
+            if plant.mission_sensors()[7] >= L_fork:
+                fork.update(fork_point(plant, ctrl, cfg0.step))
+
+        r = fly(cfg0, entry=False, watch=watch if self.use_fork else None)
         self.runs += 1
         if r["status"] != "ok" or not r["released"]:
             raise ValueError(f"{self.base.scenario}: the base run did not release ({r['message']}); no landing to aim")
@@ -296,6 +326,8 @@ class AimLanding:
             raise ValueError(f"{self.base.scenario} cannot reach a landing target: its release perigee "
                              f"{r['perigee_alt'] / 1e3:.1f} km is above the {H_INTERFACE / 1e3:g} km entry interface")
         x0 = (L0, round(r["t_release"] / self.base.step) * self.base.step)
+        if fork and fork["k"] * self.base.step < x0[1] - T_SPAN - 1.0:
+            self.fork = fork
         self.nominal = self._eval([(L0, None)])[0]
         return x0
 

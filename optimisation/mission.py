@@ -37,11 +37,12 @@ class _Released(Exception):
     """Raised by the loop's check after the step that carried the release."""
 
 
-def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> dict:
+def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None, fork: dict | None = None) -> dict:
     """The work item of one mission: the run configuration (plain dict) and the entry settings
-    (``False``: the closed loop only, no entry flight)."""
+    (``False``: the closed loop only, no entry flight); ``fork``: continue from a common point
+    of the mission instead of t = 0 (:func:`fly`)."""
     if entry is False:
-        return {"config": asdict(cfg), "entry": False, "tag": tag}
+        return {"config": asdict(cfg), "entry": False, "tag": tag, "fork": fork}
     e = dict(ENTRY_DEFAULTS)
     e.update(P.SCENARIOS[cfg.scenario].get("_entry", {}))  # the scenario's capsule (e.g. yes2's beta)
     e.update(entry or {})
@@ -49,7 +50,7 @@ def mission_item(cfg: RunConfig, entry: dict | None | bool = None, tag=None) -> 
     if unknown:
         raise ValueError(f"unknown entry settings {unknown}; known: {sorted(ENTRY_DEFAULTS)}")
     check_entry(e)
-    return {"config": asdict(cfg), "entry": e, "tag": tag}
+    return {"config": asdict(cfg), "entry": e, "tag": tag, "fork": fork}
 
 
 def check_entry(e: dict) -> dict:
@@ -69,7 +70,7 @@ def check_entry(e: dict) -> dict:
 
 
 def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_release: bool = True,
-        watch=None) -> dict:
+        watch=None, fork: dict | None = None) -> dict:
     """Run one mission (module docstring) and return its result as a plain dict.
 
     Keys: ``status`` (ok | not released | diverged | error), ``message``, ``released``,
@@ -79,6 +80,12 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     ``entered``/``landed``, ``entry`` (t [s after release], lat/lon [deg], speed_rel [m/s],
     fpa_rel [deg]), ``landing`` (t, lat, lon), ``lifetime_days``, ``lifetime_method``,
     ``wall_loop``/``wall_entry`` [s]. ``watch(plant, controller)``: called after every step.
+
+    ``fork`` (:func:`fork_point`): ``{"k": step, "plant": bytes, "controller": dict}``, a state
+    of another run of the same plant at step k; the run continues from there with ``cfg``'s
+    controller parameters. It is the same run as from t = 0 when ``cfg`` and the forked run
+    agree up to step k (the landing aim's candidates differ only in the last stage's end
+    length and the release instant, both after the fork).
     """
     cfg.validate()
     e = dict(ENTRY_DEFAULTS)
@@ -86,10 +93,22 @@ def fly(cfg: RunConfig, plant=None, *, entry: dict | None = None, stop_at_releas
     e.update(entry or {})  # entry=False: no entry flight
     transport = InProcess(controller_parameters(cfg))
     with checkout(cfg, plant) as plant:
-        return _fly(cfg, plant, e, entry, transport, stop_at_release, watch)
+        start_k = 0
+        if fork is not None:
+            plant.deserialize_state(fork["plant"])
+            transport.controller.set_state(fork["controller"])
+            start_k = int(fork["k"])
+        return _fly(cfg, plant, e, entry, transport, stop_at_release, watch, start_k)
 
 
-def _fly(cfg, plant, e, entry, transport, stop_at_release, watch=None):
+def fork_point(plant, controller, step: float) -> dict:
+    """The state of a run after a step (plant and controller, plain data) for :func:`fly`'s
+    ``fork``: call it from a ``watch``."""
+    h_ns = round(step * 1e9)
+    return {"k": plant.time_ns // h_ns, "plant": plant.serialize_state(), "controller": controller.get_state()}
+
+
+def _fly(cfg, plant, e, entry, transport, stop_at_release, watch=None, start_k=0):
     decider = transport.controller.release
 
     def check():
@@ -101,7 +120,8 @@ def _fly(cfg, plant, e, entry, transport, stop_at_release, watch=None):
     t0 = time.perf_counter()
     status, message = "ok", ""
     try:
-        res = run_loop(cfg, plant, transport, check=check if (stop_at_release or watch is not None) else None)
+        res = run_loop(cfg, plant, transport, check=check if (stop_at_release or watch is not None) else None,
+                       start_k=start_k)
         if res.status != "ok":
             status, message = res.status, res.message
     except _Released:
@@ -160,7 +180,7 @@ def run_mission_item(item: dict) -> dict:
 
     cfg = item_to_config(item["config"])
     with POOL.borrow(cfg) as plant:
-        out = fly(cfg, plant, entry=item.get("entry"))
+        out = fly(cfg, plant, entry=item.get("entry"), fork=item.get("fork"))
     out["tag"] = item.get("tag")
     return out
 

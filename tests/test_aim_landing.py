@@ -57,3 +57,25 @@ def test_aimed_landing_lands_within_10_km_of_its_target():
     assert res["start"]["miss"] > 30.0e3  # the start misses it clearly
     assert res["miss"] < 10.0e3 and res["hit"], res["history"]
     assert res["iterations"] <= 6
+
+
+def test_an_evaluation_from_the_fork_is_the_run_from_t0():
+    """The aim's evaluations continue from the base run's state before the last stage's earliest
+    stop taper (the fork): the same release state, criteria and landing, bit for bit, as the same
+    candidate flown from t = 0."""
+    ex = make_executor(workers=0)
+    try:
+        aim = AimLanding(_base(), (0.0, 0.0), ex, maxiter=1)
+        aim.x0 = aim.start()
+        assert aim.fork is not None and 0 < aim.fork["k"]
+        x = (20_700.0, 153.0)
+        r_fork = aim._eval([x])[0]
+        aim.fork, aim.cache = None, {}
+        r_full = aim._eval([x])[0]
+    finally:
+        ex.close()
+        plants.clear_cache()
+    assert r_fork["landed"] and r_fork["status"] == "ok"
+    for k in ("t_release", "t_state", "state", "perigee_alt", "J_E", "J_L", "landing", "entry"):
+        assert r_fork[k] == r_full[k], k
+    assert r_fork["wall_loop"] < r_full["wall_loop"]
