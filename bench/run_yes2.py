@@ -1,6 +1,7 @@
 """Fly the yes2 mission (or a variant) to the ground and print its figures: stage times and
 lengths, the swing at each stage end, the release, the perigee, the landing; loop wall and CPU
-time. ``python bench/run_yes2.py [NAME] [--stages YAML] [--set K=V ...]`` (NAME labels the line).
+time. ``python bench/run_yes2.py [NAME] [--stages YAML] [--set K=V ...] [--release-time T]`` (NAME
+labels the line).
 
 The machine may be loaded: the CPU time of the loop is the figure to compare.
 """
@@ -25,9 +26,13 @@ def main() -> None:
     ap.add_argument("--stages", default=None)
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--t-end", type=float, default=None)
+    ap.add_argument("--release-time", type=float, default=None,
+                    help="release by the controller's rule time at this instant [s] instead of at the vertical")
     a = ap.parse_args()
     dep = {} if a.stages is None else {"deploy_stages": D.stages_text(a.stages)}
-    cfg = RunConfig(scenario="yes2", law="deployment", deployment=dep, overrides=parse_overrides(a.set), t_end=a.t_end)
+    rel = {} if a.release_time is None else {"release_rule": "time", "release_time": a.release_time}
+    cfg = RunConfig(scenario="yes2", law="deployment", deployment=dep, overrides=parse_overrides(a.set), t_end=a.t_end,
+                    **rel)
     cfg = cfg.with_normalised_gains(DEPLOYMENT_K1N, DEPLOYMENT_K2N)
     samples = []
     k = [0]

@@ -337,6 +337,17 @@ class AimLanding:
         t = min(max(x[1], t0 - T_SPAN), t0 + T_SPAN)
         return (round(float(L), 3), round(round(float(t) / h) * h, 9))
 
+    def _fd_point(self, x: tuple, j: int) -> tuple:
+        """The finite-difference point of variable j: forward, or backward at an upper bound
+        (e.g. ``L_end`` = ``L_max``, yes2's 31.7 km)."""
+        for sign in (1.0, -1.0):
+            p = list(x)
+            p[j] += sign * LAND_FD[j]
+            p = self._clip(p)
+            if p[j] != x[j]:
+                return p
+        return x
+
     def solve(self) -> dict:
         t_wall = time.perf_counter()
         if self.x0 is None:
@@ -347,7 +358,7 @@ class AimLanding:
         best = None
         lam = 1e-3
         for it in range(self.maxiter):
-            pts = [x, self._clip((x[0] + LAND_FD[0], x[1])), self._clip((x[0], x[1] + LAND_FD[1]))]
+            pts = [x, self._fd_point(x, 0), self._fd_point(x, 1)]
             res = self._eval(pts)
             f0 = self.offset(res[0])
             miss = self.miss(res[0])
