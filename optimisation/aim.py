@@ -348,6 +348,29 @@ class AimLanding:
                 return p
         return x
 
+    def _step(self, J: np.ndarray, f0: np.ndarray, x: tuple, lam: float) -> np.ndarray:
+        """The damped Gauss-Newton step [m, s] on the landing offset f0 with the Jacobian J,
+        in scaled variables (1 km, 10 s); a variable at a bound that the step would push out of
+        it is held there and the step is solved for the other one (both variables move the
+        landing mostly along the track: clipping one component of the joint step would leave a
+        small remainder of the other)."""
+        S = np.diag([1.0e3, 10.0])
+        (L0, t0) = self.x0
+        lo = (L0 - L_SPAN, t0 - T_SPAN)
+        hi = (min(L0 + L_SPAN, self.L_max), t0 + T_SPAN)
+        free = [0, 1]
+        for _ in range(2):
+            Js = (J @ S)[:, free]
+            A = Js.T @ Js
+            z = -np.linalg.solve(A + lam * np.trace(A) * np.eye(len(free)), Js.T @ f0)
+            step = np.zeros(2)
+            step[free] = S[free, free] * z
+            out = [j for j in free if (x[j] >= hi[j] and step[j] > 0) or (x[j] <= lo[j] and step[j] < 0)]
+            if not out or len(free) == 1:
+                break
+            free = [j for j in free if j not in out]
+        return step
+
     def solve(self) -> dict:
         t_wall = time.perf_counter()
         if self.x0 is None:
@@ -382,12 +405,7 @@ class AimLanding:
                 J[:, j] = (fj - f0) / dx
             if not ok:
                 break
-            # damped least squares in scaled variables (1 km, 10 s)
-            S = np.diag([1.0e3, 10.0])
-            Js = J @ S
-            A = Js.T @ Js
-            step = -np.linalg.solve(A + lam * np.trace(A) * np.eye(2), Js.T @ f0)
-            x_new = self._clip(tuple(np.asarray(x) + S @ step))
+            x_new = self._clip(tuple(np.asarray(x) + self._step(J, f0, x, lam)))
             if x_new == x:
                 break
             x = x_new
