@@ -251,6 +251,33 @@ as a :class:`Command`): t [s] sample time, l_S [m]
     def params(self) -> dict:
         return dict(self.p)
 
+    #: the dynamic state of a controller (:meth:`get_state`), beside its parameters
+    _STATE = ("t_prev", "F_prev", "v_reel", "n_samples", "cut", "t_cut")
+    _DEPLOY_STATE = ("phase", "t_stop", "stage", "t_stage", "events", "v_ref", "err", "err_max")
+    _RELEASE_STATE = ("released", "t_decided", "by", "_t_prev", "_th_prev", "_requested")
+
+    def get_state(self) -> dict:
+        """The controller's dynamic state as plain data (filters, sample time, the deployment
+        law's phase and stage, the release decision, the cut), without the parameters: a
+        controller built with other parameters continues from it with :meth:`set_state` (e.g.
+        the landing aim's candidates from a common point of the mission)."""
+        return {"filters": [f.y for f in self.filters], **{k: getattr(self, k) for k in self._STATE},
+                "deploy": {k: (list(getattr(self.deploy, k)) if k in ("events", "err_max") else getattr(self.deploy, k))
+                           for k in self._DEPLOY_STATE},
+                "release": {k: getattr(self.release, k) for k in self._RELEASE_STATE}}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from a :meth:`get_state` (the parameters stay this controller's)."""
+        for f, y in zip(self.filters, state["filters"]):
+            f.y = y
+        for k in self._STATE:
+            setattr(self, k, state[k])
+        for k in self._DEPLOY_STATE:
+            v = state["deploy"][k]
+            setattr(self.deploy, k, [tuple(e) for e in v] if k == "events" else (list(v) if k == "err_max" else v))
+        for k in self._RELEASE_STATE:
+            setattr(self.release, k, state["release"][k])
+
     def reset(self) -> None:
         for f in self.filters:
             f.reset()
@@ -279,13 +306,24 @@ as a :class:`Command`): t [s] sample time, l_S [m]
             return self.F_prev
         else:
             h = t - self.t_prev
-        f = self.filters
-        lf = f[0].update(l_S, h)
-        dlf = f[1].update(dl_S, h)
-        thf = f[2].update(theta, h)
-        dthf = f[3].update(dtheta, h)
-        f[4].update(phi, h)
-        f[5].update(dphi, h)
+        f0, f1, f2, f3, f4, f5 = self.filters
+        if h is not None and f0.tau == f1.tau == f2.tau == f3.tau == f4.tau == f5.tau:
+            # the six filters' Pt1.update with their common gain, computed once (the same
+            # operations: y += b*(u - y), b = 1 - exp(-h/tau))
+            b = f0.gain(h)
+            lf = f0.y = f0.y + b * (l_S - f0.y)
+            dlf = f1.y = f1.y + b * (dl_S - f1.y)
+            thf = f2.y = f2.y + b * (theta - f2.y)
+            dthf = f3.y = f3.y + b * (dtheta - f3.y)
+            f4.y = f4.y + b * (phi - f4.y)
+            f5.y = f5.y + b * (dphi - f5.y)
+        else:
+            lf = f0.update(l_S, h)
+            dlf = f1.update(dl_S, h)
+            thf = f2.update(theta, h)
+            dthf = f3.update(dtheta, h)
+            f4.update(phi, h)
+            f5.update(dphi, h)
         p = self.p
         if p["law"] == "deployment":
             if not (math.isfinite(L_dep) and math.isfinite(dL_dep)):
