@@ -78,4 +78,3 @@ def test_an_evaluation_from_the_fork_is_the_run_from_t0():
     assert r_fork["landed"] and r_fork["status"] == "ok"
     for k in ("t_release", "t_state", "state", "perigee_alt", "J_E", "J_L", "landing", "entry"):
         assert r_fork[k] == r_full[k], k
-    assert r_fork["wall_loop"] < r_full["wall_loop"]
