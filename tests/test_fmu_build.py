@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 import threading
@@ -87,6 +88,16 @@ def test_cli_build_writes_a_valid_fmu(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert (tmp_path / "TetherPlant.fmu").is_file() and "no problems" in r.stdout
+
+
+def test_cli_build_compile_steps_both_variants_of_the_written_fmu(tmp_path):
+    """--compile loads the written FMU through fmpy and steps a vacuum and a J2 + drag case
+    (fmu_tether.warm.warm_fmu): its kernels are in the user cache afterwards (cheap when warm)."""
+    r = subprocess.run([str(BIN / "tether"), "build-fmu", "--n", "4", "-o", str(tmp_path), "--compile"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "TetherPlant.fmu").is_file()
+    assert re.search(r"compiled its kernels into the user cache in \d+\.\d s", r.stdout), r.stdout
 
 
 def test_concurrent_builds_leave_one_valid_file(tmp_path):
