@@ -13,4 +13,15 @@ fi
 .venv/bin/python -m pip install -q ".[dev,ros-build]" 2>&1 | grep -v -e "^WARNING: Location" -e "^$" || true
 .venv/bin/python -c "import orbit, fmu_tether, control, msgs_conv, ros_nodes, cosim, analysis, optimisation, tether_cli.main, tether_sim" \
     || { echo "setup: tether-sim did not install" >&2; exit 1; }
+# SETUP_WARM=1 (scripts/test.sh): compile the plant's numba kernels (the FMU's copy and the
+# package's own, python -m fmu_tether.warm) while tf2_msgs builds: a cold compile costs about
+# 100 s of CPU per copy in the first process that steps a plant, and concurrent ones pay twice.
+warm=()
+if [ "${SETUP_WARM:-0}" = 1 ]; then
+    .venv/bin/python -m fmu_tether.warm --fmu & warm+=($!)
+    .venv/bin/python -m fmu_tether.warm --model & warm+=($!)
+fi
 bash scripts/build_tf2_msgs.sh
+for pid in "${warm[@]}"; do
+    wait "$pid"
+done

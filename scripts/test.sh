@@ -4,20 +4,16 @@
 #   bash scripts/test.sh --fast     the pure and in-process tests only (no test that starts a
 #                                   process, none marked slow): the edit-test loop
 # Further arguments go to pytest (e.g. -k NAME, tests/test_x.py). TEST_WORKERS sets the number of
-# pytest-xdist workers (default 2; 0 runs in this process).
+# pytest-xdist workers (default 3 on the 2 cores: with 2 the suite used 172 % of the 2 cores, the
+# rest waiting on processes and DDS discovery; 0 runs in this process).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+# the set-up also compiles the plant's numba kernels once, before the workers start (SETUP_WARM)
+SETUP_WARM=1 bash scripts/setup.sh
 .venv/bin/ruff check .
-# The plant's numba kernels, compiled once and side by side before the workers start (cold, each
-# process that first steps a plant pays about a minute of CPU per variant, and concurrent ones pay twice).
-.venv/bin/python -m fmu_tether.warm --fmu & warm_fmu=$!
-.venv/bin/python -m fmu_tether.warm --model & warm_model=$!
-wait "$warm_fmu"
-wait "$warm_model"
 marks=()
 if [ "${1:-}" = "--fast" ]; then
     shift
     marks=(-m "not proc and not slow")
 fi
-exec .venv/bin/python -m pytest -q -ra -n "${TEST_WORKERS:-2}" "${marks[@]}" "$@"
+exec .venv/bin/python -m pytest -q -ra -n "${TEST_WORKERS:-3}" "${marks[@]}" "$@"
