@@ -5,7 +5,8 @@
 #                                   process, none marked slow): the edit-test loop
 # Further arguments go to pytest (e.g. -k NAME, tests/test_x.py). TEST_WORKERS sets the number of
 # pytest-xdist workers (default 3 on the 2 cores: with 2 the suite used 172 % of the 2 cores, the
-# rest waiting on processes and DDS discovery; 0 runs in this process).
+# rest waiting on processes and DDS discovery; 0 runs in this process). --dist loadfile: a test
+# file runs in one worker, so its module fixtures (a whole optimisation, two live rigs) run once.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # the set-up also compiles the plant's numba kernels once, before the workers start (SETUP_WARM)
@@ -16,4 +17,4 @@ if [ "${1:-}" = "--fast" ]; then
     shift
     marks=(-m "not proc and not slow")
 fi
-exec .venv/bin/python -m pytest -q -ra -n "${TEST_WORKERS:-3}" "${marks[@]}" "$@"
+exec .venv/bin/python -m pytest -q -ra -n "${TEST_WORKERS:-3}" --dist loadfile "${marks[@]}" "$@"
