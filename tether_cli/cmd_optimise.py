@@ -109,17 +109,24 @@ def run_aim_landing(args) -> int:
                   f"{la.get('lat', float('nan')):.4f}, {la.get('lon', float('nan')):.4f}, miss {h['miss'] / 1e3:.2f} km, "
                   f"perigee {h['perigee_alt'] / 1e3:.2f} km", flush=True)
 
+    return _solve_aim(lambda: A.AimLanding(base, target, ex, maxiter=args.maxiter, progress=show),
+                      f"tether optimise {args.scenario} --target landing={target[0]:g},{target[1]:g}",
+                      A.format_landing, ex, outdir)
+
+
+def _solve_aim(make, title: str, report, ex, outdir: Path) -> int:
+    """The aim runners' common tail: make the problem (its ValueError is a usage error), solve it
+    on ``ex`` (closed in any case), print ``report(res)`` and write ``aim.json``."""
     try:
-        prob = A.AimLanding(base, target, ex, maxiter=args.maxiter, progress=show)
-        print(f"tether optimise {args.scenario} --target landing={target[0]:g},{target[1]:g} on {ex.describe()}",
-              flush=True)
+        prob = make()
+        print(f"{title} on {ex.describe()}", flush=True)
         res = prob.solve()
     except ValueError as e:
         print(f"tether optimise: {e}", file=sys.stderr)
         return EXIT_USAGE
     finally:
         ex.close()
-    print(A.format_landing(res))
+    print(report(res))
     (outdir / "aim.json").write_text(json.dumps(res, indent=1))
     print(f"  aim.json  {outdir / 'aim.json'}")
     return EXIT_OK if res["hit"] else EXIT_MISSED
@@ -145,19 +152,15 @@ def run_aim(args) -> int:
             print(f"  {xs}: perigee {h['perigee_alt'] / 1e3:.3f} km, J_L {h['J_L']:.6g} J s, "
                   f"released at {h['t_release']:.6g} s", flush=True)
 
-    try:
+    prob = None
+
+    def make():
+        nonlocal prob
         prob = A.make_aim(base, target, ex, x0=args.aim_start, maxiter=args.maxiter, progress=show)
-        print(f"tether optimise {args.scenario} --target perigee={target / 1e3:g} km on {ex.describe()}", flush=True)
-        res = prob.solve()
-    except ValueError as e:
-        print(f"tether optimise: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    finally:
-        ex.close()
-    print(A.format_result(res))
-    (outdir / "aim.json").write_text(json.dumps(res, indent=1))
-    print(f"  aim.json  {outdir / 'aim.json'}")
-    return EXIT_OK if res["hit"] else EXIT_MISSED
+        return prob
+
+    return _solve_aim(make, f"tether optimise {args.scenario} --target perigee={target / 1e3:g} km",
+                      A.format_result, ex, outdir)
 
 
 def run(args) -> int:
