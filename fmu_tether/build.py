@@ -111,8 +111,11 @@ def source_hash() -> str:
     h = hashlib.sha256()
     for name in (*SOURCES, "build.py"):
         h.update(name.encode() + b"\0" + (HERE / name).read_bytes() + b"\0")
-    for name in ("__init__.py", *orbit_sources()):
-        h.update(b"orbit/" + name.encode() + b"\0" + (_orbit_dir() / name).read_bytes() + b"\0")
+    # every module of the orbit package, not only the bundled ones (orbit_sources parses the
+    # sources: 0.4 s in every process that looks the FMU up): a change to another orbit module
+    # only rebuilds the FMU once
+    for f in sorted(_orbit_dir().glob("*.py")):
+        h.update(b"orbit/" + f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     pf = _pythonfmu_dir()
     for f in sorted(pf.glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())

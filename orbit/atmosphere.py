@@ -9,6 +9,7 @@ revolution of the initial orbit at the epoch's conditions; below it pymsis direc
 from __future__ import annotations
 
 import bisect
+import datetime as _dt
 import math
 import warnings as _warnings
 
@@ -89,6 +90,10 @@ class MsisAtmosphere:
         rho = self.density_many(np.array([200e3]), np.zeros(1), np.zeros(1), np.zeros(1))
         if not (np.all(np.isfinite(rho)) and rho[0] > 0):
             raise RuntimeError(f"pymsis returned {rho[0]!r} at 200 km")
+        self._fast = _FastMsis.make(self)
+
+    def _density_calculate(self, h, lat, lon, tau):
+        return float(self.density_many([h], [lat], [lon], [tau])[0])
 
     def density_many(self, h, lat, lon, tau):
         n = len(h)
@@ -101,13 +106,84 @@ class MsisAtmosphere:
         return self.scale * np.asarray(out[..., 0], dtype=float).reshape(n)
 
     def density(self, h, lat, lon, tau):
-        return float(self.density_many([h], [lat], [lon], [tau])[0])
+        """One point (what the entry's integrator asks at every evaluation below the interface):
+        NRLMSIS's own routine called with the inputs ``pymsis.calculate`` would build
+        (:class:`_FastMsis`, ~4x cheaper per call), else ``calculate`` itself."""
+        if self._fast is not None:
+            self.calls += 1
+            return self._fast(h, lat, lon, tau)
+        return self._density_calculate(h, lat, lon, tau)
 
     #: set by make_atmosphere: the along-track table, for the orbit-averaged lifetime estimate
     table = None
 
     def profile(self, h):
         return self.table.profile(h) if self.table is not None else ExponentialAtmosphere(self.scale).profile(h)
+
+
+class _FastMsis:
+    """A single-point NRLMSIS 2.1 evaluation without ``pymsis.calculate``'s per-call set-up
+    (numpy datetime conversions, input broadcasting): the model's routine ``msis21f.pymsiscalc``
+    called with the same inputs ``calculate`` builds (``pymsis.msis.create_input``: integer day of
+    the year, whole seconds of the day, lon, lat, altitude [km], F10.7, F10.7a, the 7 ap values)
+    and under pymsis's own lock and switch initialisation. It leans on pymsis's internals, so
+    :meth:`make` returns it only if they are there and it gives ``calculate``'s values, bit for
+    bit, at a set of test points; otherwise None (the caller then uses ``calculate``)."""
+
+    def __init__(self, msis: "MsisAtmosphere"):
+        from pymsis import msis as _m
+
+        self._m, self._lib, self._lock = _m, _m.msis21f, _m._lock
+        self._options = _m.create_options()
+        self.scale = msis.scale
+        d0 = msis._d0.astype("datetime64[us]").astype(np.int64)  # us since 1970
+        self._d0_us = int(d0)
+        self._epoch_1970 = _dt.date(1970, 1, 1)
+        self._doy: dict[int, float] = {}  # day since 1970 -> day of the year (1..366)
+        self._f = np.array([msis.f107]), np.array([msis.f107a]), np.full((1, 7), msis.ap)
+        self._a = [np.zeros(1) for _ in range(5)]
+
+    def _day_of_year(self, day: int) -> float:
+        doy = self._doy.get(day)
+        if doy is None:
+            d = self._epoch_1970 + _dt.timedelta(days=day)
+            doy = self._doy[day] = float(d.timetuple().tm_yday)
+        return doy
+
+    def __call__(self, h, lat, lon, tau) -> float:
+        # calculate: dates d0 + (tau * 1e6).astype("timedelta64[us]") (truncated toward zero),
+        # then day of the year and whole seconds of the day (datetime64[s]: floor)
+        t_us = self._d0_us + int(tau * 1e6)
+        t_s = t_us // 1_000_000
+        day = t_s // 86400
+        a = self._a
+        a[0][0] = self._day_of_year(day)
+        a[1][0] = float(t_s - day * 86400)
+        a[2][0] = lon
+        a[3][0] = lat
+        a[4][0] = min(max(h, 0.0), 1.0e7) / 1e3
+        f107, f107a, aps = self._f
+        lib = self._lib
+        with self._lock:
+            if lib._last_used_options != self._options:
+                lib.pyinitswitch(self._options, parmpath=self._m._MSIS_PARAMETER_PATH)
+                lib._last_used_options = self._options
+            out = lib.pymsiscalc(a[0], a[1], a[2], a[3], a[4], f107, f107a, aps)
+        return self.scale * float(out[0, 0])
+
+    @classmethod
+    def make(cls, msis: "MsisAtmosphere"):
+        try:
+            fast = cls(msis)
+            pts = [(h, lat, lon, tau) for h in (0.0, 35.5e3, 99.9e3, 119.99e3, 250e3)
+                   for lat, lon, tau in ((0.0, 0.0, 0.0), (51.6, -170.25, 3599.9999994), (-63.0, 179.9, 86399.7),
+                                         (12.3, 45.6, 1.234e6))]
+            for p in pts:
+                if fast(*p) != msis._density_calculate(*p):
+                    return None
+            return fast
+        except Exception:  # noqa: BLE001 -- another pymsis: calculate() it is
+            return None
 
 
 class TableAtmosphere:

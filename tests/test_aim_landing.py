@@ -15,6 +15,7 @@ from optimisation.executor import make_executor
 from optimisation.mission import fly
 
 STAGES = '[{"payout": 20500, "v_pay": 5.0, "a_stop": 0.5}]'
+ENTRY = {"atmosphere": "exponential"}
 
 
 def _base(h_orbit=250.0e3):
@@ -45,9 +46,11 @@ def test_a_case_whose_perigee_stays_above_the_interface_is_refused():
 def test_aimed_landing_lands_within_10_km_of_its_target():
     ex = make_executor(workers=0)
     try:
-        aim = AimLanding(_base(), (0.0, 0.0), ex, maxiter=6)
+        # the entry through the exponential atmosphere (the aim does not depend on the density
+        # model; NRLMSIS below the interface costs ~3 s per evaluation)
+        aim = AimLanding(_base(), (0.0, 0.0), ex, maxiter=6, entry=ENTRY)
         # the target: where a 1 km longer stage and a release 6 s later land
-        tgt = fly(aim.config(20_900.0, 156.0))
+        tgt = fly(aim.config(20_900.0, 156.0), entry=ENTRY)
         assert tgt["landed"], tgt["message"]
         aim.lat, aim.lon = tgt["landing"]["lat"], tgt["landing"]["lon"]
         res = aim.solve()
@@ -65,7 +68,7 @@ def test_an_evaluation_from_the_fork_is_the_run_from_t0():
     candidate flown from t = 0."""
     ex = make_executor(workers=0)
     try:
-        aim = AimLanding(_base(), (0.0, 0.0), ex, maxiter=1)
+        aim = AimLanding(_base(), (0.0, 0.0), ex, maxiter=1, entry=ENTRY)
         aim.x0 = aim.start()
         assert aim.fork is not None and 0 < aim.fork["k"]
         x = (20_700.0, 153.0)

@@ -209,6 +209,19 @@ def test_msis_offline_table_and_fallback():
         atmosphere.make_atmosphere("foo", earth)
 
 
+def test_msis_single_point_path_equals_pymsis_calculate():
+    """MsisAtmosphere.density (the entry's integrator below the interface) takes NRLMSIS's own
+    routine with the inputs pymsis.calculate builds: the same density, bit for bit, at random
+    points and instants (days and a year boundary crossed, negative altitudes clipped)."""
+    for epoch in ("2026-01-01T00:00:00Z", "2007-09-25T13:41:07.250Z", "2024-12-31T23:59:30Z"):
+        msis = atmosphere.MsisAtmosphere(frames.EarthFrame(epoch=epoch), scale=1.3)
+        assert msis._fast is not None, "the single-point path was not taken with this pymsis"
+        rng = np.random.default_rng(7)
+        for _ in range(300):
+            p = (rng.uniform(-1e3, 130e3), rng.uniform(-90, 90), rng.uniform(-180, 180), rng.uniform(0, 4e7))
+            assert msis.density(*p) == float(msis.density_many([p[0]], [p[1]], [p[2]], [p[3]])[0]), p
+
+
 def test_release_from_outputs_adapter():
     n = 5
     out = {"t": np.arange(n) * 0.5, "released": np.array([0, 0, 1, 1, 1.0]), "t_release": np.array([0, 0, 0.9, 0.9, 0.9])}
