@@ -24,7 +24,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import savgol_filter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -187,6 +186,8 @@ def _low_pass(t, x, period):
     m = max(5, int(round(period / h)) | 1)  # odd window
     if m >= x.size:
         return x.copy()
+    from scipy.signal import savgol_filter  # here: scipy.signal costs ~1 s of import in every process
+
     return savgol_filter(x, m, 2, mode="interp")
 
 

@@ -133,25 +133,8 @@ class LiveView:
             with ctl.cond:
                 ctl.pending = False
                 if ctl.paused:
-                    t_hold = perf()
-                    ctl.held_at = stamp * 1e-9
-                    ctl.cond.notify_all()
-                    last = -1.0
-                    while ctl.paused:
-                        now = perf()
-                        if server is not None and now - last >= HOLD_RESEND:
-                            last = now
-                            publish(stamp)
-                        ctl.cond.wait(0.1)
-                        if check is not None:
-                            ctl.cond.release()
-                            try:
-                                check()  # a signal ends a paused run too
-                            finally:
-                                ctl.cond.acquire()
-                    ctl.held_at = None
-                    ctl.cond.notify_all()  # a resume waits for this
-                    self.held += perf() - t_hold
+                    self.held += ctl.hold(stamp, (lambda: publish(stamp)) if server is not None else None, check,
+                                          HOLD_RESEND)
                     next_pub = perf() + period
                 want = ctl.release_wanted
                 ctl.release_wanted = False
@@ -245,16 +228,10 @@ def replay(path, server, pace: float = 1.0, rate: float = DEFAULT_RATE, *, t_sta
             with ctl.cond:
                 ctl.pending = False
                 if ctl.paused:
-                    t_hold = perf()
-                    ctl.held_at = stamp * 1e-9
-                    ctl.cond.notify_all()
-                    while ctl.paused:
-                        if ok[i]:  # the held sample, again for clients that connect meanwhile
-                            server.publish(stamp, scal[idx[i]], beads["r"][i], beads["u"][i], beads["w"][i])
-                        ctl.cond.wait(HOLD_RESEND)
-                    ctl.held_at = None
-                    ctl.cond.notify_all()  # a resume waits for this
-                    held += perf() - t_hold
+                    def resend(i=i, stamp=stamp):  # the held sample, again for clients that connect meanwhile
+                        server.publish(stamp, scal[idx[i]], beads["r"][i], beads["u"][i], beads["w"][i])
+
+                    held += ctl.hold(stamp, resend if ok[i] else None, None, HOLD_RESEND)
         while True:  # sleep in slices: Ctrl-C and pause stay responsive
             ahead = t0 + (stamp - s0) * 1e-9 / pace + held - perf()
             if ahead <= 0.002 or ctl.pending:

@@ -27,6 +27,7 @@ import os
 import re
 import shutil
 import tempfile
+import threading
 import uuid
 import zipfile
 from pathlib import Path
@@ -79,9 +80,19 @@ def _imports(path: Path, package: str | None) -> list[str]:
     return found
 
 
+#: ast.parse in two threads at once can fail in CPython 3.11 ("SystemError: AST constructor
+#: recursion depth mismatch", python/cpython#106905): concurrent builds parse one at a time
+_PARSE = threading.Lock()
+
+
 def orbit_sources() -> tuple[str, ...]:
     """File names of the ``orbit`` modules the bundled model imports, directly or through each
     other (sorted)."""
+    with _PARSE:
+        return _orbit_sources()
+
+
+def _orbit_sources() -> tuple[str, ...]:
     todo = [m for name in SOURCES for m in _imports(HERE / name, None)]
     done: set[str] = set()
     while todo:

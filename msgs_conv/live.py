@@ -41,6 +41,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 
 import numpy as np
 
@@ -298,6 +299,33 @@ class LiveControls:
             return self._answer(True, "release requested: the next answered sample carries it")
 
     # ---- called by the loop
+    def hold(self, stamp_ns: int, resend=None, check=None, every: float = 0.5) -> float:
+        """Hold the run at the sample ``stamp_ns`` while :attr:`paused`; called by the loop with
+        :attr:`cond` held. ``resend()``: publishes the held sample again (for clients that
+        connect meanwhile) every ``every`` s of wall time; ``check()``: called between waits
+        without the lock (a signal ends a paused run too). Marks :attr:`held_at` and notifies the
+        handlers (``pause`` answers once the run is held, ``resume`` once it has left). Returns
+        the wall time held [s]."""
+        t_hold = time.perf_counter()
+        self.held_at = stamp_ns * 1e-9
+        self.cond.notify_all()
+        last = -math.inf
+        while self.paused:
+            now = time.perf_counter()
+            if resend is not None and now - last >= every:
+                last = now
+                resend()
+            self.cond.wait(0.1)
+            if check is not None:
+                self.cond.release()
+                try:
+                    check()
+                finally:
+                    self.cond.acquire()
+        self.held_at = None
+        self.cond.notify_all()  # a resume waits for this
+        return time.perf_counter() - t_hold
+
     def ended(self) -> None:
         with self.cond:
             self.running = False

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from analysis.plots import plot_overlay
 from cosim.config import RunConfig, controller_parameters, segment_constants
 from cosim.loop import simulate
 from optimisation import optimise as optim
@@ -63,6 +62,8 @@ def write_outputs(outdir: Path, prob: optim.Problem, result: optim.OptimResult, 
         info["recordings"] = runs
         try:
             paths["overlay"] = outdir / "overlay.png"
+            from analysis.plots import plot_overlay  # matplotlib: only when the overlay is drawn
+
             plot_overlay(str(paths["initial"]), str(paths["optimised"]), str(paths["overlay"]),
                          labels=(f"initial ({prob.start[0]:g}, {prob.start[1]:g})",
                                  f"optimised ({result.k1n:.4g}, {result.k2n:.4g})"))

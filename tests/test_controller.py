@@ -1,22 +1,17 @@
 """The controller node as a real process over DDS (the test process is the other end)."""
-import os
 import signal
 from pathlib import Path
-import subprocess
-import sys
-import time
 
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
 
 from msgs_conv import topics as T  # noqa: E402
 from control import laws as C  # noqa: E402
-from ros_nodes.qos import profile  # noqa: E402
+import ros_helpers  # noqa: E402
+from ros_helpers import start_controller, stop  # noqa: E402
 
 YAML = """\
 tether_controller:
@@ -31,72 +26,17 @@ tether_controller:
 """
 
 
-def start_controller(*ros_args, stderr=subprocess.PIPE):
-    cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", *ros_args]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=stderr, text=True, start_new_session=True)
-
-
-def stop(proc, sig=signal.SIGINT, timeout=10.0):
-    """Stop a child on every path; return (rc, stdout, stderr)."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    return proc.returncode, out, err
-
-
 #: every test here on a ROS domain no other DDS participant uses (tests/conftest.py)
 pytestmark = pytest.mark.usefixtures("free_domain")
 
 
-class Probe:
-    """The bridge's side of the handshake, in the test process (own rclpy context)."""
+class Probe(ros_helpers.Probe):
+    """The bridge's side of the handshake: samples with the four state joints."""
 
-    def __init__(self):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("probe", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.got = []
-        self.sub = self.node.create_subscription(JointState, T.EFFORT_COMMAND, self.got.append,
-                                                 profile(T.EFFORT_COMMAND))
-        self.pub = self.node.create_publisher(JointState, T.JOINT_STATES, profile(T.JOINT_STATES))
-
-    def wait(self, cond, timeout):
-        t0 = time.monotonic()
-        while not cond():
-            if time.monotonic() - t0 > timeout:
-                return False
-            self.ex.spin_once(timeout_sec=0.02)
-        return True
-
-    def wait_matched(self, timeout=20.0):
-        # matched both ways from this side (not merely listed in the graph): a sample published
-        # before the controller's reader matched, or an answer before ours did, would be lost
-        assert self.wait(lambda: self.pub.get_subscription_count() > 0
-                         and self.sub.get_publisher_count() > 0, timeout), "controller not discovered"
-
-    def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=5.0,
+    def sample(self, stamp_ns, l_S, dl_S, theta=0.0, dtheta=0.0, phi=0.0, dphi=0.0, timeout=10.0,
                L_dep=0.0, dL_dep=0.0):
-        m = JointState()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        m.name = [j for j, _, _ in T.STATE_JOINTS]
-        m.position, m.velocity = [l_S, theta, phi, L_dep], [dl_S, dtheta, dphi, dL_dep]
-        m.effort = [100.0, 0.0, 0.0, 0.0]
-        n0 = len(self.got)
-        self.pub.publish(m)
-        assert self.wait(lambda: len(self.got) > n0, timeout), f"no command for the sample at {stamp_ns} ns"
-        assert len(self.got) == n0 + 1
-        return self.got[-1]
-
-    def close(self):
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        return self.publish_sample(stamp_ns, [j for j, _, _ in T.STATE_JOINTS], [l_S, theta, phi, L_dep],
+                                   [dl_S, dtheta, dphi, dL_dep], [100.0, 0.0, 0.0, 0.0], timeout, exactly_one=True)
 
 
 @pytest.fixture

@@ -3,89 +3,40 @@ own clients (what `ros2 param dump/get/set`, `ros2 service call`, `ros2 node lis
 `ros2 topic list` send): every parameter has a value, the deployment profile is set in one call,
 `__ns` and `-r` remapping move the node's names, the deprecated law `off` warns in one line,
 and a hand release before the first sample is refused (after it: recorded as by service)."""
-import os
 import signal
-import subprocess
-import sys
-import time
 
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from rcl_interfaces.msg import ParameterType  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from msgs_conv import cdr  # noqa: E402
 from msgs_conv import topics as T  # noqa: E402
 from control import laws as C  # noqa: E402
-from ros_nodes.qos import profile  # noqa: E402
+import ros_helpers  # noqa: E402
+from ros_helpers import start_controller  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("free_domain")
 
 
-def start_controller(*ros_args):
-    cmd = [sys.executable, "-m", "ros_nodes.controller", "--ros-args", *ros_args]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-
-
 def stop(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-    try:
-        out, err = proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    return proc.returncode, out, err
+    return ros_helpers.stop(proc, signal.SIGTERM)
 
 
-class Cli:
+class Cli(ros_helpers.Probe):
     """A ros2-CLI-like node in the test process (own context): parameter client, service
-    client, graph queries, and the bridge's side of the lock-step topics under ``ns``."""
+    client, graph queries, and the bridge's side of the lock-step topics under ``ns`` (the five
+    state joints; the commands kept as raw CDR)."""
 
     def __init__(self, ns="", state_topic=None, command_topic=None):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("ros2cli_probe", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.got = []
-        self.cmd_topic = command_topic or ns + T.EFFORT_COMMAND
-        self.node.create_subscription(JointState, self.cmd_topic, self.got.append, profile(T.EFFORT_COMMAND),
-                                      raw=True)
-        self.pub = self.node.create_publisher(JointState, state_topic or ns + T.JOINT_STATES, profile(T.JOINT_STATES))
-
-    def wait(self, cond, timeout=20.0):
-        t0 = time.monotonic()
-        while not cond():
-            if time.monotonic() - t0 > timeout:
-                return False
-            self.ex.spin_once(timeout_sec=0.02)
-        return True
-
-    def result(self, fut):
-        assert self.wait(fut.done, 20.0)
-        return fut.result()
+        super().__init__(ns, state_topic, command_topic, raw=True, name="ros2cli_probe")
 
     def sample(self, stamp_ns, l_S=953.0, dl_S=0.01, L_dep=500.0, dL_dep=8.0):
-        m = JointState()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        m.name = list(cdr.STATE_JOINT_NAMES)
-        m.position, m.velocity = [l_S, 0.0, 0.0, L_dep, 0.0], [dl_S, 0.0, 0.0, dL_dep, 0.0]
-        m.effort = [100.0, 0.0, 0.0, 0.0, 0.0]
-        n0 = len(self.got)
-        self.pub.publish(m)
-        assert self.wait(lambda: len(self.got) > n0, 10.0), f"no command for {stamp_ns} ns"
-        return self.got[-1]
-
-    def close(self):
-        self.ex.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        return self.publish_sample(stamp_ns, cdr.STATE_JOINT_NAMES, [l_S, 0.0, 0.0, L_dep, 0.0],
+                                   [dl_S, 0.0, 0.0, dL_dep, 0.0], [100.0, 0.0, 0.0, 0.0, 0.0])
 
 
 @pytest.fixture

@@ -14,7 +14,6 @@ from pathlib import Path
 from msgs_conv.files import UnsafeOutputError, check_target
 from tether_cli.outputs import OutputError, check_output_dir
 
-from analysis import plots
 from analysis.report import AnalysisError, format_summary, jsonable, load_run, summarise
 from cosim.exitcodes import EXIT_OK, EXIT_USAGE
 
@@ -55,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"tether analyse: warning: {w}", file=sys.stderr)
     figures = []
     if args.plots:
+        from analysis import plots  # matplotlib: only for the figures
+
         out = Path(args.plots)
         planned = [p for r in runs for p, _ in plots.planned_figures(r, out)]
         overlay = out / f"overlay_{runs[0].stem}_vs_{runs[1].stem}.png" if len(runs) == 2 else None
