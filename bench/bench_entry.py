@@ -59,15 +59,23 @@ def table_error(res):
         q2 = tab[lo[m]] / direct[lo[m]]
         print(f"  below 200 km ({lo.sum()} samples): median {np.median(q2):.3f}, 5-95 % "
               f"{np.percentile(q2, 5):.3f}-{np.percentile(q2, 95):.3f}")
-    w = time.perf_counter()
-    for _ in range(200):
-        msis.density(200e3, 10.0, 20.0, 100.0)
-    t1 = (time.perf_counter() - w) / 200
+    def per_call(f, reps, *args):
+        best = math.inf
+        for _ in range(5):  # minimum of 5 repeats, the two paths interleaved
+            w = time.perf_counter()
+            for i in range(reps):
+                f(80e3, 10.0, 20.0, 100.0 + i)
+            best = min(best, (time.perf_counter() - w) / reps)
+        return best
+
+    t_fast = per_call(msis.density, 400)  # the single-point path (orbit.atmosphere._FastMsis)
+    t_calc = per_call(msis._density_calculate, 400)  # pymsis.calculate for one point
     w = time.perf_counter()
     for _ in range(2000):
         table.density(200e3)
     t2 = (time.perf_counter() - w) / 2000
-    print(f"one density call: pymsis {t1 * 1e6:.1f} us, table {t2 * 1e6:.2f} us")
+    print(f"one density call: NRLMSIS single-point path {t_fast * 1e6:.1f} us, pymsis.calculate "
+          f"{t_calc * 1e6:.1f} us (ratio {t_fast / t_calc:.2f}), table {t2 * 1e6:.2f} us")
 
 
 def main():
