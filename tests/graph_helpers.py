@@ -28,3 +28,18 @@ def wait_for_graph(n: int, subscribers: int | None = None) -> None:
     r = subprocess.run([sys.executable, "-c", GRAPH_WAIT, str(n), str(m)], capture_output=True, text=True,
                        timeout=180)
     assert r.stdout.strip() == "seen", r.stderr
+
+
+def assert_tf_tree(parent: dict, frames: set, root: str) -> None:
+    """``parent`` (child frame -> parent frame, from /tf or a scene's transforms) is one tree over
+    exactly ``frames``: every frame reaches ``root`` without a cycle."""
+    seen_frames = set(parent) | set(parent.values())
+    assert seen_frames == set(frames), seen_frames
+    assert seen_frames - set(parent) == {root}
+    for f in seen_frames:
+        seen = set()
+        while f in parent:
+            assert f not in seen, f"cycle through {f}"
+            seen.add(f)
+            f = parent[f]
+        assert f == root

@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 from foxglove_client import FoxgloveClient, live_url
+from graph_helpers import assert_tf_tree
 
 from fmu_tether import layout as L
 from msgs_conv import cdr
@@ -84,18 +85,8 @@ def check_tree(ft, scene):
     for tf in ft.transforms:
         assert tf.child_frame_id not in parent, f"{tf.child_frame_id} has two parents"
         parent[tf.child_frame_id] = tf.parent_frame_id
-    frames = set(parent) | set(parent.values())
-    assert frames == FRAMES
-    roots = frames - set(parent)
-    assert roots == {T.FRAME_INERTIAL}
-    for f in frames:  # every frame reaches the root without a cycle
-        seen = set()
-        while f in parent:
-            assert f not in seen
-            seen.add(f)
-            f = parent[f]
-        assert f == T.FRAME_INERTIAL
-    assert {e.frame_id for e in scene.entities} <= frames
+    assert_tf_tree(parent, FRAMES, T.FRAME_INERTIAL)
+    assert {e.frame_id for e in scene.entities} <= FRAMES
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graph_helpers import assert_tf_tree
 from msgs_conv import cdr
 from msgs_conv import topics as T
 from msgs_conv.reader import read_recording
@@ -232,15 +233,7 @@ def test_live_tf_tree_of_sat2(rigs):
     for msg in out["tf_static"]:
         for frame, child in msg:
             assert parent.setdefault(child, frame) == frame
-    frames = set(parent) | set(parent.values())
-    assert frames == {T.FRAME_INERTIAL, T.FRAME_ORBITAL, T.FRAME_CAPSULE, T.FRAME_STATION}
-    for f in frames:  # every frame reaches the one root, no cycle
-        seen = set()
-        while f in parent:
-            assert f not in seen
-            seen.add(f)
-            f = parent[f]
-        assert f == T.FRAME_INERTIAL
+    assert_tf_tree(parent, {T.FRAME_INERTIAL, T.FRAME_ORBITAL, T.FRAME_CAPSULE, T.FRAME_STATION}, T.FRAME_INERTIAL)
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
