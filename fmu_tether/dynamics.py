@@ -1029,7 +1029,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, 
             stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
         k1 = buf[k1_row]
         smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
-        if smode == MODE_FROZEN and s >= 2:  # RKC only while every segment pulls
+        if smode == MODE_FROZEN and s >= 2:  # RKC only while every segment pulls (docs/model.md)
             return 1, k1_row, rem
         for i in range(N):
             y0[i] = y[i]
@@ -1253,6 +1253,118 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0, s_rkc=
     return st
 
 
+@nb.njit(**_JIT)
+def _highest_rate(p, n, L_dep):
+    """:func:`highest_rate` compiled (the same operations in the same order: the same double)."""
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    c = p[L.P_EA] / l0
+    d = p[L.P_D] / l0
+    k, b = 4.0 * c / m, 4.0 * d / m
+    disc = b * b - 4.0 * k
+    if disc < 0.0:
+        return math.sqrt(k)
+    return 0.5 * (b + math.sqrt(disc))
+
+
+@nb.njit(**_JIT)
+def _auto_max_step(p, n, L_dep, snapped):
+    """:func:`auto_max_step` compiled (same operations)."""
+    m = p[L.P_RHO] * L_dep / n
+    l0 = L_dep / (n + 1)
+    k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
+    if b * b - 4.0 * k >= 0.0:
+        factor = RK4_STEP_FACTOR_REAL
+    else:
+        factor = RK4_STEP_FACTOR
+        if snapped:
+            zeta = 0.5 * b / math.sqrt(k)
+            z = RK4_ZETA_FRACTION * zeta
+            if RK4_ZETA_FLOOR > z:  # max(z, floor)
+                z = RK4_ZETA_FLOOR
+            f2 = (144.0 * z) ** 0.2
+            if f2 < factor:  # min(factor, f2)
+                factor = f2
+    return factor / _highest_rate(p, n, L_dep)
+
+
+@nb.njit(**_JIT)
+def step_choice(y, p, u, n, h, stabilised, ch):
+    """The automatic internal step for a communication step h [s] from state y with the inputs u
+    (the model's choice before issue 17, compiled: the same doubles): the shortest deployed length
+    over the step L_lo (the winch's commanded rate u[1] over h, clipped to [L_min, L_max]; a
+    brake only pays out), then RKC2 (:func:`rkc_choice`) while paying out or at fixed length
+    with ``stabilised``, else RK4 at :func:`auto_max_step` (snapped: ``DSC_SNAPPED``). Writes
+    ch[2] = RKC2 stages (0: RK4), ch[3] = 1.0 if the slack switches are located, ch[4] = the
+    internal step [s]."""
+    Ld = y[L.off_dep(n) + L.DEP_L]
+    brake = p[L.P_DEPLOYER] > 0.5
+    L_min = p[L.P_LMIN]
+    v_cmd = u[L.U_V_REEL]
+    if brake:
+        L_lo = Ld
+    else:
+        v = v_cmd
+        if (v > 0.0 and Ld >= p[L.P_LMAX]) or (v < 0.0 and Ld <= L_min):
+            v = 0.0
+        L_lo = Ld + v * h
+        if not (L_lo < Ld):  # min(Ld, Ld + v h)
+            L_lo = Ld
+        if L_min > L_lo:  # max(., L_min)
+            L_lo = L_min
+    snapped = y[L.off_dsc(n) + L.DSC_SNAPPED] > 0.5
+    stab = stabilised and (brake or v_cmd >= 0.0)
+    s = 0
+    ms = 0.0
+    if stab:  # rkc_choice
+        ms = _auto_max_step(p, n, L_lo, False)
+        m = p[L.P_RHO] * L_lo / n
+        l0 = L_lo / (n + 1)
+        k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
+        if b * b - 4.0 * k >= 0.0 and not (h <= RKC_MIN_GAIN * ms):
+            ms = h / math.ceil(h / RKC_MAX_STEP - 1e-9)
+            need = RKC_SAFETY * ms * _highest_rate(p, n, L_lo)
+            s = 2
+            while rkc_beta(s) < need:
+                s += 1
+    if s == 0 and (snapped or not stab):
+        ms = _auto_max_step(p, n, L_lo, snapped)
+    locate = not (ms * _highest_rate(p, n, Ld) > RK4_STABILITY_LIMIT)
+    if s >= 2:
+        locate = True
+    ch[2] = s
+    ch[3] = 1.0 if locate else 0.0
+    ch[4] = ms
+
+
+@nb.njit(**_JIT)
+def advance_step(y, y_new, p, u, n, h, buf, out, l_S_eq, t0, ch, env):
+    """One communication step in one call: y_new = y advanced by h [s] from time t0 [s] with the
+    inputs u held (:func:`rk4_try`; y untouched), then, on success and if ``out`` is not empty,
+    the mission sensors of y_new into ``out`` (level OUT_MISSION of :func:`compute_outputs_work`).
+
+    ``ch`` (float64, >= 5): ch[0] the step choice: 0 = as given (ch[2] RKC2 stages, ch[3] locate,
+    ch[4] internal step [s]: a user ``max_step``), 1 = automatic (:func:`step_choice`), 2 =
+    automatic without the stabilised method; ch[1] is set to the number of sub-steps, ch[2..4]
+    to the choice used. Returns 0 on success, 1 if y_new became non-finite (discard it)."""
+    if ch[0] > 0.5:
+        step_choice(y, p, u, n, h, ch[0] < 1.5, ch)
+    nsub = int(math.ceil(h / ch[4] - 1e-9))
+    if nsub < 1:
+        nsub = 1
+    ch[1] = nsub
+    for i in range(y.shape[0]):
+        y_new[i] = y[i]
+    s_rkc, locate = int(ch[2]), ch[3] > 0.5
+    if env is None:
+        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, None)
+    else:
+        st = _advance(y_new, p, u, n, h, nsub, buf, t0, s_rkc, locate, env)
+    if st == 0 and out.shape[0] > 0:
+        compute_outputs_work(y_new, p, u[L.U_F_ACT], n, l_S_eq, out, OUT_MISSION, buf[5])
+    return st
+
+
 def make_buffers(n: int) -> np.ndarray:
     """Scratch memory for :func:`rk4_advance` (rows 0-4: stages, row 5: work, rows 6-12: event
     location, see ROW_REG ...; each row at least 128 long, so row 5 also serves
@@ -1323,6 +1435,9 @@ def mechanical_energy_work(y, p, n, work):
 
 #: levels of :func:`compute_outputs_work`
 OUT_SENSORS, OUT_NO_ENERGY, OUT_ALL = 0, 1, 2
+#: level of :func:`compute_outputs_work` for the mission sensors (``host.MISSION_SENSOR_NAMES``):
+#: the winch sensors, then r_P, u_P, w_P, L_dep, dL_dep and theta_P only
+OUT_MISSION = 3
 #: the outputs written at level OUT_SENSORS: l_S .. T_S (indices 0 .. N_SENSOR_OUT-1)
 N_SENSOR_OUT = L.O["T_S"] + 1
 
@@ -1407,6 +1522,16 @@ def compute_outputs_work(y, p, F_act, n, l_S_eq, out, level, work):
     out[O_dphi_S] = dphi
     out[O_T_S] = T_S
     if level == OUT_SENSORS:
+        return
+    if level == OUT_MISSION:  # the capsule's r_P, u_P, w_P and theta_P as below, the spool's L, dL/dt
+        ixm = 3 * (n + 1)
+        dx0, dx1, dx2 = y[ixm] - XS[0], y[ixm + 1] - XS[1], y[ixm + 2] - XS[2]
+        out[O_r_P] = -(dx0 * er[0] + dx1 * er[1] + dx2 * er[2])
+        out[O_u_P] = dx0 * et[0] + dx1 * et[1] + dx2 * et[2]
+        out[O_w_P] = dx0 * en[0] + dx1 * en[1] + dx2 * en[2]
+        out[O_L_dep] = Ld
+        out[O_dL_dep] = Ldot
+        out[O_theta_P] = math.atan2(out[O_u_P], out[O_r_P])
         return
 
     # relative positions in O

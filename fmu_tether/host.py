@@ -53,6 +53,12 @@ MISSION_SENSOR_NAMES = SENSOR_NAMES + ("L_dep", "dL_dep", "theta_P")
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HOST_MAGIC = b"TPH2"
 _HOST_HEAD = "<4sq"  # magic, host time [ns]
+#: the hot FMI calls (fmi2SetReal/GetReal, fmi2DoStep) as ctypes prototypes that keep the GIL
+#: (``PYFUNCTYPE``): a pythonfmu FMU takes it at once in its C++ layer (``PyGILState_Ensure``,
+#: nested when the caller holds it), so the release and re-acquisition around every call (fmpy's
+#: ``CDLL`` functions) are saved; the arguments are the same.
+_PROTO_REAL = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+_PROTO_DOSTEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, c_double, c_double, ctypes.c_int)
 
 
 class PlantError(RuntimeError):
@@ -183,7 +189,11 @@ class PlantFMU:
         self._c = fmu.component
         self._alive = True
         f = fmu._functions
-        self._fSetReal, self._fGetReal, self._fDoStep = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2DoStep"]
+        def addr(fn):
+            return ctypes.cast(fn, ctypes.c_void_p).value
+
+        self._fSetReal, self._fGetReal = _PROTO_REAL(addr(f["fmi2SetReal"])), _PROTO_REAL(addr(f["fmi2GetReal"]))
+        self._fDoStep = _PROTO_DOSTEP(addr(f["fmi2DoStep"]))
         try:
             fmu.setupExperiment(startTime=0.0)
             fmu.enterInitializationMode()

@@ -142,16 +142,16 @@ class TetherModel:
         #: once per step while paying out) on floats instead of numpy scalars -- the same IEEE
         #: double operations, so the same steps, several times faster
         self._pf = self.p.tolist()
-        self._h_nsub = (None, 1)  # (h, substeps(h)) of the last advance
         self.buf = dyn.make_buffers(n)
+        #: the internal step of :func:`dynamics.advance_step`: [choice (0 given, 1 automatic, 2
+        #: automatic RK4 only), sub-steps, RKC2 stages, locate (1.0/0.0), internal step [s]]
+        self._ch = np.zeros(5)
+        self._no_out = np.zeros(0)  # advance_step without sensors
         #: stabilised (RKC2) steps for overdamped short tethers (automatic step only)
         self.stabilised = True
-        self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
-        self._auto_key = None  # (shortest length L_lo, snapped) of the last automatic step choice
         self._i_L = L.off_dep(n) + L.DEP_L
-        self._i_snap = L.off_dsc(n) + L.DSC_SNAPPED
-        self._brake = self.values["deployer"] == "brake"
-        self._L_max, self._L_min = float(self.p[L.P_LMAX]), float(self.p[L.P_LMIN])
+        self._i_rel, self._i_cut = L.off_dsc(n) + L.DSC_RELEASED, L.off_dsc(n) + L.DSC_CUT
+        self.max_step = ms if ms > 0.0 else dyn.auto_max_step(self.p, n)
         self._v = 0.0  # v_reel [m/s]
         self.y = initial_state(self.values, n, self.eq)
         self._y_try = self.y.copy()
@@ -216,7 +216,6 @@ class TetherModel:
             return
         self.y[L.off_dsc(self.n) + L.DSC_CUT] = 1.0
         self.y[L.off_dep(self.n) + L.DEP_LDOT] = 0.0
-        self._auto_key = None
 
     def vertical_armed(self) -> bool:
         """Rule ``vertical`` is armed once pay-out has stopped (dL_dep == 0) after a pay-out
@@ -226,55 +225,34 @@ class TetherModel:
 
     @property
     def max_step(self) -> float:
-        """Largest internal RK4 step [s]."""
-        return self._max_step
+        """Largest internal step [s] (RK4, or RKC2 with :attr:`s_rkc` stages): the user's
+        ``max_step``, else the automatic choice of the last step (before the first: RK4's at L_T)."""
+        return float(self._ch[4])
 
     @max_step.setter
     def max_step(self, value: float) -> None:
         self._pf = self.p.tolist()  # a parameter (D_T) may have changed with it
         self._set_max_step(value)
 
+    @property
+    def s_rkc(self) -> int:
+        """RKC2 stages of the last step's internal steps (0: RK4)."""
+        return int(self._ch[2])
+
     def _set_max_step(self, value: float) -> None:
-        self._max_step = float(value)
-        self._s_rkc = 0  # RK4 unless the automatic choice says otherwise (RKC2 stages)
+        ch = self._ch
+        ch[4] = float(value)
+        ch[2] = 0.0  # RK4 unless the automatic choice says otherwise (RKC2 stages)
         # beyond RK4's stability limit (a user max_step) slack switches are not located: an
         # unstable run must still diverge (and be discarded), not be kept finite by the
         # switches that cut its steps into pieces
         L_dep = float(self.y[self._i_L]) if hasattr(self, "y") else self._pf[L.P_LT]
-        unstable = self._max_step * dyn.highest_rate(self._pf, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
-        self._locate = not unstable  # slack-event location
-        self._h_nsub = (None, 1)
-        self._auto_key = None  # a new setting (e.g. D_T changed): the automatic step is re-derived
+        unstable = ch[4] * dyn.highest_rate(self._pf, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
+        ch[3] = 0.0 if unstable else 1.0  # slack-event location
 
     def substeps(self, h: float) -> int:
-        """Number of RK4 steps (of equal length <= max_step) over a communication step h [s]."""
-        return max(1, int(math.ceil(h / self._max_step - 1e-9)))
-
-    def _update_step(self, h: float) -> None:
-        """Automatic internal step from the shortest deployed length over the coming step."""
-        Ld = float(self.y[self._i_L])
-        if self._brake:
-            L_lo = Ld  # a brake spool only pays out
-        else:
-            v = self._v
-            if (v > 0.0 and Ld >= self._L_max) or (v < 0.0 and Ld <= self._L_min):
-                v = 0.0
-            L_lo = max(min(Ld, Ld + v * h), self._L_min)
-        snapped = bool(self.y[self._i_snap] > 0.5)
-        key = (L_lo, snapped, h)
-        if key != self._auto_key:
-            # stabilised steps while paying out or at fixed length; reeling in (slack, chattering
-            # switches) keeps RK4, see docs/model.md
-            stab = self.stabilised and (self._brake or self._v >= 0.0)
-            pf = self._pf
-            ms, s = dyn.rkc_choice(pf, self.n, L_lo, h) if stab else (0.0, 0)
-            if s == 0 and (snapped or not stab):  # (rkc_choice's RK4 step is auto_max_step's unsnapped one)
-                ms = dyn.auto_max_step(pf, self.n, L_lo, snapped)
-            self._set_max_step(ms)
-            self._s_rkc = s
-            if s >= 2:  # the stabilised method is stable at this step
-                self._locate = True
-            self._auto_key = key
+        """Number of internal steps (of equal length <= max_step) over a communication step h [s]."""
+        return max(1, int(math.ceil(h / self.max_step - 1e-9)))
 
     def advance(self, h: float, F_act: float | None = None, sensors_out: np.ndarray | None = None,
                 v_reel: float | None = None, release: bool | None = None, cut: bool | None = None) -> bool:
@@ -292,22 +270,27 @@ class TetherModel:
         begins after the release (:meth:`cut_now`)."""
         if cut:
             self.cut_cmd = True
-        if self.cut_cmd and self.released and not self.tether_cut:
+        y = self.y
+        released = y[self._i_rel] > 0.5
+        if self.cut_cmd and released and not y[self._i_cut] > 0.5:
             self.cut_now()
         if F_act is not None:
-            self.F_act = float(F_act)
+            self.F_act = F = float(F_act)
+        else:
+            F = self.F_act
         if v_reel is not None:
-            self._v = float(v_reel)
+            self._v = v = float(v_reel)
+        else:
+            v = self._v
         if release:
             self.release_cmd = True
-        F, v = self.F_act, self._v
         if not (math.isfinite(F) and math.isfinite(v)):
             return False
         u = self.u
         u[0] = F
         u[1] = v
         t0 = self.time
-        if (self.rule == "never" and not self.release_cmd) or self.released:  # no event to watch
+        if released or (self.rule == "never" and not self.release_cmd):  # no event to watch
             if not self._advance_raw(h, sensors_out, t0):
                 return False
             self.time = t0 + h
@@ -352,22 +335,16 @@ class TetherModel:
         return True
 
     def _advance_raw(self, h: float, sensors_out, t0: float) -> bool:
-        if (self._v != 0.0 or self._brake or self._auto_key is None
-                or (self.y[self._i_snap] > 0.5) != self._auto_key[1]
-                or h != self._auto_key[2]) and self.values["max_step"] <= 0.0:
-            self._update_step(h)
-        h_last, nsub = self._h_nsub
-        if h != h_last:
-            nsub = self.substeps(h)
-            self._h_nsub = (h, nsub)
+        """One kernel call (:func:`dynamics.advance_step`): the internal step chosen there
+        (automatic: from the shortest deployed length over the coming step, see
+        :func:`dynamics.step_choice`; a user ``max_step`` as set), the step, and with
+        ``sensors_out`` the mission sensors of the new state."""
+        ch = self._ch
+        ch[0] = 0.0 if self.values["max_step"] > 0.0 else (1.0 if self.stabilised else 2.0)
         yt = self._y_try
-        if sensors_out is None:
-            st = dyn.rk4_try(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, t0, self._s_rkc,
-                             self._locate, self.env)
-        else:
-            st = dyn.rk4_try_sensors(self.y, yt, self.p, self.u, self.n, h, nsub, self.buf, sensors_out,
-                                     self.l_S_eq, t0, self._s_rkc, self._locate, self.env)
-        if st != 0:
+        if dyn.advance_step(self.y, yt, self.p, self.u, self.n, h, self.buf,
+                            self._no_out if sensors_out is None else sensors_out, self.l_S_eq, t0, ch,
+                            self.env) != 0:
             return False
         self.y, self._y_try = yt, self.y
         return True

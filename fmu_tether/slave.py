@@ -33,6 +33,7 @@ the state is committed only on success, so outputs are never NaN.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import sys
 
@@ -48,6 +49,10 @@ from .pythonfmu_exit import pin_runtime_state
 
 #: parameters that may change during the simulation (all others are fixed after init)
 TUNABLE = ("D_T", "max_step")
+#: the outputs a step leaves up to date (:data:`dynamics.OUT_MISSION`, written in the stepping
+#: kernel call): the winch sensors, r_P, u_P, w_P, L_dep, dL_dep, theta_P
+MISSION_FRESH = frozenset(range(dyn.N_SENSOR_OUT)) | frozenset(
+    L.O[k] for k in ("r_P", "u_P", "w_P", "L_dep", "dL_dep", "theta_P"))
 DEFAULT_EXPERIMENT = dict(start_time=0.0, stop_time=800.0, step_size=0.1)
 
 
@@ -160,6 +165,10 @@ class TetherPlantBase(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         pin_runtime_state(kwargs.get("resources"))  # the exit-time use-after-free, see there
+        # pythonfmu's C++ layer calls _get_log_queue() after every FMI call (to forward the
+        # queued messages): a builtin returning the list (which is only ever changed in place)
+        # instead of a Python method, one Python frame less per FMI call
+        self._get_log_queue = itertools.repeat(self.log_queue).__next__
         self.modelName = "TetherPlant"
         n = int(self.N_BEADS)
         self.n = n
@@ -181,9 +190,11 @@ class TetherPlantBase(Fmi2Slave):
         self._host_log = _HostLog.attach(kwargs.get("logger"), self.instance_name)
         # lazy outputs: what is out of date since the last step (computed in get_real)
         self._stale_S = False  # winch sensors (outputs 0 .. N_SENSOR_OUT-1)
+        self._stale_M = False  # the other MISSION_FRESH outputs
         self._stale = False  # all other outputs but E_mech
         self._stale_E = False  # E_mech
-        self._last_vrs, self._last_top = None, 0  # max() of the last value-reference list
+        # what the last value-reference list needs: 0 winch sensors, 1 MISSION_FRESH, 2 more
+        self._last_vrs, self._last_need = None, 0
         self._big_vrs, self._big_idx = None, None  # index array of the last long list
         self._F = 0.0  # input F_act [N]
         self._v = 0.0  # input v_reel [m/s]
@@ -285,7 +296,7 @@ class TetherPlantBase(Fmi2Slave):
         an output was read in Initialization Mode) is out of date; it is rebuilt on the next
         output read or in exitInitializationMode."""
         self._model = None
-        self._stale_S = self._stale = self._stale_E = False
+        self._stale_S = self._stale_M = self._stale = self._stale_E = False
 
     def _effective_values(self) -> dict:
         values = P.scenario_values(self._scenario)  # ParameterError for an unknown scenario
@@ -310,13 +321,15 @@ class TetherPlantBase(Fmi2Slave):
         m = self._model
         dyn.compute_outputs_work(m.y, m.p, m.F_act, self.n, m.l_S_eq, self._reals, level, m.buf[5])
         self._stale_S = False
-        if level != dyn.OUT_SENSORS:
-            self._stale = False
+        if level == dyn.OUT_MISSION:
+            self._stale_M = False
+        elif level != dyn.OUT_SENSORS:
+            self._stale = self._stale_M = False
             if level == dyn.OUT_ALL:
                 self._stale_E = False
 
     def _mark_stale(self) -> None:
-        self._stale_S = self._stale = self._stale_E = True
+        self._stale_S = self._stale_M = self._stale = self._stale_E = True
 
     def do_step(self, current_time, step_size):
         m = self._model
@@ -327,8 +340,8 @@ class TetherPlantBase(Fmi2Slave):
                 self._report(f"doStep at t = {current_time:g} s: invalid communication step {step_size!r}",
                              Fmi2Status.discard)
                 return False
-            # the winch sensors are computed in the stepping kernel call (one numba call per
-            # step instead of two); everything else lazily in get_real
+            # the mission sensors (MISSION_FRESH) are computed in the stepping kernel call (one
+            # numba call per step instead of two); everything else lazily in get_real
             if m.advance(step_size, self._F, self._reals, self._v, self._release, self._cut):
                 m.time = current_time + step_size
                 self._stale = self._stale_E = True
@@ -355,14 +368,18 @@ class TetherPlantBase(Fmi2Slave):
             except Exception as exc:
                 self._fatal("getReal", exc)
                 raise
-        if self._stale:  # outputs beyond the sensors out of date: needed?
+        if self._stale:  # outputs beyond the mission sensors out of date: needed?
             if vrs == self._last_vrs:
-                top = self._last_top
+                need = self._last_need
             else:
-                top = max(vrs)
-                self._last_vrs, self._last_top = vrs, top
-            if top >= dyn.N_SENSOR_OUT:  # one kernel call, with E_mech only if asked for
+                fresh = MISSION_FRESH
+                need = 2 if any(vr not in fresh for vr in vrs) else (1 if max(vrs) >= dyn.N_SENSOR_OUT else 0)
+                self._last_vrs, self._last_need = vrs, need
+            if need == 2:  # one kernel call, with E_mech only if asked for
                 self._refresh(dyn.OUT_ALL if self._stale_E and self._vr_E in vrs else dyn.OUT_NO_ENERGY)
+            elif need == 1:
+                if self._stale_M or self._stale_S:
+                    self._refresh(dyn.OUT_MISSION)
             elif self._stale_S:
                 self._refresh(dyn.OUT_SENSORS)
         elif self._stale_E and self._vr_E in vrs:
