@@ -205,6 +205,9 @@ def saturate(F: float, f_min: float, f_max: float) -> float:
     return f_min if F < f_min else (f_max if F > f_max else F)
 
 
+_isfinite = math.isfinite
+
+
 def stamp_to_time(stamp_ns: int) -> float:
     """Sample time [s] from a header stamp [ns], as the controller node computes it."""
     return stamp_ns * 1e-9
@@ -295,8 +298,9 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         """Winch force F_act [N] for the sample at time t [s] (see the class docstring);
         ``L_dep`` [m], ``dL_dep`` [m/s]: the spool sensors (used by law ``deployment``, which
         also sets :attr:`v_reel`, the pay-out rate of this answer)."""
-        if not (math.isfinite(l_S) and math.isfinite(dl_S) and math.isfinite(theta)
-                and math.isfinite(dtheta) and math.isfinite(phi) and math.isfinite(dphi)):
+        isfinite = _isfinite
+        if not (isfinite(l_S) and isfinite(dl_S) and isfinite(theta) and isfinite(dtheta) and isfinite(phi)
+                and isfinite(dphi)):
             raise ValueError(f"non-finite sensor sample at t = {t!r} s")
         if self.t_prev is None or t < self.t_prev:
             if self.t_prev is not None:
@@ -309,8 +313,8 @@ as a :class:`Command`): t [s] sample time, l_S [m]
         f0, f1, f2, f3, f4, f5 = self.filters
         if h is not None and f0.tau == f1.tau == f2.tau == f3.tau == f4.tau == f5.tau:
             # the six filters' Pt1.update with their common gain, computed once (the same
-            # operations: y += b*(u - y), b = 1 - exp(-h/tau))
-            b = f0.gain(h)
+            # operations: y += b*(u - y), b = 1 - exp(-h/tau); the gain's cache read here)
+            b = f0._b if (h == f0._h and f0.tau == f0._tau_a) else f0.gain(h)
             lf = f0.y = f0.y + b * (l_S - f0.y)
             dlf = f1.y = f1.y + b * (dl_S - f1.y)
             thf = f2.y = f2.y + b * (theta - f2.y)
@@ -326,10 +330,11 @@ as a :class:`Command`): t [s] sample time, l_S [m]
             f5.update(dphi, h)
         p = self.p
         if p["law"] == "deployment":
-            if not (math.isfinite(L_dep) and math.isfinite(dL_dep)):
+            if not (isfinite(L_dep) and isfinite(dL_dep)):
                 raise ValueError(f"non-finite spool sample at t = {t!r} s")
             F, self.v_reel = self.deploy.step(p, t, h, L_dep, dL_dep, lf, dlf)
-            F = saturate(F, p["f_min"], p["f_max"])
+            lo, hi = p["f_min"], p["f_max"]
+            F = lo if F < lo else (hi if F > hi else F)  # saturate()
         else:
             F = saturate(law_force(p["law"], p, lf, dlf, thf, dthf), p["f_min"], p["f_max"])
         self.t_prev = t

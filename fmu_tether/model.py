@@ -291,8 +291,15 @@ class TetherModel:
         u[1] = v
         t0 = self.time
         if released or (self.rule == "never" and not self.release_cmd):  # no event to watch
-            if not self._advance_raw(h, sensors_out, t0):
+            # (_advance_raw written out: the common path, once per communication step)
+            ch = self._ch
+            ch[0] = 0.0 if self.values["max_step"] > 0.0 else (1.0 if self.stabilised else 2.0)
+            yt = self._y_try
+            if dyn.advance_step(y, yt, self.p, u, self.n, h, self.buf,
+                                self._no_out if sensors_out is None else sensors_out, self.l_S_eq, t0, ch,
+                                self.env) != 0:
                 return False
+            self.y, self._y_try = yt, y
             self.time = t0 + h
             return True
         if self.release_cmd:

@@ -196,6 +196,7 @@ class TetherPlantBase(Fmi2Slave):
         # what the last value-reference list needs: 0 winch sensors, 1 MISSION_FRESH, 2 more
         self._last_vrs, self._last_need = None, 0
         self._big_vrs, self._big_idx = None, None  # index array of the last long list
+        self._big_vrs2, self._big_idx2 = None, None  # and of the one before
         self._F = 0.0  # input F_act [N]
         self._v = 0.0  # input v_reel [m/s]
         self._release = False  # input release (latched in the model)
@@ -388,14 +389,20 @@ class TetherPlantBase(Fmi2Slave):
             self._stale_E = False
         r = self._reals
         try:
-            if len(vrs) <= 16:
+            if len(vrs) < 4:
                 return [r[vr] for vr in vrs]
-            if vrs != self._big_vrs:  # a long list (e.g. every output): cached index array
-                idx = np.asarray(vrs, dtype=np.intp)
-                if idx.max() >= r.shape[0]:
-                    raise IndexError
-                self._big_vrs, self._big_idx = vrs, idx
-            return r[self._big_idx].tolist()
+            # a longer list (the mission sensors every step, every output): a cached index
+            # array, two lists kept (the one read every step and, say, a recording's)
+            if vrs == self._big_vrs:
+                return r[self._big_idx].tolist()
+            if vrs == self._big_vrs2:
+                return r[self._big_idx2].tolist()
+            idx = np.asarray(vrs, dtype=np.intp)
+            if idx.max() >= r.shape[0]:
+                raise IndexError
+            self._big_vrs2, self._big_idx2 = self._big_vrs, self._big_idx
+            self._big_vrs, self._big_idx = vrs, idx
+            return r[idx].tolist()
         except Exception as exc:
             self._fatal("getReal", exc if not isinstance(exc, IndexError)
                         else TypeError(f"value references {vrs} include a non-Real variable"))
