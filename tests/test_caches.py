@@ -96,7 +96,7 @@ def test_fresh_process_loads_the_kernels_from_the_cache(warm_cache, tmp_path):
     stats, err = probe(cache)
     hits = {k: v[0] for k, v in stats.items()}
     misses = {k: v[1] for k, v in stats.items() if v[1]}
-    assert hits["dynamics.rk4_try_sensors"] >= 1 and hits["dynamics.compute_outputs_work"] >= 1, stats
+    assert hits["dynamics.advance_step"] >= 1 and hits["dynamics.compute_outputs_work"] >= 1, stats
     assert not misses, misses  # nothing compiled
     assert {v[2] for v in stats.values()} == {str(numba_dir)}
     assert snapshot(numba_dir) == before  # nothing rewritten
@@ -108,12 +108,12 @@ def test_the_warm_up_covers_the_environment_variant(warm_cache, tmp_path):
     cache, numba_dir = fresh_copy(warm_cache, tmp_path)
     stats, err = probe(cache, {"gravity": "j2", "atmosphere": "exponential", "CdA_S": 1.0})
     misses = {k: v[1] for k, v in stats.items() if v[1]}
-    assert stats["dynamics.rk4_try_sensors"][0] >= 1 and not misses and err == "", (misses, err)
+    assert stats["dynamics.advance_step"][0] >= 1 and not misses and err == "", (misses, err)
 
 
 def test_corrupt_entries_are_rebuilt_not_fatal(warm_cache, tmp_path):
     cache, numba_dir = fresh_copy(warm_cache, tmp_path)
-    data = sorted(numba_dir.glob("dynamics.rk4_try_sensors-*.nbc"))
+    data = sorted(numba_dir.glob("dynamics.advance_step-*.nbc"))
     index = sorted(numba_dir.glob("dynamics.compute_outputs_work-*.nbi"))
     assert len(data) in (1, 2) and len(index) == 1  # one data file per variant (vacuum, environment)
     for f in data:
@@ -123,7 +123,7 @@ def test_corrupt_entries_are_rebuilt_not_fatal(warm_cache, tmp_path):
     raw[-20] ^= 0xFF  # one flipped byte in an index
     index[0].write_bytes(bytes(raw))
     stats, err = probe(cache)
-    assert stats["dynamics.rk4_try_sensors"][1] == 1 and stats["dynamics.compute_outputs_work"][1] >= 1, stats
+    assert stats["dynamics.advance_step"][1] == 1 and stats["dynamics.compute_outputs_work"][1] >= 1, stats
     assert len(err.strip().splitlines()) == 1 and "numba cache entry" in err and "recompiling" in err, err
     # rebuilt and signed again: the next fresh process compiles nothing
     stats, err = probe(cache)
