@@ -980,11 +980,21 @@ def _taut_step_certain(y, yt, rec, p, u, n, n_seg):
 
 
 @nb.njit(**_JIT)
-def _deriv_state(t, y, p, u, n, dy, work, reg, rec, env):
+def _deriv_state(t, y, p, u, n, dy, work, reg, rec, env, hint):
     """dy at y with the regimes of the state (MODE_STATE), written to ``reg``, the segment
     forces recorded in ``rec``; returns 1.0 if every uncut segment pulls. The taut tether's
     law first (MODE_BILATERAL: no regime branches, the common case), MODE_STATE only if a
-    segment does not pull."""
+    segment does not pull.
+
+    ``hint``: the all-pulling flag of the last such evaluation (``buf[ROW_STATS, 8]``). 0.0:
+    MODE_STATE first (a segment that did not pull most likely still does not -- the slack
+    segment 0 of a short tether paying out: one evaluation instead of two), the taut law only if
+    every segment pulls. The same dy, regimes and answer either way: MODE_STATE's "every segment
+    pulls" is the taut law's ``rec[0] > 0 and rec[1] > 0`` (the same f and c (l - l0) of the
+    same segments); ``rec`` is then not written, and it is read only after an evaluation that
+    found every segment pulling (:func:`_taut_step_certain` after a MODE_BILATERAL step)."""
+    if hint < 0.5 and deriv(t, y, p, u, n, dy, work, None, reg, rec[0:0], env) < 0.5:
+        return 0.0
     deriv(t, y, p, u, n, dy, work, None, None, rec, env)
     if rec[0] <= 0.0 or rec[1] <= 0.0:
         return deriv(t, y, p, u, n, dy, work, None, reg, rec[0:0], env)
@@ -1026,7 +1036,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, 
     while True:
         if k1_row < 0:
             k1_row = 0
-            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
+            stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env, stats[8])
         k1 = buf[k1_row]
         smode = MODE_BILATERAL if stats[8] > 0.5 else MODE_FROZEN
         if smode == MODE_FROZEN and s >= 2:  # RKC only while every segment pulls (docs/model.md)
@@ -1038,7 +1048,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, 
         _post_step(y, p, n, brake, L_max)
         if want_k1:
             row_n = ROW_K1N if k1_row == 0 else 0
-            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], env)
+            pull_n = _deriv_state(t + rem, y, p, u, n, buf[row_n], work, regc, buf[ROW_REC], env, stats[8])
             changed = _regimes_changed(reg, regc, j0, n_seg)
         elif smode == MODE_BILATERAL and s < 2 and _taut_step_certain(y, buf[4], buf[ROW_REC], p, u, n, n_seg):
             changed = False
@@ -1105,7 +1115,7 @@ def _step_events_core(t, y, p, u, n, dt, buf, k1_row, want_k1, brake, L_max, s, 
         k1_row = int(-1)
         if rem <= EV_T_TOL * dt:
             if want_k1:
-                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env)
+                stats[8] = _deriv_state(t, y, p, u, n, buf[0], work, reg, buf[ROW_REC], env, stats[8])
                 return 1, 0, 0.0
             return 1, -1, 0.0
 
