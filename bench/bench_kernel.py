@@ -14,7 +14,7 @@ chunks of a few communication steps (a few ms each); every chunk and every kerne
 same work in every repeat, so each one's minimum over the repeats is kept and the minima are
 summed. Two figures per variant: ``loop`` (``TetherModel.advance``, the Python around the
 kernel included) and ``kernel`` (the time inside the kernel calls ``rk4_try`` /
-``rk4_try_sensors`` alone).
+``rk4_try_sensors`` / ``advance_step`` alone).
 
     PYTHONPATH=. python bench/bench_kernel.py [--repeats 5] [--quick]
     PYTHONPATH=. python bench/bench_kernel.py --profile   # the bare derivative, term by term
@@ -117,8 +117,9 @@ class _TimedKernel:
     def __init__(self, mod):
         self.__dict__.update(vars(mod))
         self.times = []
-        for name in ("rk4_try", "rk4_try_sensors"):
-            self.__dict__[name] = self._timed(getattr(mod, name))
+        for name in ("rk4_try", "rk4_try_sensors", "advance_step"):  # (advance_step: the model's since issue 17)
+            if hasattr(mod, name):
+                self.__dict__[name] = self._timed(getattr(mod, name))
 
     def _timed(self, f):
         times, clock = self.times, time.perf_counter

@@ -138,9 +138,8 @@ class TetherModel:
         #: without those terms) or the parameter vector (gravity = j2 or an atmosphere)
         self.env = self.p if (self.p[L.P_GRAV] > 0.5 or self.p[L.P_ATM] > 0.5) else None
         ms = self.values["max_step"]
-        #: the kernel parameters as Python floats: the automatic step choice (plain Python,
-        #: once per step while paying out) on floats instead of numpy scalars -- the same IEEE
-        #: double operations, so the same steps, several times faster
+        #: the kernel parameters as Python floats (for :meth:`_set_max_step`'s stability check; the
+        #: automatic choice itself runs in the kernel call, :func:`dynamics.step_choice`)
         self._pf = self.p.tolist()
         self.buf = dyn.make_buffers(n)
         #: the internal step of :func:`dynamics.advance_step`: [choice (0 given, 1 automatic, 2
