@@ -3,7 +3,7 @@ noted every ``--every`` simulated seconds -- where the time goes along the missi
 end, the run's outcome and a SHA-256 of every FMU output at t_end: run it in two trees
 (``PYTHONPATH=<tree>``) to check that a speed change left the mission bit for bit as it was.
 
-    PYTHONPATH=. python bench/yes2_along.py [--every 250]
+    PYTHONPATH=. python bench/yes2_along.py [--every 250] [--t-end 1750]
 """
 from __future__ import annotations
 
@@ -23,8 +23,11 @@ from cosim.transport import InProcess
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--every", type=float, default=250.0, help="simulated seconds between CPU notes")
+    ap.add_argument("--t-end", type=float, default=None, help="end of the run [s] (default: the scenario's)")
     a = ap.parse_args()
     cfg = RunConfig(scenario="yes2", law="deployment").with_normalised_gains(DEPLOYMENT_K1N, DEPLOYMENT_K2N)
+    if a.t_end is not None:
+        cfg = replace(cfg, t_end=a.t_end)
     cfg = cfg.validate()
     simulate(replace(cfg, t_end=1.0))  # load and compile outside the timing
     every = max(1, round(a.every / cfg.step))
