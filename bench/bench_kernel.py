@@ -117,7 +117,7 @@ class _TimedKernel:
     def __init__(self, mod):
         self.__dict__.update(vars(mod))
         self.times = []
-        for name in ("rk4_try", "rk4_try_sensors", "advance_step"):  # (advance_step: the model's since issue 17)
+        for name in ("rk4_try", "rk4_try_sensors", "advance_step"):  # advance_step: the model's kernel entry
             if hasattr(mod, name):
                 self.__dict__[name] = self._timed(getattr(mod, name))
 
