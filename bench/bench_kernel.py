@@ -18,6 +18,7 @@ kernel included) and ``kernel`` (the time inside the kernel calls ``rk4_try`` /
 
     PYTHONPATH=. python bench/bench_kernel.py [--repeats 5] [--quick]
     PYTHONPATH=. python bench/bench_kernel.py --profile   # the bare derivative, term by term
+    PYTHONPATH=. python bench/bench_kernel.py --env-only  # part 3 alone
 """
 from __future__ import annotations
 
@@ -219,10 +220,11 @@ def env_timing(new, repeats, quick):
     return worst
 
 
-def derivative_profile(reps=301, calls=2000):
-    """Where the environment's cost goes: the bare derivative (``dynamics.deriv``, MODE_STATE,
-    stationkeeping n = 50 at 300 km) with everything off, ``j2``, ``exponential`` and both,
-    and the beads' gravity pass alone; ns per call, minimum of ``reps`` runs of ``calls``."""
+def derivative_profile(scenario="stationkeeping", n=50, reps=301, calls=2000):
+    """Where the environment's cost goes: the bare derivative (``dynamics.deriv``, MODE_STATE
+    and MODE_BILATERAL, the scenario with n beads at 300 km) with everything off, ``j2``,
+    ``exponential`` and both, and the environment's passes alone (``dynamics._env_points`` ...);
+    ns per call, minimum of ``reps`` runs of ``calls``."""
     import numba as nb
 
     from fmu_tether import dynamics as dyn
@@ -240,26 +242,51 @@ def derivative_profile(reps=301, calls=2000):
             dyn.deriv(0.0, y, p, u, n, dy, work, None, reg, reg[0:0], None)
 
     @nb.njit
-    def calls_gravity(N, y, p, n, work, atm):
+    def calls_pass(N, which, y, p, n, work):
+        a = np.zeros(18)
+        a[0:3], a[6:9] = y[0:3], y[3 * (n + 1):3 * (n + 2)]
+        dyn._env_points(y, n, work, a[0:3], a[3:6], a[6:9], a[9:12])
+        dyn._env_density(p, n, work)
         for _ in range(N):
-            dyn._bead_gravity(y, p, n, work, True, atm)
+            if which == 0:
+                dyn._env_points(y, n, work, a[0:3], a[3:6], a[6:9], a[9:12])
+            elif which == 1:
+                dyn._env_gravity(p, n, work, -1.5 * p[dyn.L.P_MU] * p[dyn.L.P_J2R2])
+            elif which == 2:
+                dyn._env_geometry(n, work)
+            elif which == 3:
+                dyn._env_density(p, n, work)
+            else:
+                dyn._env_drag(p, n, work, 1.0, 0, n + 1, a[12:15], a[15:18])
 
-    n = 50
+    @nb.njit
+    def calls_env_bilateral(N, y, p, u, n, dy, work, reg, env):
+        for _ in range(N):
+            dyn.deriv(0.0, y, p, u, n, dy, work, None, None, reg[0:0], env)
+
+    @nb.njit
+    def calls_off_bilateral(N, y, p, u, n, dy, work, reg):
+        for _ in range(N):
+            dyn.deriv(0.0, y, p, u, n, dy, work, None, None, reg[0:0], None)
+
     envs = {"off": {}, "j2": dict(gravity="j2"), "exponential": dict(atmosphere="exponential", CdA_S=20.0, CdA_P=0.5),
             "j2 + exponential": dict(gravity="j2", atmosphere="exponential", CdA_S=20.0, CdA_P=0.5)}
     runs = {}
     for k, ov in envs.items():
-        values = P.scenario_values("stationkeeping")
+        values = P.scenario_values(scenario)
         values.update(ov, h_orbit=300.0e3)
         m = TetherModel(values, n)
         y, work, dy, reg = m.y.copy(), dyn.make_buffers(n)[5].copy(), np.zeros_like(m.y), np.zeros(n + 1)
         if m.env is None:
             runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg): calls_off(N, *a))
+            runs[k + " (bilateral)"] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg): calls_off_bilateral(N, *a))
         else:
             runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg, m.env): calls_env(N, *a))
+            runs[k + " (bilateral)"] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg, m.env): calls_env_bilateral(N, *a))
             if k == "j2 + exponential":
-                runs["  beads' gravity pass (J2)"] = (lambda N, a=(y, m.p, n, work, False): calls_gravity(N, *a))
-                runs["  beads' gravity pass (J2 + density)"] = (lambda N, a=(y, m.p, n, work, True): calls_gravity(N, *a))
+                for i, lab in enumerate(("points (positions, velocities by coordinate)", "gravity (J2)",
+                                         "segments' geometry", "density", "segments' drag")):
+                    runs["  pass: " + lab] = (lambda N, a=(i, y, m.p, n, work): calls_pass(N, *a))
     for f in runs.values():
         f(1)
     best = {}
@@ -278,11 +305,24 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="a fifth of the steps (a smoke run)")
     ap.add_argument("--profile", action="store_true",
-                    help="only the bare derivative's cost by environment term (n = 50)")
+                    help="only the bare derivative's cost by environment term")
+    ap.add_argument("--case", default="stationkeeping", choices=[c[0] for c in CASES[:2]],
+                    help="the case of --profile (stationkeeping: n = 50, backswing: n = 20)")
+    ap.add_argument("--env-only", action="store_true",
+                    help="only the environment's cost (no identity check, no comparison with the old plant)")
     args = ap.parse_args(argv)
     if args.profile:
-        print(f"bare derivative, stationkeeping n = 50 at 300 km (load average {os.getloadavg()[0]:.2f})")
-        derivative_profile()
+        c = next(c for c in CASES if c[0] == args.case)
+        print(f"bare derivative, {c[1]} n = {c[3]} at 300 km (load average {os.getloadavg()[0]:.2f})")
+        derivative_profile(c[1], c[3])
+        return 0
+    if args.env_only:
+        new = (importlib.import_module("fmu_tether.model"), importlib.import_module("fmu_tether.layout"))
+        print(f"environment cost (today's plant, h_orbit 300 km), minima of {args.repeats} repeats "
+              f"(load average {os.getloadavg()[0]:.2f})")
+        worst = env_timing(new, args.repeats, args.quick)
+        print(f"load average {os.getloadavg()[0]:.2f}")
+        print(f"RESULT environment kernel <= {worst:.3f}x")
         return 0
     old = load_old()
     new = (importlib.import_module("fmu_tether.model"), importlib.import_module("fmu_tether.layout"))

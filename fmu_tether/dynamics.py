@@ -239,28 +239,36 @@ def _j2_potential(x0, x1, x2, p):
     return 0.5 * p[L.P_MU] * p[L.P_J2R2] / (r2 * r) * (3.0 * z * z / r2 - 1.0)
 
 
-#: scratch of :func:`deriv` with an environment, after its first 64 cells: per point (station
-#: attachment 0, beads 1..n, capsule attachment n+1) gravity g [m/s^2] and density [kg/m^3]
-#: (n + 2 cells each)
+#: scratch of :func:`deriv` with an environment, after its first 64 cells, m = n + 2 cells
+#: each: per point (station attachment 0, beads 1..n, capsule attachment n+1) position [m],
+#: velocity [m/s] (one row per coordinate, for the vectorised segment pass), density
+#: [kg/m^3] and the gravity (+ the drag, per unit bead mass) g [m/s^2]; per segment j (0..n)
+#: its length l [m], unit vector e, length rate ldot [m/s], half its drag h [N] and the drag's
+#: power [W]
 W_ENV = 64
-W_GX, W_GY, W_GZ, W_RHO = range(4)
-N_W_ENV = 4
+#: cells of deriv's scratch below W_ENV: the densities held over a step (1.0) or to be evaluated
+#: at the next call (0.0: a step's first evaluation, set by :func:`rk4_step` and
+#: :func:`_deriv_state`), and the densities at the station's and capsule's CMs [kg/m^3]
+W_HOLD, W_RHO_S, W_RHO_P = 51, 52, 53
+(W_PX, W_PY, W_PZ, W_VX, W_VY, W_VZ, W_RHO, W_GX, W_GY, W_GZ,
+ W_SL, W_SEX, W_SEY, W_SEZ, W_SLD, W_HX, W_HY, W_HZ, W_PW) = range(19)
+N_W_ENV = 19
 
 #: Taylor coefficients of exp(x) on a table interval (|x| <= 0.25: relative error < 4e-7)
 _E2, _E3, _E4, _E5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
 
 
 @nb.njit(**_JIT)
-def _table_coordinate(rr, s2, e2, R_b, h0, dh):
+def _table_coordinate(rr, s2, e2, R_b, h0, idh):
     """Table coordinate q >= 0 (node units) of the point at radius rr [m] with geocentric
     sin^2(lat_c) = s2. Altitude above the WGS84 ellipsoid, ``h = r - b / sqrt(1 - e^2
     cos^2(lat_c))`` (the ellipsoid's radius at the point's geocentric latitude; within ~5 m of
     the geodetic height in low orbit), the square root as its binomial series to x^4, x = e^2
-    cos^2(lat_c) <= e^2 (error < 2e-5 m); e2, R_b: the ellipsoid's e^2 and b [m], h0 [m], dh
-    [m]: the table's first node and spacing."""
+    cos^2(lat_c) <= e^2 (error < 2e-5 m); e2, R_b: the ellipsoid's e^2 and b [m], h0 [m], idh
+    [1/m]: the table's first node and inverse spacing."""
     x = e2 * (1.0 - s2)
     Re = R_b * (1.0 + x * (0.5 + x * (0.375 + x * (0.3125 + x * 0.2734375))))
-    q = (rr - Re - h0) / dh
+    q = (rr - Re - h0) * idh
     return q if q > 0.0 else 0.0
 
 
@@ -286,45 +294,171 @@ def density(x0, x1, x2, r, p):
     """Air density [kg/m^3] at x [m] (|x| = r) of the tabulated atmosphere
     (:func:`_table_coordinate`, :func:`_table_density`); below the first node constant."""
     z = x0 * p[L.P_KN] + x1 * p[L.P_KN + 1] + x2 * p[L.P_KN + 2]
-    q = _table_coordinate(r, z * z / (r * r), p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], p[L.P_ATM_DH])
+    q = _table_coordinate(r, z * z / (r * r), p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], 1.0 / p[L.P_ATM_DH])
     return _table_density(q, p)
 
 
+@nb.njit(inline="always", **_JIT)
+def _env_row(work, k, m):
+    """Row k (W_PX ...) of the environment's scratch of :func:`deriv`, m = n + 2 cells."""
+    return work[W_ENV + k * m:W_ENV + (k + 1) * m]
+
+
+@nb.njit(inline="always", **_JIT)
+def _segment_geometry(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz):
+    """Length l [m], unit vector e and length rate [m/s] of the segment from A to B [m, m/s]."""
+    dx, dyy, dz = bx - ax, by - ay, bz - az
+    l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+    inv_l = 1.0 / l
+    e0, e1, e2 = dx * inv_l, dyy * inv_l, dz * inv_l
+    return l, e0, e1, e2, e0 * (bvx - avx) + e1 * (bvy - avy) + e2 * (bvz - avz)
+
+
+@nb.njit(inline="always", **_JIT)
+def _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, e0, e1, e2, l, c, o0, o1, o2):
+    """Cross-flow drag on the segment from A to B [m, m/s] (unit vector e, length l [m]):
+    ``-1/2 rho Cd_T d_T l |w_n| w_n`` with w_n the component normal to the segment of its
+    midpoint's velocity relative to the air (rotating at o = omega_E k [rad/s]); c = -1/4 rho
+    Cd_T d_T [kg/m^2]. Returns half of it (each end's share) [N] and the power of both halves
+    [W]."""
+    x0, x1, x2 = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
+    w0 = 0.5 * (avx + bvx) - (o1 * x2 - o2 * x1)
+    w1 = 0.5 * (avy + bvy) - (o2 * x0 - o0 * x2)
+    w2 = 0.5 * (avz + bvz) - (o0 * x1 - o1 * x0)
+    we = w0 * e0 + w1 * e1 + w2 * e2
+    n0, n1, n2 = w0 - we * e0, w1 - we * e1, w2 - we * e2
+    k = c * l * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    h0, h1, h2 = k * n0, k * n1, k * n2
+    return h0, h1, h2, h0 * (avx + bvx) + h1 * (avy + bvy) + h2 * (avz + bvz)
+
+
+# The environment's passes over the points and segments (deriv): each one a few loops without
+# data-dependent branches over rows of the scratch (LLVM vectorises them), and no early exits
+# (the row views' reference counts are then pruned; otherwise every view costs two calls).
+
 @nb.njit(**_JIT)
-def _bead_gravity(y, p, n, work, j2, atm):
-    """Gravity of every bead (point mass, + J2 with ``j2``) into work[W_G*] [m/s^2] and, with
-    ``atm``, the density at the beads into work[W_RHO] [kg/m^3]. J2 as in :func:`_j2_accel`,
-    with the point mass's division shared: one division and one square root per bead, in a loop
-    without data-dependent branches (LLVM vectorises it); the table look-up in a second loop."""
+def _env_points(y, n, work, att_S, vatt_S, att_P, vatt_P):
+    """The points' (attachments 0 and n+1, beads 1..n) positions [m] and velocities [m/s] into
+    work[W_P*], W_V*, one row per coordinate."""
     m = n + 2
-    gx = work[W_ENV + W_GX * m:W_ENV + (W_GX + 1) * m]
-    gy = work[W_ENV + W_GY * m:W_ENV + (W_GY + 1) * m]
-    gz = work[W_ENV + W_GZ * m:W_ENV + (W_GZ + 1) * m]
-    rho = work[W_ENV + W_RHO * m:W_ENV + (W_RHO + 1) * m]
-    mu = p[L.P_MU]
-    k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
-    K = -1.5 * mu * p[L.P_J2R2] if j2 else 0.0
-    e2, R_b, h0, dh = p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], p[L.P_ATM_DH]
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
+    yv = y[L.off_v(n):]  # (indices provably >= 0: no wrap-around select, the copy vectorises)
+    px[0], py[0], pz[0] = att_S[0], att_S[1], att_S[2]
+    vx[0], vy[0], vz[0] = vatt_S[0], vatt_S[1], vatt_S[2]
+    px[n + 1], py[n + 1], pz[n + 1] = att_P[0], att_P[1], att_P[2]
+    vx[n + 1], vy[n + 1], vz[n + 1] = vatt_P[0], vatt_P[1], vatt_P[2]
     for j in range(1, n + 1):
         b = 3 * j
-        x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+        px[j], py[j], pz[j] = y[b], y[b + 1], y[b + 2]
+    for j in range(1, n + 1):
+        b = 3 * j
+        vx[j], vy[j], vz[j] = yv[b], yv[b + 1], yv[b + 2]
+
+
+@nb.njit(**_JIT)
+def _env_gravity(p, n, work, K):
+    """The beads' gravity into work[W_G*] [m/s^2] (positions from :func:`_env_points`): point
+    mass + J2 with K = -3/2 mu J2 R^2 (0: none), as in :func:`_j2_accel` with the point mass's
+    division shared: one division and one square root per bead."""
+    m = n + 2
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    gx, gy, gz = _env_row(work, W_GX, m), _env_row(work, W_GY, m), _env_row(work, W_GZ, m)
+    mu = p[L.P_MU]
+    k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
+    for j in range(1, n + 1):
+        x0, x1, x2 = px[j], py[j], pz[j]
         r2 = x0 * x0 + x1 * x1 + x2 * x2
         rr = math.sqrt(r2)
         t = 1.0 / (r2 * rr)
         ir2 = t * rr
         z = x0 * k0 + x1 * k1 + x2 * k2
-        s2 = z * z * ir2
         c = K * t * ir2  # J2: -(3 mu J2 R^2 / 2 r^5) ((1 - 5 z^2/r^2) x + 2 z k)
-        a = c * (1.0 - 5.0 * s2) - mu * t
+        a = c * (1.0 - 5.0 * z * z * ir2) - mu * t
         bb = 2.0 * c * z
         gx[j] = a * x0 + bb * k0
         gy[j] = a * x1 + bb * k1
         gz[j] = a * x2 + bb * k2
-        if atm:
-            rho[j] = _table_coordinate(rr, s2, e2, R_b, h0, dh)
-    if atm:
-        for j in range(1, n + 1):
-            rho[j] = _table_density(rho[j], p)
+
+
+@nb.njit(**_JIT)
+def _env_density(p, n, work):
+    """Every point's air density into work[W_RHO] [kg/m^3] (positions from
+    :func:`_env_points`; :func:`density`)."""
+    m = n + 2
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    rho = _env_row(work, W_RHO, m)
+    k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
+    e2, R_b, h0, idh = p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], 1.0 / p[L.P_ATM_DH]
+    for j in range(m):
+        x0, x1, x2 = px[j], py[j], pz[j]
+        r2 = x0 * x0 + x1 * x1 + x2 * x2
+        z = x0 * k0 + x1 * k1 + x2 * k2
+        rr = math.sqrt(r2)
+        rho[j] = _table_coordinate(rr, z * z / r2, e2, R_b, h0, idh)
+    for j in range(m):
+        rho[j] = _table_density(rho[j], p)
+
+
+@nb.njit(**_JIT)
+def _env_geometry(n, work):
+    """Every segment's length [m], unit vector and length rate [m/s] (points from
+    :func:`_env_points`) into work[W_SL], W_SE*, W_SLD, for :func:`deriv`'s segment loop."""
+    m = n + 2
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
+    sl, sld = _env_row(work, W_SL, m), _env_row(work, W_SLD, m)
+    ex, ey, ez = _env_row(work, W_SEX, m), _env_row(work, W_SEY, m), _env_row(work, W_SEZ, m)
+    for j in range(n + 1):
+        sl[j], ex[j], ey[j], ez[j], sld[j] = _segment_geometry(
+            px[j], py[j], pz[j], vx[j], vy[j], vz[j], px[j + 1], py[j + 1], pz[j + 1], vx[j + 1], vy[j + 1], vz[j + 1])
+
+
+@nb.njit(**_JIT)
+def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
+    """The cross-flow drag of the attached segments (j0 <= j < n_seg, :func:`_segment_drag`),
+    rho the mean of its ends' densities (work[W_RHO]), half on each end: the beads' share added
+    to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
+    [N]. Returns the drag's power [W]."""
+    m = n + 2
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
+    sl = _env_row(work, W_SL, m)
+    ex, ey, ez = _env_row(work, W_SEX, m), _env_row(work, W_SEY, m), _env_row(work, W_SEZ, m)
+    rho = _env_row(work, W_RHO, m)
+    hx, hy, hz = _env_row(work, W_HX, m), _env_row(work, W_HY, m), _env_row(work, W_HZ, m)
+    gx, gy, gz = _env_row(work, W_GX, m), _env_row(work, W_GY, m), _env_row(work, W_GZ, m)
+    pw = _env_row(work, W_PW, m)
+    c0 = -0.125 * p[L.P_CDD_T]  # -1/4 (half on each end) of the mean of the ends' densities
+    w = p[L.P_OMEGA_E]
+    o0, o1, o2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
+    for j in range(n + 1):
+        hx[j], hy[j], hz[j], pw[j] = _segment_drag(
+            px[j], py[j], pz[j], vx[j], vy[j], vz[j], px[j + 1], py[j + 1], pz[j + 1], vx[j + 1], vy[j + 1], vz[j + 1],
+            ex[j], ey[j], ez[j], sl[j], c0 * (rho[j] + rho[j + 1]), o0, o1, o2)
+    for j in range(j0):  # segment 0 after the cut
+        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+    for j in range(n_seg, n + 1):  # the capsule's segment after the release
+        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+    for j in range(1, n + 1):
+        gx[j] += (hx[j - 1] + hx[j]) * inv_mb
+        gy[j] += (hy[j - 1] + hy[j]) * inv_mb
+        gz[j] += (hz[j - 1] + hz[j]) * inv_mb
+    F_S[0] += hx[0]
+    F_S[1] += hy[0]
+    F_S[2] += hz[0]
+    F_P[0] += hx[n]
+    F_P[1] += hy[n]
+    F_P[2] += hz[n]
+    P0, P1, P2, P3 = 0.0, 0.0, 0.0, 0.0  # four partial sums (independent add chains)
+    for j in range(0, n - 2, 4):
+        P0 += pw[j]
+        P1 += pw[j + 1]
+        P2 += pw[j + 2]
+        P3 += pw[j + 3]
+    for j in range(n + 1 - (n + 1) % 4, n + 1):
+        P0 += pw[j]
+    return (P0 + P1) + (P2 + P3)
 
 
 @nb.njit(**_JIT)
@@ -336,38 +470,27 @@ def _air_velocity(x0, x1, x2, v0, v1, v2, p):
 
 
 @nb.njit(**_JIT)
-def _body_drag(y, n, ib, CdA, p, F):
-    """Flat-plate drag ``-1/2 rho CdA |v_rel| v_rel`` on body ib's CM, added to F [N]; returns
-    its power F.v [W] (<= 0 in a still atmosphere)."""
+def _body_density(y, ib, p):
+    """Air density [kg/m^3] at body ib's CM (:func:`density`)."""
+    b = 3 * ib
+    x0, x1, x2 = y[b], y[b + 1], y[b + 2]
+    return density(x0, x1, x2, math.sqrt(x0 * x0 + x1 * x1 + x2 * x2), p)
+
+
+@nb.njit(**_JIT)
+def _body_drag(y, n, ib, CdA, rho, p, F):
+    """Flat-plate drag ``-1/2 rho CdA |v_rel| v_rel`` on body ib's CM (density rho
+    [kg/m^3]), added to F [N]; returns its power F.v [W] (<= 0 in a still atmosphere)."""
     iv = L.off_v(n)
     b = 3 * ib
     x0, x1, x2 = y[b], y[b + 1], y[b + 2]
     v0, v1, v2 = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-    r = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     w0, w1, w2 = _air_velocity(x0, x1, x2, v0, v1, v2, p)
-    c = -0.5 * density(x0, x1, x2, r, p) * CdA * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    c = -0.5 * rho * CdA * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
     F[0] += c * w0
     F[1] += c * w1
     F[2] += c * w2
     return c * (w0 * v0 + w1 * v1 + w2 * v2)
-
-
-@nb.njit(**_JIT)
-def _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l, rho_ab, CdD, o0, o1, o2):
-    """Cross-flow drag on the segment from A to B [m, m/s] (a cylinder of diameter d_T, length
-    l [m], unit vector e from A to B, mean density rho_ab [kg/m^3], CdD = Cd_T d_T [m]):
-    ``-1/2 rho Cd_T d_T l |v_n| v_n`` with v_n the component normal to the segment of its
-    midpoint's velocity relative to the air (rotating at o = omega_E k [rad/s]). Returns half
-    of it (each end's share) [N] and the power of both halves [W]."""
-    x0, x1, x2 = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
-    w0 = 0.5 * (avx + bvx) - (o1 * x2 - o2 * x1)
-    w1 = 0.5 * (avy + bvy) - (o2 * x0 - o0 * x2)
-    w2 = 0.5 * (avz + bvz) - (o0 * x1 - o1 * x0)
-    we = w0 * ex + w1 * ey + w2 * ez
-    n0, n1, n2 = w0 - we * ex, w1 - we * ey, w2 - we * ez
-    c = -0.25 * rho_ab * CdD * l * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-    h0, h1, h2 = c * n0, c * n1, c * n2
-    return h0, h1, h2, h0 * (avx + bvx) + h1 * (avy + bvy) + h2 * (avz + bvz)
 
 
 @nb.njit(**_JIT)
@@ -407,8 +530,8 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     Environment (``env``: None, the default, compiles the vacuum point-mass Earth without a
     trace of the rest; else the parameter vector, with ``gravity`` and ``atmosphere``): J2 on every
     body's CM and bead (:func:`_j2_accel`; the beads' gravity in one pass before the segment
-    loop, :func:`_bead_gravity`, with the density at the beads); drag of the co-rotating
-    atmosphere on every uncut segment (:func:`_segment_drag`, half on each end; the density
+    loop, :func:`_env_points`, with the density at the points); drag of the co-rotating
+    atmosphere on every uncut segment (:func:`_env_segments`, half on each end; the density
     the mean of its ends') and on the station and capsule CMs
     (:func:`_body_drag`); its power integrates into W_aero.
     """
@@ -466,21 +589,23 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     ax, ay, az = att_S[0], att_S[1], att_S[2]
     avx, avy, avz = vatt_S[0], vatt_S[1], vatt_S[2]
     pfx, pfy, pfz = 0.0, 0.0, 0.0
+    n_seg = n if released else n + 1
     m = n + 2  # offsets of the environment's per-point scratch (W_ENV ...)
-    gx, gy, gz, irho = W_ENV + W_GX * m, W_ENV + W_GY * m, W_ENV + W_GZ * m, W_ENV + W_RHO * m
-    pdx, pdy, pdz = 0.0, 0.0, 0.0  # drag share of the previous segment's B end
-    CdD, o0, o1, o2 = 0.0, 0.0, 0.0, 0.0
-    if env is not None:
-        _bead_gravity(y, p, n, work, j2, atm)
-        if atm:  # the density at the attachment points (the beads': _bead_gravity)
-            work[irho] = density(ax, ay, az, math.sqrt(ax * ax + ay * ay + az * az), p)
-            bx, by, bz = att_P[0], att_P[1], att_P[2]
-            work[irho + n + 1] = density(bx, by, bz, math.sqrt(bx * bx + by * by + bz * bz), p)
-            CdD, w = p[L.P_CDD_T], p[L.P_OMEGA_E]
-            o0, o1, o2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
+    gx, gy, gz = W_ENV + W_GX * m, W_ENV + W_GY * m, W_ENV + W_GZ * m
+    isl, iex, iey, iez, isld = W_ENV + W_SL * m, W_ENV + W_SEX * m, W_ENV + W_SEY * m, W_ENV + W_SEZ * m, W_ENV + W_SLD * m
+    if env is not None:  # the points' gravity, the segments' geometry and drag: vectorised passes
+        _env_points(y, n, work, att_S, vatt_S, att_P, vatt_P)
+        _env_gravity(p, n, work, -1.5 * mu * p[L.P_J2R2] if j2 else 0.0)
+        _env_geometry(n, work)
+        if atm:
+            if work[W_HOLD] < 0.5:  # a step's first evaluation: the densities of this state,
+                _env_density(p, n, work)  # held over the step's stages (docs/model.md)
+                work[W_RHO_S] = _body_density(y, int(0), p)
+                work[W_RHO_P] = _body_density(y, n + 1, p)
+                work[W_HOLD] = 1.0
+            P_aero = _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
     do_rec = rec.shape[0] >= 3
     min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
-    n_seg = n if released else n + 1
     F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)
     for j in range(n + 1):
         if j == n:
@@ -490,11 +615,14 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
             b = 3 * (j + 1)
             bx, by, bz = y[b], y[b + 1], y[b + 2]
             bvx, bvy, bvz = y[iv + b], y[iv + b + 1], y[iv + b + 2]
-        dx, dyy, dz = bx - ax, by - ay, bz - az
-        l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-        inv_l = 1.0 / l
-        ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
-        ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        if env is None:
+            dx, dyy, dz = bx - ax, by - ay, bz - az
+            l = math.sqrt(dx * dx + dyy * dyy + dz * dz)
+            inv_l = 1.0 / l
+            ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
+            ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
+        else:  # from _env_segments
+            l, ex, ey, ez, ldot = work[isl + j], work[iex + j], work[iey + j], work[iez + j], work[isld + j]
         f_el = c_seg * (l - l0)
         f = f_el + d_seg * (ldot - l * l0rate)
         if j == 0:
@@ -539,19 +667,10 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
         if moving:
             P_l0 += f_el * (1.0 + 0.5 * (l - l0) * inv_l0) * l0dot
         fx, fy, fz = f * ex, f * ey, f * ez
-        hx, hy, hz = 0.0, 0.0, 0.0  # drag share of this segment's ends
-        if atm and attached:
-            hx, hy, hz, pw = _segment_drag(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz, ex, ey, ez, l,
-                                           0.5 * (work[irho + j] + work[irho + j + 1]), CdD, o0, o1, o2)
-            P_aero += pw
         if j == 0:
             F_S[0] += fx
             F_S[1] += fy
             F_S[2] += fz
-            if atm:
-                F_S[0] += hx
-                F_S[1] += hy
-                F_S[2] += hz
         else:
             b = 3 * j  # bead j: this segment pulls it forward, the previous one back
             a0, a1, a2 = fx - pfx, fy - pfy, fz - pfz
@@ -561,17 +680,12 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
                 rr = math.sqrt(r2)
                 k = -mu / (r2 * rr)
                 g0, g1, g2 = k * x0, k * x1, k * x2
-            else:  # point mass (+ J2): work[W_G*], from _bead_gravity
+            else:  # point mass (+ J2, + drag): work[W_G*], from _env_points and _env_segments
                 g0, g1, g2 = work[gx + j], work[gy + j], work[gz + j]
-                if atm:
-                    a0 += hx + pdx
-                    a1 += hy + pdy
-                    a2 += hz + pdz
             dy[iv + b] = a0 * inv_mb + g0
             dy[iv + b + 1] = a1 * inv_mb + g1
             dy[iv + b + 2] = a2 * inv_mb + g2
         pfx, pfy, pfz = fx, fy, fz
-        pdx, pdy, pdz = hx, hy, hz
         ax, ay, az = bx, by, bz
         avx, avy, avz = bvx, bvy, bvz
     if do_rec:
@@ -579,10 +693,6 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     F_P[0] -= pfx
     F_P[1] -= pfy
     F_P[2] -= pfz
-    if atm:
-        F_P[0] += pdx
-        F_P[1] += pdy
-        F_P[2] += pdz
     gS = work[48:51]  # momentum flux into the station (reel-in)
     gS[0] = gS[1] = gS[2] = 0.0
     P_mass = 0.0  # rate of mechanical energy change by mass transport (mixing, redistribution)
@@ -608,9 +718,9 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
             G[2] += m * q2
     if atm:
         if p[L.P_CDA_S] > 0.0:
-            P_aero += _body_drag(y, n, int(0), p[L.P_CDA_S], p, G_S)
+            P_aero += _body_drag(y, n, int(0), p[L.P_CDA_S], work[W_RHO_S], p, G_S)
         if p[L.P_CDA_P] > 0.0:
-            P_aero += _body_drag(y, n, n + 1, p[L.P_CDA_P], p, G_P)
+            P_aero += _body_drag(y, n, n + 1, p[L.P_CDA_P], work[W_RHO_P], p, G_P)
     _add_torque(R_S, att_S, L.P_AS, p, F_S, tau_S)
     _add_torque(R_P, att_P, L.P_AP, p, F_P, tau_P)
     bS, bP = iv, iv + 3 * (n + 1)
@@ -755,6 +865,7 @@ def rk4_step(t, y, p, u, n, dt, buf, env):
         y0[i] = y[i]
     e = buf[ROW_REC][0:0]
     mode = MODE_STATE if p[L.P_SLACK] > 0.5 else MODE_BILATERAL
+    buf[5][W_HOLD] = 0.0  # the step's densities: of y0 (deriv)
     deriv_mode(t, y0, p, u, n, buf[0], buf[5], mode, e, e, env)
     return _stages(t, y0, y, p, u, n, dt, buf, buf[0], mode, int(0), env)
 
@@ -984,7 +1095,9 @@ def _deriv_state(t, y, p, u, n, dy, work, reg, rec, env):
     """dy at y with the regimes of the state (MODE_STATE), written to ``reg``, the segment
     forces recorded in ``rec``; returns 1.0 if every uncut segment pulls. The taut tether's
     law first (MODE_BILATERAL: no regime branches, the common case), MODE_STATE only if a
-    segment does not pull."""
+    segment does not pull. A step's first evaluation: the atmosphere's densities are those of
+    y, held until the next one (:func:`deriv`)."""
+    work[W_HOLD] = 0.0
     deriv(t, y, p, u, n, dy, work, None, None, rec, env)
     if rec[0] <= 0.0 or rec[1] <= 0.0:
         return deriv(t, y, p, u, n, dy, work, None, reg, rec[0:0], env)
