@@ -305,6 +305,16 @@ def _env_row(work, k, m):
 
 
 @nb.njit(inline="always", **_JIT)
+def _env_rows(work, m):
+    """The environment's scratch of :func:`deriv` as one 2-d view, rows W_PX ... of m = n + 2
+    cells. Loops over many rows vectorise from a smaller n on through it than through a view
+    per row (whose independence LLVM checks pair by pair at run time, so below n ~ 35 its
+    scalar loop runs); loops over few rows are faster with row views (measured:
+    ``bench/bench_kernel.py --profile``)."""
+    return work[W_ENV:W_ENV + N_W_ENV * m].reshape((N_W_ENV, m))
+
+
+@nb.njit(inline="always", **_JIT)
 def _segment_geometry(ax, ay, az, avx, avy, avz, bx, by, bz, bvx, bvy, bvz):
     """Length l [m], unit vector e and length rate [m/s] of the segment from A to B [m, m/s]."""
     dx, dyy, dz = bx - ax, by - ay, bz - az
@@ -405,13 +415,11 @@ def _env_geometry(n, work):
     """Every segment's length [m], unit vector and length rate [m/s] (points from
     :func:`_env_points`) into work[W_SL], W_SE*, W_SLD, for :func:`deriv`'s segment loop."""
     m = n + 2
-    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
-    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
-    sl, sld = _env_row(work, W_SL, m), _env_row(work, W_SLD, m)
-    ex, ey, ez = _env_row(work, W_SEX, m), _env_row(work, W_SEY, m), _env_row(work, W_SEZ, m)
+    A = _env_rows(work, m)  # (one view: vectorised from small n on, see _env_rows)
     for j in range(n + 1):
-        sl[j], ex[j], ey[j], ez[j], sld[j] = _segment_geometry(
-            px[j], py[j], pz[j], vx[j], vy[j], vz[j], px[j + 1], py[j + 1], pz[j + 1], vx[j + 1], vy[j + 1], vz[j + 1])
+        A[W_SL, j], A[W_SEX, j], A[W_SEY, j], A[W_SEZ, j], A[W_SLD, j] = _segment_geometry(
+            A[W_PX, j], A[W_PY, j], A[W_PZ, j], A[W_VX, j], A[W_VY, j], A[W_VZ, j],
+            A[W_PX, j + 1], A[W_PY, j + 1], A[W_PZ, j + 1], A[W_VX, j + 1], A[W_VY, j + 1], A[W_VZ, j + 1])
 
 
 @nb.njit(**_JIT)
@@ -421,43 +429,37 @@ def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
     to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
     [N]. Returns the drag's power [W]."""
     m = n + 2
-    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
-    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
-    sl = _env_row(work, W_SL, m)
-    ex, ey, ez = _env_row(work, W_SEX, m), _env_row(work, W_SEY, m), _env_row(work, W_SEZ, m)
-    rho = _env_row(work, W_RHO, m)
-    hx, hy, hz = _env_row(work, W_HX, m), _env_row(work, W_HY, m), _env_row(work, W_HZ, m)
-    gx, gy, gz = _env_row(work, W_GX, m), _env_row(work, W_GY, m), _env_row(work, W_GZ, m)
-    pw = _env_row(work, W_PW, m)
+    A = _env_rows(work, m)  # (one view: vectorised from small n on, see _env_rows)
     c0 = -0.125 * p[L.P_CDD_T]  # -1/4 (half on each end) of the mean of the ends' densities
     w = p[L.P_OMEGA_E]
     o0, o1, o2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
     for j in range(n + 1):
-        hx[j], hy[j], hz[j], pw[j] = _segment_drag(
-            px[j], py[j], pz[j], vx[j], vy[j], vz[j], px[j + 1], py[j + 1], pz[j + 1], vx[j + 1], vy[j + 1], vz[j + 1],
-            ex[j], ey[j], ez[j], sl[j], c0 * (rho[j] + rho[j + 1]), o0, o1, o2)
+        A[W_HX, j], A[W_HY, j], A[W_HZ, j], A[W_PW, j] = _segment_drag(
+            A[W_PX, j], A[W_PY, j], A[W_PZ, j], A[W_VX, j], A[W_VY, j], A[W_VZ, j],
+            A[W_PX, j + 1], A[W_PY, j + 1], A[W_PZ, j + 1], A[W_VX, j + 1], A[W_VY, j + 1], A[W_VZ, j + 1],
+            A[W_SEX, j], A[W_SEY, j], A[W_SEZ, j], A[W_SL, j], c0 * (A[W_RHO, j] + A[W_RHO, j + 1]), o0, o1, o2)
     for j in range(j0):  # segment 0 after the cut
-        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+        A[W_HX, j] = A[W_HY, j] = A[W_HZ, j] = A[W_PW, j] = 0.0
     for j in range(n_seg, n + 1):  # the capsule's segment after the release
-        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+        A[W_HX, j] = A[W_HY, j] = A[W_HZ, j] = A[W_PW, j] = 0.0
     for j in range(1, n + 1):
-        gx[j] += (hx[j - 1] + hx[j]) * inv_mb
-        gy[j] += (hy[j - 1] + hy[j]) * inv_mb
-        gz[j] += (hz[j - 1] + hz[j]) * inv_mb
-    F_S[0] += hx[0]
-    F_S[1] += hy[0]
-    F_S[2] += hz[0]
-    F_P[0] += hx[n]
-    F_P[1] += hy[n]
-    F_P[2] += hz[n]
+        A[W_GX, j] += (A[W_HX, j - 1] + A[W_HX, j]) * inv_mb
+        A[W_GY, j] += (A[W_HY, j - 1] + A[W_HY, j]) * inv_mb
+        A[W_GZ, j] += (A[W_HZ, j - 1] + A[W_HZ, j]) * inv_mb
+    F_S[0] += A[W_HX, 0]
+    F_S[1] += A[W_HY, 0]
+    F_S[2] += A[W_HZ, 0]
+    F_P[0] += A[W_HX, n]
+    F_P[1] += A[W_HY, n]
+    F_P[2] += A[W_HZ, n]
     P0, P1, P2, P3 = 0.0, 0.0, 0.0, 0.0  # four partial sums (independent add chains)
     for j in range(0, n - 2, 4):
-        P0 += pw[j]
-        P1 += pw[j + 1]
-        P2 += pw[j + 2]
-        P3 += pw[j + 3]
+        P0 += A[W_PW, j]
+        P1 += A[W_PW, j + 1]
+        P2 += A[W_PW, j + 2]
+        P3 += A[W_PW, j + 3]
     for j in range(n + 1 - (n + 1) % 4, n + 1):
-        P0 += pw[j]
+        P0 += A[W_PW, j]
     return (P0 + P1) + (P2 + P3)
 
 
