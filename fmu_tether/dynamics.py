@@ -244,15 +244,16 @@ def _j2_potential(x0, x1, x2, p):
 #: velocity [m/s] (one row per coordinate, for the vectorised segment pass), density
 #: [kg/m^3] and the gravity (+ the drag, per unit bead mass) g [m/s^2]; per segment j (0..n)
 #: its length l [m], unit vector e, length rate ldot [m/s], half its drag h [N] and the drag's
-#: power [W]
+#: power [W]; per point its table coordinate and the density table's interval it was last in
+#: (i + 1, 0: none) with that interval's node density and ln-step (:func:`_env_density`)
 W_ENV = 64
 #: cells of deriv's scratch below W_ENV: the densities held over a step (1.0) or to be evaluated
 #: at the next call (0.0: a step's first evaluation, set by :func:`rk4_step` and
 #: :func:`_deriv_state`), and the densities at the station's and capsule's CMs [kg/m^3]
-W_HOLD, W_RHO_S, W_RHO_P = 51, 52, 53
+W_HOLD, W_RHO_S, W_RHO_P, W_QSTAMP = 51, 52, 53, 54
 (W_PX, W_PY, W_PZ, W_VX, W_VY, W_VZ, W_RHO, W_GX, W_GY, W_GZ,
- W_SL, W_SEX, W_SEY, W_SEZ, W_SLD, W_HX, W_HY, W_HZ, W_PW) = range(19)
-N_W_ENV = 19
+ W_SL, W_SEX, W_SEY, W_SEZ, W_SLD, W_HX, W_HY, W_HZ, W_PW, W_Q, W_QI, W_QR, W_QD) = range(23)
+N_W_ENV = 23
 
 #: Taylor coefficients of exp(x) on a table interval (|x| <= 0.25: relative error < 4e-7)
 _E2, _E3, _E4, _E5 = 1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0
@@ -394,20 +395,49 @@ def _env_gravity(p, n, work, K):
 @nb.njit(**_JIT)
 def _env_density(p, n, work):
     """Every point's air density into work[W_RHO] [kg/m^3] (positions from
-    :func:`_env_points`; :func:`density`)."""
+    :func:`_env_points`), as :func:`density` to the last bit. The table's interval each point
+    was last in is kept with its node density and ln-step (rows W_QI, W_QR, W_QD), so the
+    points still in theirs (all but a few per thousand steps: the nodes are 1 km apart) need
+    no look-up into the table, and one loop without data-dependent branches serves them (LLVM
+    vectorises it); the others are looked up in a second loop."""
     m = n + 2
-    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
-    rho = _env_row(work, W_RHO, m)
+    A = _env_rows(work, m)
     k0, k1, k2 = p[L.P_KN], p[L.P_KN + 1], p[L.P_KN + 2]
     e2, R_b, h0, idh = p[L.P_E2], p[L.P_RB], p[L.P_ATM_H0], 1.0 / p[L.P_ATM_DH]
+    t = L.P_ATM_TABLE
+    nh = int(p[L.P_ATM_N])
+    stamp = p[t] + p[t + 2 * (nh - 1)] + nh  # the table the kept intervals belong to
+    if work[W_QSTAMP] != stamp:
+        for j in range(m):
+            A[W_QI, j] = 0.0
+        work[W_QSTAMP] = stamp
     for j in range(m):
-        x0, x1, x2 = px[j], py[j], pz[j]
+        x0, x1, x2 = A[W_PX, j], A[W_PY, j], A[W_PZ, j]
         r2 = x0 * x0 + x1 * x1 + x2 * x2
         z = x0 * k0 + x1 * k1 + x2 * k2
-        rr = math.sqrt(r2)
-        rho[j] = _table_coordinate(rr, z * z / r2, e2, R_b, h0, idh)
-    for j in range(m):
-        rho[j] = _table_density(rho[j], p)
+        A[W_Q, j] = _table_coordinate(math.sqrt(r2), z * z / r2, e2, R_b, h0, idh)
+    sc = p[L.P_RHO_SCALE]
+    miss = 0
+    for j in range(m):  # as _table_density in the kept interval (the others: redone below)
+        q = A[W_Q, j]
+        fi = math.floor(q)  # = int(q) (q >= 0), without a conversion to an integer (AVX2 has none)
+        x = (q - fi) * A[W_QD, j]
+        miss |= fi + 1.0 != A[W_QI, j]
+        A[W_RHO, j] = sc * A[W_QR, j] * (1.0 + x * (1.0 + x * (_E2 + x * (_E3 + x * (_E4 + x * _E5)))))
+    if miss:
+        for j in range(m):
+            q = A[W_Q, j]
+            i = int(q)
+            if i + 1.0 == A[W_QI, j]:
+                continue
+            if i < nh - 1:
+                A[W_QI, j], A[W_QR, j], A[W_QD, j] = i + 1.0, p[t + 2 * i], p[t + 2 * i + 1]
+                x = (q - i) * A[W_QD, j]
+                A[W_RHO, j] = sc * A[W_QR, j] * (1.0 + x * (1.0 + x * (_E2 + x * (_E3 + x * (_E4 + x * _E5)))))
+            else:  # above the table: its top layer continued (exp)
+                A[W_QI, j] = 0.0
+                A[W_RHO, j] = _table_density(q, p)
+
 
 
 @nb.njit(**_JIT)
