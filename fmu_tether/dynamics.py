@@ -453,11 +453,52 @@ def _env_geometry(n, work):
 
 
 @nb.njit(**_JIT)
-def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
-    """The cross-flow drag of the attached segments (j0 <= j < n_seg, :func:`_segment_drag`),
-    rho the mean of its ends' densities (work[W_RHO]), half on each end: the beads' share added
-    to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
-    [N]. Returns the drag's power [W]."""
+def _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
+    """:func:`_env_drag` through a view per row (:func:`_env_row`)."""
+    m = n + 2
+    px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
+    vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
+    sl = _env_row(work, W_SL, m)
+    ex, ey, ez = _env_row(work, W_SEX, m), _env_row(work, W_SEY, m), _env_row(work, W_SEZ, m)
+    rho = _env_row(work, W_RHO, m)
+    hx, hy, hz = _env_row(work, W_HX, m), _env_row(work, W_HY, m), _env_row(work, W_HZ, m)
+    gx, gy, gz = _env_row(work, W_GX, m), _env_row(work, W_GY, m), _env_row(work, W_GZ, m)
+    pw = _env_row(work, W_PW, m)
+    c0 = -0.125 * p[L.P_CDD_T]  # -1/4 (half on each end) of the mean of the ends' densities
+    w = p[L.P_OMEGA_E]
+    o0, o1, o2 = w * p[L.P_KN], w * p[L.P_KN + 1], w * p[L.P_KN + 2]
+    for j in range(n + 1):
+        hx[j], hy[j], hz[j], pw[j] = _segment_drag(
+            px[j], py[j], pz[j], vx[j], vy[j], vz[j], px[j + 1], py[j + 1], pz[j + 1], vx[j + 1], vy[j + 1], vz[j + 1],
+            ex[j], ey[j], ez[j], sl[j], c0 * (rho[j] + rho[j + 1]), o0, o1, o2)
+    for j in range(j0):  # segment 0 after the cut
+        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+    for j in range(n_seg, n + 1):  # the capsule's segment after the release
+        hx[j] = hy[j] = hz[j] = pw[j] = 0.0
+    for j in range(1, n + 1):
+        gx[j] += (hx[j - 1] + hx[j]) * inv_mb
+        gy[j] += (hy[j - 1] + hy[j]) * inv_mb
+        gz[j] += (hz[j - 1] + hz[j]) * inv_mb
+    F_S[0] += hx[0]
+    F_S[1] += hy[0]
+    F_S[2] += hz[0]
+    F_P[0] += hx[n]
+    F_P[1] += hy[n]
+    F_P[2] += hz[n]
+    P0, P1, P2, P3 = 0.0, 0.0, 0.0, 0.0  # four partial sums (independent add chains)
+    for j in range(0, n - 2, 4):
+        P0 += pw[j]
+        P1 += pw[j + 1]
+        P2 += pw[j + 2]
+        P3 += pw[j + 3]
+    for j in range(n + 1 - (n + 1) % 4, n + 1):
+        P0 += pw[j]
+    return (P0 + P1) + (P2 + P3)
+
+
+@nb.njit(**_JIT)
+def _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
+    """:func:`_env_drag` through one 2-d view of the scratch (:func:`_env_rows`)."""
     m = n + 2
     A = _env_rows(work, m)  # (one view: vectorised from small n on, see _env_rows)
     c0 = -0.125 * p[L.P_CDD_T]  # -1/4 (half on each end) of the mean of the ends' densities
@@ -491,6 +532,20 @@ def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
     for j in range(n + 1 - (n + 1) % 4, n + 1):
         P0 += A[W_PW, j]
     return (P0 + P1) + (P2 + P3)
+
+
+@nb.njit(**_JIT)
+def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
+    """The cross-flow drag of the attached segments (j0 <= j < n_seg, :func:`_segment_drag`),
+    rho the mean of its ends' densities (work[W_RHO]), half on each end: the beads' share added
+    to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
+    [N]. Returns the drag's power [W]. Two forms of the same loops, by n: through a view per
+    row they vectorise only from n ~ 35 on (LLVM checks the rows' independence pair by pair at
+    run time and runs the scalar loop below that length), through one 2-d view from small n on
+    but ~15 % slower once both are vectorised (``bench/bench_kernel.py --profile``)."""
+    if n >= 36:
+        return _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
+    return _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
 
 
 @nb.njit(**_JIT)
@@ -635,7 +690,10 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
                 work[W_RHO_S] = _body_density(y, int(0), p)
                 work[W_RHO_P] = _body_density(y, n + 1, p)
                 work[W_HOLD] = 1.0
-            P_aero = _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
+            if n >= 36:  # the two forms of _env_drag's loops, by n (see there)
+                P_aero = _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
+            else:
+                P_aero = _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
     do_rec = rec.shape[0] >= 3
     min_fel, min_f, max_vr = 1.0e300, 1.0e300, 0.0
     F_par = 0.0 if brake else F_act  # winch force in parallel with segment 0 (not the brake's)

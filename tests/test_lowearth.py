@@ -405,6 +405,33 @@ def test_msis_density_matches_the_entrys_msis_table():
     assert worst < 1e-6
 
 
+def test_density_pass_is_the_density_function_to_the_bit():
+    """The derivative's density pass (which keeps each point's table interval between calls)
+    gives dynamics.density at every point bit for bit: points below the table, inside, across
+    a node, at the top node and above the table (the exp continuation), over three calls (all
+    intervals new; the same; some moved by 0.4 km and 3 km)."""
+    from fmu_tether import dynamics as dyn
+
+    n = 7
+    m = model("backswing", n=n, h_orbit=300.0e3, atmosphere="exponential")
+    k = m.p[L.P_KN:L.P_KN + 3]
+    e = np.cross(k, [1.0, 0.0, 0.0])
+    e /= np.linalg.norm(e)
+    dirs = [e, k, (e + k) / np.linalg.norm(e + k), (e - 0.3 * k) / np.linalg.norm(e - 0.3 * k)]
+    radii = WGS84_A + np.array([-5.0e3, 89.99e3, 300.0e3, 555.5e3, 999.7e3, 1000.2e3, 1250.0e3, 420.0e3, 700.0e3])
+    work = dyn.make_buffers(n)[5].copy()
+    pts = np.array([dirs[j % 4] * radii[j] for j in range(n + 2)])
+    for shift in (0.0, 0.0, 400.0, 3000.0):
+        pts = pts + shift * pts / np.linalg.norm(pts, axis=1)[:, None] * (np.arange(n + 2) % 2)[:, None]
+        y = m.y.copy()
+        y[3:3 * (n + 1)] = pts[1:n + 1].ravel()
+        dyn._env_points(y, n, work, pts[0].copy(), np.zeros(3), pts[n + 1].copy(), np.zeros(3))
+        dyn._env_density(m.p, n, work)
+        got = work[dyn.W_ENV + dyn.W_RHO * (n + 2):dyn.W_ENV + (dyn.W_RHO + 1) * (n + 2)]
+        ref = np.array([dyn.density(*x, np.linalg.norm(x), m.p) for x in pts])
+        assert np.array_equal(got, ref), (shift, got / ref - 1)
+
+
 def test_msis_plant_flies_with_the_entrys_drag():
     """A 60 s run with atmosphere = msis (drag on the station only, d_T = 0): W_aero equals the
     work of -1/2 rho CdA |v_rel| v_rel (v_rel against the co-rotating air) on the station's
