@@ -257,7 +257,10 @@ def derivative_profile(scenario="stationkeeping", n=50, reps=301, calls=2000):
             elif which == 3:
                 dyn._env_density(p, n, work)
             else:
-                dyn._env_drag(p, n, work, 1.0, 0, n + 1, a[12:15], a[15:18])
+                if n >= 36:  # as deriv chooses
+                    dyn._env_drag_rows(p, n, work, 1.0, 0, n + 1, a[12:15], a[15:18])
+                else:
+                    dyn._env_drag_2d(p, n, work, 1.0, 0, n + 1, a[12:15], a[15:18])
 
     @nb.njit
     def calls_env_bilateral(N, y, p, u, n, dy, work, reg, env):

@@ -454,7 +454,14 @@ def _env_geometry(n, work):
 
 @nb.njit(**_JIT)
 def _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
-    """:func:`_env_drag` through a view per row (:func:`_env_row`)."""
+    """The cross-flow drag of the attached segments (j0 <= j < n_seg, :func:`_segment_drag`),
+    rho the mean of its ends' densities (work[W_RHO]), half on each end: the beads' share added
+    to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
+    [N]. Returns the drag's power [W]. Through a view per row; :func:`_env_drag_2d`: the same
+    through one 2-d view. Two forms of the same loops, by n: through a view per
+    row they vectorise only from n ~ 35 on (LLVM checks the rows' independence pair by pair at
+    run time and runs the scalar loop below that length), through one 2-d view from small n on
+    but ~15 % slower once both are vectorised (``bench/bench_kernel.py --profile``)."""
     m = n + 2
     px, py, pz = _env_row(work, W_PX, m), _env_row(work, W_PY, m), _env_row(work, W_PZ, m)
     vx, vy, vz = _env_row(work, W_VX, m), _env_row(work, W_VY, m), _env_row(work, W_VZ, m)
@@ -498,7 +505,7 @@ def _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
 
 @nb.njit(**_JIT)
 def _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
-    """:func:`_env_drag` through one 2-d view of the scratch (:func:`_env_rows`)."""
+    """:func:`_env_drag_rows` through one 2-d view of the scratch (:func:`_env_rows`)."""
     m = n + 2
     A = _env_rows(work, m)  # (one view: vectorised from small n on, see _env_rows)
     c0 = -0.125 * p[L.P_CDD_T]  # -1/4 (half on each end) of the mean of the ends' densities
@@ -533,19 +540,6 @@ def _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
         P0 += A[W_PW, j]
     return (P0 + P1) + (P2 + P3)
 
-
-@nb.njit(**_JIT)
-def _env_drag(p, n, work, inv_mb, j0, n_seg, F_S, F_P):
-    """The cross-flow drag of the attached segments (j0 <= j < n_seg, :func:`_segment_drag`),
-    rho the mean of its ends' densities (work[W_RHO]), half on each end: the beads' share added
-    to their gravity work[W_G*] (per unit bead mass inv_mb [1/kg]), the attachments' to F_S, F_P
-    [N]. Returns the drag's power [W]. Two forms of the same loops, by n: through a view per
-    row they vectorise only from n ~ 35 on (LLVM checks the rows' independence pair by pair at
-    run time and runs the scalar loop below that length), through one 2-d view from small n on
-    but ~15 % slower once both are vectorised (``bench/bench_kernel.py --profile``)."""
-    if n >= 36:
-        return _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
-    return _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
 
 
 @nb.njit(**_JIT)
@@ -615,12 +609,18 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
     ``eps = l/l0 - 1``, ``deps = (dl/dt - l*dl0/dt/l0)/l0``.
 
     Environment (``env``: None, the default, compiles the vacuum point-mass Earth without a
-    trace of the rest; else the parameter vector, with ``gravity`` and ``atmosphere``): J2 on every
-    body's CM and bead (:func:`_j2_accel`; the beads' gravity in one pass before the segment
-    loop, :func:`_env_points`, with the density at the points); drag of the co-rotating
-    atmosphere on every uncut segment (:func:`_env_segments`, half on each end; the density
-    the mean of its ends') and on the station and capsule CMs
-    (:func:`_body_drag`); its power integrates into W_aero.
+    trace of the rest; else the parameter vector, with ``gravity`` and ``atmosphere``): passes
+    over the points and segments before the segment loop, each a few loops without
+    data-dependent branches over rows of the scratch (LLVM vectorises them): the points by
+    coordinate (:func:`_env_points`), the beads' gravity with J2 (:func:`_env_gravity`; J2 on
+    the CMs: :func:`_j2_accel`), the segments' length, unit vector and length rate
+    (:func:`_env_geometry`, read by the segment loop), the density at every point
+    (:func:`_env_density`) and the co-rotating atmosphere's drag on every uncut segment
+    (:func:`_env_drag_rows`, half on each end; the density the mean of its ends'); drag on
+    the station and capsule CMs (:func:`_body_drag`); its power integrates into W_aero. The
+    densities (points and CMs) are evaluated at a step's first evaluation and held over its
+    stages: ``work[W_HOLD]`` 0.0 (set by :func:`rk4_step` and :func:`_deriv_state` before a
+    step's k1) asks for them, the call that evaluates them sets it to 1.0 (docs/model.md).
     """
     nb_ = n + 2
     iv = L.off_v(n)
@@ -690,7 +690,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
                 work[W_RHO_S] = _body_density(y, int(0), p)
                 work[W_RHO_P] = _body_density(y, n + 1, p)
                 work[W_HOLD] = 1.0
-            if n >= 36:  # the two forms of _env_drag's loops, by n (see there)
+            if n >= 36:  # the two forms of the drag pass, by n (_env_drag_rows)
                 P_aero = _env_drag_rows(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
             else:
                 P_aero = _env_drag_2d(p, n, work, inv_mb, j0, n_seg, F_S, F_P)
@@ -711,7 +711,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
             inv_l = 1.0 / l
             ex, ey, ez = dx * inv_l, dyy * inv_l, dz * inv_l
             ldot = ex * (bvx - avx) + ey * (bvy - avy) + ez * (bvz - avz)
-        else:  # from _env_segments
+        else:  # from _env_geometry
             l, ex, ey, ez, ldot = work[isl + j], work[iex + j], work[iey + j], work[iez + j], work[isld + j]
         f_el = c_seg * (l - l0)
         f = f_el + d_seg * (ldot - l * l0rate)
@@ -770,7 +770,7 @@ def deriv(t, y, p, u, n, dy, work, reg_in, reg_out, rec, env):
                 rr = math.sqrt(r2)
                 k = -mu / (r2 * rr)
                 g0, g1, g2 = k * x0, k * x1, k * x2
-            else:  # point mass (+ J2, + drag): work[W_G*], from _env_points and _env_segments
+            else:  # point mass (+ J2, + drag): work[W_G*], from _env_gravity and the drag pass
                 g0, g1, g2 = work[gx + j], work[gy + j], work[gz + j]
             dy[iv + b] = a0 * inv_mb + g0
             dy[iv + b + 1] = a1 * inv_mb + g1
