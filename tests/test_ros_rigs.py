@@ -113,8 +113,12 @@ def rigs(tmp_path_factory):
     runs = {}
     try:
         for ns, gains in ((NS1, ["--k1n", "-0.275", "--k2n", "101.08"]), (NS2, ["--k1n", "0", "--k2n", "10"])):
+            # --pace: 30 s of simulated time take 15 s of wall time, so the client below (ROS
+            # discovery, then a parameter set at t > 3 s and a release at t > 6 s) acts while
+            # sat1 still runs, however fast the lock-step is (as fast as it goes, the run can be
+            # over before discovery is); pacing changes no result
             runs[ns] = subprocess.Popen(tether("run", "backswing", "--t-end", T_END, *gains, "-o", str(recs[ns]),
-                                               "--namespace", ns.lstrip("/"), "--no-progress"),
+                                               "--namespace", ns.lstrip("/"), "--no-progress", "--pace", "2"),
                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         cl = subprocess.run([sys.executable, "-c", CLIENT, NS1, NS2], capture_output=True, text=True, timeout=400)
         res = {ns: p.communicate(timeout=400) for ns, p in runs.items()}
