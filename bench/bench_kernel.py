@@ -233,14 +233,12 @@ def derivative_profile(scenario="stationkeeping", n=50, reps=301, calls=2000):
     from fmu_tether.model import TetherModel
 
     @nb.njit
-    def calls_env(N, y, p, u, n, dy, work, reg, env):
+    def calls_deriv(N, y, p, u, n, dy, work, reg_out, rec, env):
+        """N derivatives: ``reg_out`` an array (MODE_STATE) or None (MODE_BILATERAL), ``env``
+        None (everything off) or the parameters (numba compiles each combination apart, as for
+        the kernel's literal None)."""
         for _ in range(N):
-            dyn.deriv(0.0, y, p, u, n, dy, work, None, reg, reg[0:0], env)
-
-    @nb.njit
-    def calls_off(N, y, p, u, n, dy, work, reg):
-        for _ in range(N):
-            dyn.deriv(0.0, y, p, u, n, dy, work, None, reg, reg[0:0], None)
+            dyn.deriv(0.0, y, p, u, n, dy, work, None, reg_out, rec, env)
 
     @nb.njit
     def calls_pass(N, which, y, p, n, work):
@@ -263,16 +261,6 @@ def derivative_profile(scenario="stationkeeping", n=50, reps=301, calls=2000):
                 else:
                     dyn._env_drag_2d(p, n, work, 1.0, 0, n + 1, a[12:15], a[15:18])
 
-    @nb.njit
-    def calls_env_bilateral(N, y, p, u, n, dy, work, reg, env):
-        for _ in range(N):
-            dyn.deriv(0.0, y, p, u, n, dy, work, None, None, reg[0:0], env)
-
-    @nb.njit
-    def calls_off_bilateral(N, y, p, u, n, dy, work, reg):
-        for _ in range(N):
-            dyn.deriv(0.0, y, p, u, n, dy, work, None, None, reg[0:0], None)
-
     envs = {"off": {}, "j2": dict(gravity="j2"), "exponential": dict(atmosphere="exponential", CdA_S=20.0, CdA_P=0.5),
             "j2 + exponential": dict(gravity="j2", atmosphere="exponential", CdA_S=20.0, CdA_P=0.5)}
     runs = {}
@@ -281,16 +269,12 @@ def derivative_profile(scenario="stationkeeping", n=50, reps=301, calls=2000):
         values.update(ov, h_orbit=300.0e3)
         m = TetherModel(values, n)
         y, work, dy, reg = m.y.copy(), dyn.make_buffers(n)[5].copy(), np.zeros_like(m.y), np.zeros(n + 1)
-        if m.env is None:
-            runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg): calls_off(N, *a))
-            runs[k + " (bilateral)"] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg): calls_off_bilateral(N, *a))
-        else:
-            runs[k] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg, m.env): calls_env(N, *a))
-            runs[k + " (bilateral)"] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg, m.env): calls_env_bilateral(N, *a))
-            if k == "j2 + exponential":
-                for i, lab in enumerate(("points (positions, velocities by coordinate)", "gravity (J2)",
-                                         "segments' geometry", "density", "segments' drag")):
-                    runs["  pass: " + lab] = (lambda N, a=(i, y, m.p, n, work): calls_pass(N, *a))
+        for label, reg_out in ((k, reg), (k + " (bilateral)", None)):
+            runs[label] = (lambda N, a=(y, m.p, m.u, n, dy, work, reg_out, reg[0:0], m.env): calls_deriv(N, *a))
+        if k == "j2 + exponential":
+            for i, lab in enumerate(("points (positions, velocities by coordinate)", "gravity (J2)",
+                                     "segments' geometry", "density", "segments' drag")):
+                runs["  pass: " + lab] = (lambda N, a=(i, y, m.p, n, work): calls_pass(N, *a))
     for f in runs.values():
         f(1)
     best = {}

@@ -1468,7 +1468,8 @@ def rk4_try_sensors(y, y_new, p, u, n, h, nsub, buf, out, l_S_eq, t0=0.0, s_rkc=
 
 @nb.njit(**_JIT)
 def _highest_rate(p, n, L_dep):
-    """:func:`highest_rate` compiled (the same operations in the same order: the same double)."""
+    """:func:`highest_rate` (compiled: the stepping kernel's step choice calls it; the Python
+    function is this one)."""
     m = p[L.P_RHO] * L_dep / n
     l0 = L_dep / (n + 1)
     c = p[L.P_EA] / l0
@@ -1482,7 +1483,8 @@ def _highest_rate(p, n, L_dep):
 
 @nb.njit(**_JIT)
 def _auto_max_step(p, n, L_dep, snapped):
-    """:func:`auto_max_step` compiled (same operations)."""
+    """:func:`auto_max_step` (compiled: the stepping kernel's step choice calls it; the Python
+    function is this one)."""
     m = p[L.P_RHO] * L_dep / n
     l0 = L_dep / (n + 1)
     k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
@@ -1859,15 +1861,7 @@ def highest_rate(p: np.ndarray, n: int, L_dep: float | None = None) -> float:
     (default: the initial L_T): stiffness and damping of the shortest wave, a bead between
     two segments moving against its neighbours."""
     L_dep = p[L.P_LT] if L_dep is None else L_dep
-    m = p[L.P_RHO] * L_dep / n
-    l0 = L_dep / (n + 1)
-    c = p[L.P_EA] / l0
-    d = p[L.P_D] / l0
-    k, b = 4.0 * c / m, 4.0 * d / m  # lambda^2 + b lambda + k = 0
-    disc = b * b - 4.0 * k
-    if disc < 0.0:
-        return math.sqrt(k)
-    return 0.5 * (b + math.sqrt(disc))
+    return _highest_rate(np.asarray(p, dtype=np.float64), int(n), float(L_dep))  # lambda^2 + b lambda + k = 0
 
 
 def overdamped(p: np.ndarray, n: int, L_dep: float) -> bool:
@@ -1926,15 +1920,4 @@ def auto_max_step(p: np.ndarray, n: int, L_dep: float | None = None, snapped: bo
     wave): the presets' damped tethers (zeta ~ 0.8) keep w h = 1, an undamped one (D_T = 0)
     gets w h ~ 0.2."""
     L_dep = p[L.P_LT] if L_dep is None else L_dep
-    m = p[L.P_RHO] * L_dep / n
-    l0 = L_dep / (n + 1)
-    k, b = 4.0 * p[L.P_EA] / l0 / m, 4.0 * p[L.P_D] / l0 / m
-    if b * b - 4.0 * k >= 0.0:
-        factor = RK4_STEP_FACTOR_REAL
-    else:
-        factor = RK4_STEP_FACTOR
-        if snapped:
-            zeta = 0.5 * b / math.sqrt(k)
-            z = max(RK4_ZETA_FRACTION * zeta, RK4_ZETA_FLOOR)
-            factor = min(factor, (144.0 * z) ** 0.2)
-    return factor / highest_rate(p, n, L_dep)
+    return _auto_max_step(np.asarray(p, dtype=np.float64), int(n), float(L_dep), bool(snapped))
