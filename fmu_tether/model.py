@@ -138,9 +138,6 @@ class TetherModel:
         #: without those terms) or the parameter vector (gravity = j2 or an atmosphere)
         self.env = self.p if (self.p[L.P_GRAV] > 0.5 or self.p[L.P_ATM] > 0.5) else None
         ms = self.values["max_step"]
-        #: the kernel parameters as Python floats (for :meth:`_set_max_step`'s stability check; the
-        #: automatic choice itself runs in the kernel call, :func:`dynamics.step_choice`)
-        self._pf = self.p.tolist()
         self.buf = dyn.make_buffers(n)
         #: the internal step of :func:`dynamics.advance_step`: [choice (0 given, 1 automatic, 2
         #: automatic RK4 only), sub-steps, RKC2 stages, locate (1.0/0.0), internal step [s]]
@@ -230,24 +227,20 @@ class TetherModel:
 
     @max_step.setter
     def max_step(self, value: float) -> None:
-        self._pf = self.p.tolist()  # a parameter (D_T) may have changed with it
-        self._set_max_step(value)
-
-    @property
-    def s_rkc(self) -> int:
-        """RKC2 stages of the last step's internal steps (0: RK4)."""
-        return int(self._ch[2])
-
-    def _set_max_step(self, value: float) -> None:
         ch = self._ch
         ch[4] = float(value)
         ch[2] = 0.0  # RK4 unless the automatic choice says otherwise (RKC2 stages)
         # beyond RK4's stability limit (a user max_step) slack switches are not located: an
         # unstable run must still diverge (and be discarded), not be kept finite by the
         # switches that cut its steps into pieces
-        L_dep = float(self.y[self._i_L]) if hasattr(self, "y") else self._pf[L.P_LT]
-        unstable = ch[4] * dyn.highest_rate(self._pf, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
+        L_dep = float(self.y[self._i_L]) if hasattr(self, "y") else float(self.p[L.P_LT])
+        unstable = ch[4] * dyn.highest_rate(self.p, self.n, L_dep) > dyn.RK4_STABILITY_LIMIT
         ch[3] = 0.0 if unstable else 1.0  # slack-event location
+
+    @property
+    def s_rkc(self) -> int:
+        """RKC2 stages of the last step's internal steps (0: RK4)."""
+        return int(self._ch[2])
 
     def substeps(self, h: float) -> int:
         """Number of internal steps (of equal length <= max_step) over a communication step h [s]."""
