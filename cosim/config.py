@@ -4,7 +4,8 @@
 A :class:`RunConfig` is three frozen parts, each owning its fields, their defaults and their checks:
 
 * :class:`PlantConfig` (``cfg.plant``): the FMU -- ``scenario``, ``overrides`` (plant parameters
-  over the scenario preset), ``n`` (beads), ``fmu`` (file). Its parameter set is resolved
+  over the scenario preset), ``n`` (beads), ``fmu`` (file), ``engine`` (what runs it: the FMU's
+  model in this process, or the FMU through fmpy). Its parameter set is resolved
   (:func:`fmu_tether.params.resolve`) once, and so is each quasi-static equilibrium
   (:func:`fmu_tether.params.equilibrium`) a run asks of it.
 * :class:`ControllerConfig` (``cfg.controller``): the winch controller's parameters as given --
@@ -59,6 +60,8 @@ DEFAULT_K1N, DEFAULT_K2N = 0.0, 10.0
 DEPLOYMENT_K1N, DEPLOYMENT_K2N = -0.275, 101.08
 DEFAULT_STEP = 0.01  # s, communication step (docs/ros.md, "The communication step": 0.1 s is unstable for large k2)
 DEFAULT_N = 20  # beads of a RunConfig without n (the commands' default is the scenario's)
+#: what can run the plant of a run (:attr:`PlantConfig.engine`)
+ENGINES = ("model", "fmu")
 DEFAULT_BEADS_EVERY = 100  # record /tether/beads every this many steps
 MAX_STEP = 1.0e6  # s, largest communication step accepted
 MAX_T_END = 1.0e9  # s, largest --t-end accepted (~32 years)
@@ -137,9 +140,18 @@ class PlantConfig:
     overrides: Mapping = field(default_factory=FrozenDict)  # plant parameters over the scenario preset
     n: int = DEFAULT_N  # beads (fixed per FMU build)
     fmu: str | None = None  # path; None = build/cached TetherPlant.fmu for n
+    #: what runs the plant: "model" (the FMU's model in this process,
+    #: :class:`fmu_tether.inprocess.ModelPlant`, bit for bit the FMU's outputs), "fmu" (the FMU
+    #: through fmpy); None = "fmu" if an ``fmu`` file is given, else "model"
+    engine: str | None = None
 
     def __post_init__(self):
         _set(self, overrides=_frozen(self.overrides, "overrides"))
+
+    @property
+    def engine_used(self) -> str:
+        """``engine``, or what None stands for: "fmu" with an ``fmu`` file, else "model"."""
+        return self.engine if self.engine is not None else ("fmu" if self.fmu else "model")
 
     @property
     def values(self) -> FrozenDict:
@@ -183,6 +195,10 @@ class PlantConfig:
 
     def validate(self) -> "PlantConfig":
         """ParameterError (a ValueError) naming a bad plant parameter, a bad n or scenario."""
+        if self.engine not in (None, *ENGINES):
+            raise ValueError(f"plant engine must be one of {', '.join(ENGINES)}, not {self.engine!r}")
+        if self.engine == "model" and self.fmu:
+            raise ValueError(f"--fmu {self.fmu} runs that FMU: leave --plant out or give --plant fmu")
         _ = self.values  # resolved, or ParameterError
         return self
 
@@ -281,7 +297,7 @@ CONTROLLER_DEFAULTS = _field_defaults(ControllerConfig)
 RUN_DEFAULTS = _field_defaults(RunOptions)
 #: the flat fields of a RunConfig, in the order of its positional arguments and its dict
 FIELDS = ("scenario", "overrides", "n", "t_end", "step", "law", "gains", "tau", "f_min", "f_max", "l_ref",
-          "beads_every", "fmu", "deployment", "release_rule", "release_time")
+          "beads_every", "fmu", "deployment", "release_rule", "release_time", "engine")
 _PART_FIELDS = {"plant": tuple(PLANT_DEFAULTS), "controller": tuple(CONTROLLER_DEFAULTS), "run": tuple(RUN_DEFAULTS)}
 _PART_OF = {name: part for part, names in _PART_FIELDS.items() for name in names}
 assert sorted(FIELDS) == sorted(_PART_OF), "every flat field belongs to one part"
@@ -350,6 +366,7 @@ class RunConfig:
     overrides = _flat("overrides", "plant")
     n = _flat("n", "plant")
     fmu = _flat("fmu", "plant")
+    engine = _flat("engine", "plant")
     law = _flat("law", "controller")
     gains = _flat("gains", "controller")
     tau = _flat("tau", "controller")
@@ -366,7 +383,9 @@ class RunConfig:
     def to_dict(self) -> dict:
         """The flat fields as a plain dict (deep copy; :data:`FIELDS` order): ``RunConfig(**d)``
         rebuilds the config; the JSON of ``--config run.json`` and of the recordings."""
-        return {k: _plain(getattr(self, k)) for k in FIELDS}
+        # engine None (the default: the model, or the FMU of an ``fmu`` file) is left out, so the
+        # configs of the runs before the field existed read back as they were written
+        return {k: _plain(getattr(self, k)) for k in FIELDS if k != "engine" or self.engine is not None}
 
     # ---- derived (each computed once per config; the plant's resolution once per plant)
     def plant_values(self) -> dict:
@@ -706,7 +725,7 @@ def default_law(scenario: str) -> str:
 #: ``tether_cli.arguments.add_run_arguments``)
 OPTION_NAMES = ("scenario", "t_end", "step", "law", "L_target", "v_pay", "a_stop", "stages", "cut_tether",
                 "deploy_params", "k1", "k2", "k1n", "k2n", "k3", "k4", "ks", "tau", "f_min", "f_max",
-                "release_rule", "release_time", "set", "n", "beads_every", "fmu")
+                "release_rule", "release_time", "set", "n", "beads_every", "fmu", "engine")
 
 
 def config_from_options(scenario: str, *, t_end: float | None = None, step: float | None = None,
@@ -717,7 +736,8 @@ def config_from_options(scenario: str, *, t_end: float | None = None, step: floa
                         k4: float | None = None, ks: float | None = None, tau: float | None = None,
                         f_min: float | None = None, f_max: float | None = None, release_rule: str | None = None,
                         release_time: float | None = None, set=(), n: int | None = None,
-                        beads_every: int | None = None, fmu: str | None = None) -> RunConfig:
+                        beads_every: int | None = None, fmu: str | None = None,
+                        engine: str | None = None) -> RunConfig:
     """Build and validate the RunConfig of the commands' run options (ValueError on bad input):
     the one builder of ``tether simulate/run/optimise/sweep/montecarlo``, ``tether-bridge`` and
     ``tether_sim.config``. ``None`` is "not given": the parts' defaults (the controller's own),
@@ -741,7 +761,7 @@ def config_from_options(scenario: str, *, t_end: float | None = None, step: floa
             raise ValueError(f"--cut-tether must be true or false, not {cut_tether!r}")
         dep["cut_tether"] = cut_tether == "true" if isinstance(cut_tether, str) else bool(cut_tether)
     ctrl, run = CONTROLLER_DEFAULTS, RUN_DEFAULTS
-    plant = PlantConfig(scenario=scenario, overrides=parse_overrides(set), n=n, fmu=fmu)
+    plant = PlantConfig(scenario=scenario, overrides=parse_overrides(set), n=n, fmu=fmu, engine=engine)
     cfg = RunConfig(plant=plant, t_end=t_end, step=step if step is not None else run["step"],
                     law=law_name(law), tau=tau if tau is not None else ctrl["tau"],
                     f_min=f_min if f_min is not None else ctrl["f_min"],
@@ -795,6 +815,7 @@ def recording_metadata(cfg: RunConfig, plant, source: str) -> dict[str, str]:
     md.update({
         "source": source,
         "fmu_guid": str(plant.guid),
+        "plant_engine": str(getattr(plant, "engine", "fmu")),
         "orbital_rate": repr(float(plant.orbital_rate)),
         "l_S_eq": repr(float(plant.l_S_eq)),
         "n_steps": str(cfg.n_steps()),

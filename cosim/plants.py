@@ -22,6 +22,7 @@ from pathlib import Path
 
 from cosim.config import RunConfig
 from fmu_tether.host import PlantError, PlantFMU, ensure_fmu
+from fmu_tether.inprocess import ModelPlant
 from fmu_tether.params import ParameterError
 
 #: at most this many idle plants (distinct parameter sets or concurrent runs) stay loaded
@@ -45,8 +46,8 @@ _T0: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 def param_key(cfg: RunConfig) -> str:
     """The plant parameters of ``cfg`` as a string (plants with equal keys are interchangeable)."""
-    return json.dumps({"scenario": cfg.scenario, "values": cfg.plant_values(), "fmu": cfg.fmu_overrides(), "n": cfg.n},
-                      sort_keys=True)
+    return json.dumps({"scenario": cfg.scenario, "values": cfg.plant_values(), "fmu": cfg.fmu_overrides(), "n": cfg.n,
+                       "engine": cfg.plant.engine_used}, sort_keys=True)
 
 
 #: one thread at a time finds (or builds) the FMU: its source hash parses the model's sources,
@@ -66,11 +67,19 @@ def fmu_path(cfg: RunConfig) -> Path:
         return Path(ensure_fmu(n=cfg.n))
 
 
-def load_plant(cfg: RunConfig, instance_name: str = "plant") -> PlantFMU:
-    """A :class:`fmu_tether.host.PlantFMU` for ``cfg``'s scenario and overrides, at t = 0.
+def load_plant(cfg: RunConfig, instance_name: str = "plant", engine: str | None = None):
+    """The plant of ``cfg``'s scenario and overrides, at t = 0: a
+    :class:`fmu_tether.inprocess.ModelPlant` (engine "model", the FMU's model in this process)
+    or a :class:`fmu_tether.host.PlantFMU` (engine "fmu"), as ``engine`` or else
+    :attr:`cosim.config.PlantConfig.engine_used` says (the bridge passes "fmu").
 
-    Raises ``ParameterError`` (a bad plant parameter, named by the FMU) or
-    :class:`PlantLoadError` (missing/invalid FMU file, bead count other than ``cfg.n``)."""
+    Raises ``ParameterError`` (a bad plant parameter, named) or :class:`PlantLoadError`
+    (missing/invalid FMU file, bead count other than ``cfg.n``)."""
+    if (engine or cfg.plant.engine_used) == "model":
+        # the controller decides the release: the plant's own rule is off (RunConfig.fmu_overrides)
+        plant = ModelPlant(cfg.scenario, cfg.fmu_overrides(), cfg.n, instance_name=instance_name)
+        _T0[plant] = (param_key(cfg), plant.get_state())
+        return plant
     path = fmu_path(cfg)
     try:
         # the controller decides the release: the FMU's own rule is off (RunConfig.fmu_overrides)
@@ -116,6 +125,8 @@ class PlantPool:
 
     @staticmethod
     def key(cfg: RunConfig) -> tuple:
+        if cfg.plant.engine_used == "model":
+            return ("model", cfg.n, param_key(cfg))
         return (str(fmu_path(cfg)), cfg.n, param_key(cfg))
 
     def count(self) -> int:

@@ -105,6 +105,9 @@ def _status_text(st: int) -> str:
 class PlantFMU:
     """One TetherPlant FMU instance, initialised and ready to step. See the module doc."""
 
+    #: what :func:`cosim.config.recording_metadata` calls this plant (see fmu_tether.inprocess)
+    engine = "fmu"
+
     def __init__(self, fmu_path, scenario: str = P.DEFAULT_SCENARIO, overrides: dict | None = None,
                  instance_name: str = "plant"):
         from fmpy import read_model_description
@@ -423,6 +426,11 @@ class PlantFMU:
                     pass
 
     # ------------------------------------------------------------------ life cycle
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has freed the instance."""
+        return self._fmu is None
+
     def close(self) -> None:
         """Terminate and free the instance (the shared library stays loaded)."""
         fmu, self._fmu = self._fmu, None

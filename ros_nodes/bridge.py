@@ -484,7 +484,7 @@ def run_bridge(cfg, opts: BridgeOptions, ros_args: list[str] | None = None, out=
 
     try:
         try:
-            plant = load_plant(cfg)
+            plant = load_plant(cfg, engine="fmu")  # the live system steps the FMU (plant_engine = fmu)
             if opts.live is not None:  # before the recording: an address in use leaves no file
                 server = start_server(opts.live, prog="tether-bridge", err=err)
             if opts.output is not None:

@@ -177,6 +177,8 @@ def test_parity_with_the_live_ros_run(tmp_path, free_domain):
     assert np.max(np.abs(Fa)) > 1.0 and np.array_equal(Fa, Fb)  # the same forces, bit for bit
     for k in ("config", "plant_params", "fmu_guid", "l_S_eq", "orbital_rate", "gains"):
         assert a.metadata[k] == b.metadata[k], k
+    # the live run stepped the FMU over DDS, the offline one the FMU's model in process
+    assert (a.metadata["plant_engine"], b.metadata["plant_engine"]) == ("fmu", "model")
     for t in ("/tf", "/tf_static", "/tether/markers"):  # the 3-D view: the same bytes
         assert a.messages(t) == b.messages(t) and a.messages(t), t
 

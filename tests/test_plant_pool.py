@@ -10,8 +10,11 @@ from cosim import plants
 from cosim.config import RunConfig
 
 
-def cfg(t_end=2.0, **over) -> RunConfig:
-    return RunConfig(scenario="backswing", n=20, t_end=t_end, overrides=over).validate()
+def cfg(t_end=2.0, engine=None, **over) -> RunConfig:
+    return RunConfig(scenario="backswing", n=20, t_end=t_end, overrides=over, engine=engine).validate()
+
+
+ENGINES = pytest.mark.parametrize("engine", ["model", "fmu"])
 
 
 @pytest.fixture()
@@ -23,16 +26,20 @@ def pool():
         p.clear()
 
 
-def test_a_returned_plant_is_reused_rewound(pool):
-    with pool.borrow(cfg()) as a:
-        r1 = cosim_loop.simulate(cfg(), plant=a)
+@ENGINES
+def test_a_returned_plant_is_reused_rewound(pool, engine):
+    with pool.borrow(cfg(engine=engine)) as a:
+        assert a.engine == engine
+        r1 = cosim_loop.simulate(cfg(engine=engine), plant=a)
     assert pool.count() == 1
-    with pool.borrow(cfg()) as b:
+    with pool.borrow(cfg(engine=engine)) as b:
         assert b is a and b.time_ns == 0  # rewound on checkout
-        r2 = cosim_loop.simulate(cfg(), plant=b)
+        r2 = cosim_loop.simulate(cfg(engine=engine), plant=b)
     assert (r1.J_E, r1.J_L) == (r2.J_E, r2.J_L)
-    with pool.borrow(cfg(D_T=100.0)) as c:  # other plant parameters: another instance
+    with pool.borrow(cfg(engine=engine, D_T=100.0)) as c:  # other plant parameters: another instance
         assert c is not a
+    with pool.borrow(cfg(engine="fmu" if engine == "model" else "model")) as d:  # the other engine: another
+        assert d is not a and d.engine != engine
 
 
 def test_concurrent_borrowers_get_their_own_instances(pool):
@@ -52,16 +59,17 @@ def test_concurrent_borrowers_get_their_own_instances(pool):
     assert pool.count() == 2 and pool.busy == 0
 
 
-def test_a_plant_whose_run_raised_is_closed_and_the_size_is_bounded(pool):
+@ENGINES
+def test_a_plant_whose_run_raised_is_closed_and_the_size_is_bounded(pool, engine):
     with pytest.raises(RuntimeError):
-        with pool.borrow(cfg()) as p:
+        with pool.borrow(cfg(engine=engine)) as p:
             raise RuntimeError("the run failed")
-    assert pool.count() == 0 and (p._fmu is None)
+    assert pool.count() == 0 and p.closed
     kept = []
     for d in (10.0, 20.0, 30.0):  # three parameter sets, size 2: the oldest is closed
-        with pool.borrow(cfg(D_T=d)) as q:
+        with pool.borrow(cfg(engine=engine, D_T=d)) as q:
             kept.append(q)
-    assert pool.count() == 2 and kept[0]._fmu is None and kept[2]._fmu is not None
+    assert pool.count() == 2 and kept[0].closed and not kept[2].closed
 
 
 def test_simulate_borrows_from_the_process_pool_and_gives_back():

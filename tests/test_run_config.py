@@ -105,9 +105,9 @@ def test_the_old_keywords_fill_the_parts():
     kw = dict(scenario="deployment", overrides={"deployer": "brake"}, n=20, t_end=30.0, step=0.05, law="off",
               gains={"k1": -1.0, "k2": 2.0, "k3": 0.0, "k4": 0.0, "ks": 0.0}, tau=0.5, f_min=-5.0, f_max=5.0,
               l_ref=400.0, beads_every=7, fmu=None, deployment={"L_target": 3.0e3}, release_rule="time",
-              release_time=5.0)
+              release_time=5.0, engine="fmu")
     cfg = RunConfig(**kw)
-    assert cfg.plant == PlantConfig(scenario="deployment", overrides={"deployer": "brake"}, n=20, fmu=None)
+    assert cfg.plant == PlantConfig(scenario="deployment", overrides={"deployer": "brake"}, n=20, fmu=None, engine="fmu")
     assert cfg.controller == ControllerConfig(law="passive", gains=kw["gains"], tau=0.5, f_min=-5.0, f_max=5.0, l_ref=400.0,
                                               deployment={"L_target": 3.0e3}, release_rule="time", release_time=5.0)
     assert cfg.run == RunOptions(t_end=30.0, step=0.05, beads_every=7)

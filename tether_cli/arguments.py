@@ -13,14 +13,15 @@ import argparse
 
 from control import deployment as D
 from control.laws import LAW_ALIASES, LAWS
-from cosim.config import (CONTROLLER_DEFAULTS, DEFAULT_K1N, DEFAULT_K2N, DEPLOYMENT_K1N, DEPLOYMENT_K2N, OPTION_NAMES,
-                          RUN_DEFAULTS, RunConfig, config_from_options)
+from cosim.config import (CONTROLLER_DEFAULTS, DEFAULT_K1N, DEFAULT_K2N, DEPLOYMENT_K1N, DEPLOYMENT_K2N, ENGINES,
+                          OPTION_NAMES, RUN_DEFAULTS, RunConfig, config_from_options)
 from cosim.liveview import DEFAULT_RATE, LiveOptions
 from fmu_tether import params as P
 
 
-def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = True) -> None:
-    """The options every closed-loop command shares."""
+def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = True, plant_option: bool = True) -> None:
+    """The options every closed-loop command shares (``plant_option``: ``--plant``, for the
+    offline commands; the bridge always steps the FMU)."""
     ctrl, run, gain = CONTROLLER_DEFAULTS, RUN_DEFAULTS, CONTROLLER_DEFAULTS["gains"]
     if scenario_positional:
         p.add_argument("scenario", choices=sorted(P.SCENARIOS), help="the paper's case to run")
@@ -67,6 +68,11 @@ def add_run_arguments(p: argparse.ArgumentParser, scenario_positional: bool = Tr
     p.add_argument("--beads-every", type=int, default=run["beads_every"],
                    help=f"record /tether/beads every N steps (default {run['beads_every']})")
     p.add_argument("--fmu", default=None, help="TetherPlant.fmu to use (default: built on demand for --n)")
+    if plant_option:
+        p.add_argument("--plant", dest="engine", choices=ENGINES, default=None,
+                       help="what runs the plant: model = the FMU's model in this process (bit for bit the "
+                            "FMU's outputs, ~1.7x faster on long runs), fmu = TetherPlant.fmu through fmpy "
+                            "(default: fmu with --fmu, else model)")
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:

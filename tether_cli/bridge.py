@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", nargs="?", choices=sorted(P.SCENARIOS), help="the paper's case (unless --config)")
     p.add_argument("--config", help="RunConfig JSON file (instead of a scenario and run options)")
-    add_run_arguments(p, scenario_positional=False)
+    add_run_arguments(p, scenario_positional=False, plant_option=False)  # the bridge steps the FMU
     p.add_argument("-o", "--output", help="MCAP recording to write (default <scenario>_live.mcap)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
     p.add_argument("--no-record", action="store_true", help="write no recording (benchmarks)")

@@ -17,7 +17,7 @@ from cosim.exitcodes import EXIT_ERROR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_run_arguments(p)
+    add_run_arguments(p, plant_option=False)  # the bridge steps the FMU
     p.add_argument("-o", "--output", help="MCAP recording to write (default <scenario>_live.mcap)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
     p.add_argument("--no-record", action="store_true", help="do not write a recording (benchmarks)")
