@@ -140,3 +140,27 @@ def test_the_engine_option_and_its_default():
     d = RunConfig(scenario="backswing").to_dict()
     assert "engine" not in d  # the default leaves the configs of older recordings as they were
     assert RunConfig(**RunConfig(scenario="backswing", engine="fmu").to_dict()).engine == "fmu"
+
+
+def test_the_command_line_chooses_the_engine(tmp_path):
+    """``tether simulate --plant fmu`` steps the FMU (the recording says so, and equals the API's
+    default run through the model, message for message); ``--plant model --fmu FILE`` is refused
+    with one line."""
+    import subprocess
+    import sys
+
+    import tether_sim as ts
+
+    rec = tmp_path / "fmu.mcap"
+    p = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "3",
+                        "--plant", "fmu", "--no-progress", "-o", str(rec)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    bad = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "3",
+                          "--plant", "model", "--fmu", str(rec)], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "--plant" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    msgs_f, md_f = read_mcap(rec)
+    model = tmp_path / "model.mcap"
+    ts.simulate("backswing", t_end=3.0, record=model)
+    msgs_m, md_m = read_mcap(model)
+    assert (md_f["plant_engine"], md_m["plant_engine"]) == ("fmu", "model")
+    assert msgs_m == msgs_f and len(msgs_f) > 100

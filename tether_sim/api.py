@@ -35,9 +35,9 @@ class TetherWarning(UserWarning):
 GAIN_KEYS = ("k1", "k2", "k1n", "k2n", "k3", "k4", "ks")
 #: further run options (keywords of simulate, run_live, optimise, montecarlo): the command's
 #: --tau, --f-min, --f-max, --release-rule, --release-time, --n, --beads-every, --fmu,
-#: --L-target, --v-pay, --a-stop, --deploy-params
+#: --L-target, --v-pay, --a-stop, --deploy-params, and ``engine`` (--plant: "model" or "fmu")
 RUN_OPTIONS = ("tau", "f_min", "f_max", "release_rule", "release_time", "n", "beads_every", "fmu",
-               "L_target", "v_pay", "a_stop", "deploy_params")
+               "L_target", "v_pay", "a_stop", "deploy_params", "engine")
 
 
 def scenarios() -> list[str]:
