@@ -19,11 +19,11 @@ After step N-1 the state at t_N is recorded (state topics stamped t_N, no comman
 recording ends at the same time as the run and ``tether analyse`` reports the criteria at t_N.
 
 Outcome (:class:`SimResult`): ``status`` ok | diverged | error. Divergence never raises and
-never yields NaN criteria: a step the FMU refuses (``fmi2Discard``), a sample the controller
-refuses (non-finite sensors), a non-finite force, an FMU error (status error) or a transport
-error (status error) ends the run with ``diverged=True``, ``diverged_at`` = the time of the
-last good state [s], and ``J_E = J_L = +inf``; the values reached are kept in
-``J_E_partial``/``J_L_partial``. An interruption (KeyboardInterrupt, or whatever exception
+never yields NaN criteria: a step the plant refuses (the FMU's ``fmi2Discard``, the model's
+non-finite state), a sample the controller refuses (non-finite sensors), a non-finite force,
+an FMU error (status error) or a transport error (status error) ends the run with
+``diverged=True``, ``diverged_at`` = the time of the last good state [s], and ``J_E = J_L =
++inf``; the values reached are kept in ``J_E_partial``/``J_L_partial``. An interruption (KeyboardInterrupt, or whatever exception
 ``check`` raises) finishes the recording with status "interrupted" and propagates.
 
 Re-use: :func:`simulate` borrows the plant from :data:`cosim.plants.POOL` for the run (kept loaded,
@@ -50,6 +50,8 @@ from msgs_conv.convert import StepEncoder
 from msgs_conv.writer import RecordingWriteError
 
 SOURCE = "tether simulate"
+#: how each plant engine refuses a step whose state became non-finite
+_REFUSED = {"fmu": "fmi2Discard", "model": "the state became non-finite"}
 
 #: scalar outputs sampled into :attr:`SimResult.samples` when ``sample_every`` is given
 DEFAULT_SAMPLED = ("r_P", "u_P", "w_P", "beta_P", "gamma_P", "T_S", "E_kin_rel", "W_T", "J_E", "J_L", "d_SP")
@@ -175,7 +177,7 @@ def run_loop(cfg: RunConfig, plant, transport: Transport, recorder: Recorder | N
             if not (step(F, h, v_reel, release, True) if cut else step(F, h, v_reel, release)):
                 status = "diverged"
                 message = (f"the plant diverged in the step from t = {stamp * 1e-9:.6g} s "
-                           f"(fmi2Discard; F_act = {F:.6g} N)")
+                           f"({_REFUSED.get(getattr(plant, 'engine', 'fmu'), 'refused')}; F_act = {F:.6g} N)")
                 break
             k_done = k + 1
             if k_done % every == 0:
