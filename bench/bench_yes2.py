@@ -5,7 +5,8 @@ The old path is the old FMU (built from the old revision's ``fmu_tether`` into t
 its bundled ``model.py`` has the old automatic step choice), the old host stepping (the real
 inputs set at every step: :class:`OldHost`) and the old controller (``control`` of the old
 revision loaded as a separate package): everything a step of ``tether simulate yes2`` runs. The
-new path is today's ``PlantFMU`` / ``InProcess`` / FMU.
+new path is today's plant (``--plant``: the default engine, the FMU's model in process, or the
+FMU through today's ``PlantFMU``) with today's ``InProcess`` controller.
 
 1. Identity: each phase below is flown by both paths; the scalar outputs every step and the
    commands must be equal bit for bit (exit status 1 otherwise).
@@ -154,6 +155,7 @@ def main(argv=None) -> int:
     ap.add_argument("--old", default=OLD_REV)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of each phase")
+    ap.add_argument("--plant", choices=("model", "fmu"), default="model", help="today's plant engine (default model)")
     args = ap.parse_args(argv)
     old_path = old_fmu(args.old)
     OldController = old_control(args.old).WinchController
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
     cases += [("backswing (paper)", bs.validate()), ("deployment scenario", dp.with_normalised_gains(
         DEPLOYMENT_K1N, DEPLOYMENT_K2N).validate())]
     for name, cfg in cases:
-        new = load_plant(cfg)
+        new = load_plant(cfg, engine=args.plant)
         old = OldHost(str(old_path), cfg.scenario, cfg.fmu_overrides())
         (plants if name in dict((p[0], 1) for p in PHASES) else extra)[name] = (
             cfg, {"old": (old, old.get_state(), OldController), "new": (new, new.get_state(), None)})
