@@ -32,8 +32,9 @@ import time
 from typing import Any, Callable, Iterable
 
 from cosim.config import RunConfig
-from cosim.loop import simulate
-from cosim.plants import POOL
+
+# cosim.loop and cosim.plants (numba, the plant) are imported where a plant is used: a command
+# that refuses its options, or a parent that only hands work to its workers, does not load them
 
 
 # ----------------------------------------------------------------------------- work items
@@ -53,6 +54,8 @@ def item_to_config(item: dict) -> RunConfig:
 
 def loaded_plants() -> int:
     """Number of plants loaded in this worker process (for tests and diagnostics)."""
+    from cosim.plants import POOL
+
     return POOL.count()
 
 
@@ -69,6 +72,9 @@ def evaluate_config(item: dict) -> dict:
     "diverged_at", "message", "steps", "wall", "pid"}``; criteria of a diverged run are NaN
     (the optimiser turns them into a penalty). Bad input raises ValueError in the caller.
     """
+    from cosim.loop import simulate
+    from cosim.plants import POOL
+
     cfg = item_to_config(item)
     t0 = time.perf_counter()
     with POOL.borrow(cfg) as plant:
@@ -94,6 +100,8 @@ def preflight(cfg: RunConfig) -> None:
     """Load and close ``cfg``'s plant in this process, so that a missing or invalid FMU or a bad
     plant parameter is one clear error here rather than a dead worker pool.
     Raises ``PlantError``/``ParameterError``/``FileNotFoundError``/``ValueError``."""
+    from cosim.plants import POOL
+
     with POOL.borrow(cfg):  # kept loaded (closing and re-loading FMUs is what we avoid)
         pass
 
@@ -120,6 +128,8 @@ def _die_with_parent() -> None:
 
 
 def _warm(warm_items: list[dict]) -> None:
+    from cosim.plants import POOL
+
     for item in warm_items:
         with POOL.borrow(item_to_config(item)):
             pass
@@ -132,6 +142,8 @@ def _started(delay: float) -> int:
 
 def warm(item: dict) -> dict:
     """Load the plant of ``item`` in the worker that runs this; returns :func:`worker_info`."""
+    from cosim.plants import POOL
+
     with POOL.borrow(item_to_config(item)):
         pass
     return worker_info()

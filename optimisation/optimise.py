@@ -41,7 +41,6 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
 from cosim.config import DEFAULT_K1N, DEFAULT_K2N, RunConfig
 from optimisation.executor import Executor, config_to_item, evaluate_config
@@ -401,6 +400,8 @@ def optimise(problem: Problem, executor: Executor, evaluate: Callable = evaluate
             recent = min(q["f"] for q in history[-STALL_ITERATIONS:])
             if before - recent < p.ftol * abs(before):
                 raise _Stalled()
+
+    from scipy.optimize import minimize  # here, not at import: 0.8 s that --help and refusals skip
 
     if not robust:
         def fun(x):

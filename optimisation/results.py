@@ -13,7 +13,6 @@ import numpy as np
 import yaml
 
 from cosim.config import RunConfig, controller_parameters, segment_constants
-from cosim.loop import simulate
 from optimisation import optimise as optim
 
 
@@ -55,6 +54,8 @@ def write_outputs(outdir: Path, prob: optim.Problem, result: optim.OptimResult, 
         for name, cfg in (("initial", cfg0), ("optimised", cfg1)):
             path = outdir / f"{name}.mcap"
             t0 = time.perf_counter()
+            from cosim.loop import simulate  # here: the plant only when recordings are written
+
             r = simulate(cfg, record=str(path), progress=True)
             runs[name] = {"path": str(path), "J_E": r.J_E, "J_L": r.J_L, "diverged": r.diverged,
                           "wall": time.perf_counter() - t0}

@@ -16,9 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LogNorm
-from matplotlib.figure import Figure
 from tqdm import tqdm
 
 from cosim.config import RunConfig
@@ -149,6 +146,10 @@ def plot_heatmap(grid: dict, criterion: str, path=None, marks=()):
     such as 0, 10, 25, ... 1000 stay readable); each cell is annotated with J/J_best; diverged
     cells are grey with a red x; the best cell (star), the paper's optimum (circle) and any
     ``marks`` (diamonds) are placed by interpolation between the grid values."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # here: matplotlib only to draw
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
     k1, k2 = np.asarray(grid["k1n"], float), np.asarray(grid["k2n"], float)
     J = np.asarray(grid[criterion], float)
     fig = Figure(figsize=(1.6 + 0.62 * max(k2.size, 5), 1.5 + 0.45 * max(k1.size, 5)), dpi=110, layout="constrained")

@@ -100,7 +100,7 @@ def test_the_checks_see_an_upward_import(tmp_path):
     loads the core, analysis.plots loads analysis.report), and the parser finds a function-local
     import."""
     assert "analysis.report" in _imported("analysis.plots", ("analysis",))
-    assert "cosim.loop" in _imported("tether_cli.cmd_simulate", ("cosim",))
+    assert "cosim.config" in _imported("tether_cli.cmd_simulate", ("cosim",))
     f = tmp_path / "m.py"
     f.write_text("import math\n\n\ndef late():\n    from tether_cli import main\n    from .x import y\n")
     assert static_imports(f, "orbit") == {("math", 1), ("tether_cli", 5), ("orbit", 6)}

@@ -14,9 +14,6 @@ import sys
 from cosim.exitcodes import EXIT_DIVERGED, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 from cosim.liveview import LiveView, start_server
 from tether_cli.arguments import add_live_arguments, add_run_arguments, config_from_args, live_options
-from cosim.loop import format_summary, simulate
-from cosim.plants import clear_cache
-from fmu_tether.host import PlantError
 from fmu_tether.params import ParameterError
 from msgs_conv.writer import RecordingWriteError
 from tether_cli.outputs import OutputError, check_output_file
@@ -54,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
             check_output_file(out, args.overwrite, "recording")
         except OutputError as e:
             return err(str(e))
+    # the plant and the loop (numba) only once the options are good: a refusal stays cheap
+    from cosim.loop import format_summary, simulate
+    from cosim.plants import clear_cache
+    from fmu_tether.host import PlantError
+
     server = None
     try:
         observer = None
