@@ -23,7 +23,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 __all__ = [
     "trapezoid", "window_integral", "J_E", "J_L", "integral_between", "relative_difference",
@@ -268,6 +267,8 @@ def _sine_fit(t, x, om0, dom, decaying=True):
     p0 = [om0, 0.0] if decaying else [om0]
     lb = [max(om0 - dom, 1e-12)] + ([-smax] if decaying else [])
     ub = [om0 + dom] + ([smax] if decaying else [])
+    from scipy.optimize import least_squares  # here, at the first fit: 0.4 s that importing the module skips
+
     sol = least_squares(resid, p0, bounds=(lb, ub), x_scale=[dom] + ([smax] if decaying else []),
                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
     A = basis(sol.x) * w[:, None]
