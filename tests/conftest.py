@@ -5,6 +5,11 @@ every process a test starts (nodes, fmpy, tools) inherits it. Under pytest-xdist
 draws its domains from its own residue class (domain id mod the number of workers), so two
 workers never share a domain, and :func:`free_domain` also skips domains in use on the machine.
 
+Order (under pytest-xdist): the test files run costliest first, by the table
+``tests/file_costs.json`` (``scripts/suite_costs.py`` makes it from a ``--durations=0`` report), so
+that with ``--dist loadfile`` the long files start at once and the last files handed out are short
+(longest-processing-time-first); xdist's own reordering (by number of tests) is turned off for that.
+
 Tiers: a test that starts a process (``subprocess``, a process pool, a ROS node, the ``tether``
 command) is marked ``proc``, automatically: its own code, the module's helpers it calls and the
 fixtures it uses are read (``ast``) for the names that start processes. ``bash scripts/test.sh
@@ -12,6 +17,7 @@ fixtures it uses are read (``ast``) for the names that start processes. ``bash s
 a test not marked ``proc`` did start no process (else it fails, naming what to mark).
 """
 import ast
+import json
 import os
 import random
 import sys
@@ -110,7 +116,35 @@ def _proc_functions(path: str) -> frozenset:
     return frozenset(proc)
 
 
+#: seconds of each test file (tests/file_costs.json), the order of the files under xdist
+FILE_COSTS_PATH = os.path.join(os.path.dirname(__file__), "file_costs.json")
+#: seconds assumed for a file missing from the table (a new file: cheap until measured)
+UNKNOWN_FILE_COST = 5.0
+
+
+def pytest_configure(config):
+    # xdist's loadscope/loadfile scheduler hands the files out in collection order, after sorting
+    # them by their number of tests unless told not to: keep the order made below
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def _costliest_files_first(items) -> None:
+    """Reorder ``items`` in place: whole files, by cost (descending), each file's tests in order."""
+    try:
+        with open(FILE_COSTS_PATH) as f:
+            costs = json.load(f)
+    except (OSError, ValueError):
+        return
+    first = {}
+    for i, item in enumerate(items):
+        first.setdefault(item.path, i)
+    items.sort(key=lambda it: (-float(costs.get(it.path.name, UNKNOWN_FILE_COST)), first[it.path]))
+
+
 def pytest_collection_modifyitems(config, items):
+    if _WORKER:  # every xdist worker collects, all in the same order: the scheduler's order
+        _costliest_files_first(items)
     for item in items:
         fn = getattr(item, "originalname", item.name)
         cls = item.cls.__name__ + "." if getattr(item, "cls", None) else ""
