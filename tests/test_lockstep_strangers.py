@@ -172,8 +172,11 @@ print(repr({"names": names, "got": got, "set_ok": res.successful, "reason": res.
 def test_bridge_serves_parameters_graph_and_rosout_during_the_lockstep(tmp_path):
     import ast
 
-    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "200",
-                            "--k2n", "101.08", "--no-progress", "--no-record"], stderr=subprocess.PIPE, text=True)
+    # paced (--pace 2): the run lasts at least 30 s of wall time, whatever the machine's speed,
+    # for the probe's discovery and calls (an unpaced 200 s took ~10 s on a quiet machine)
+    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
+                            "--pace", "2", "--k2n", "101.08", "--no-progress", "--no-record"],
+                           stderr=subprocess.PIPE, text=True)
     try:
         while "matched" not in (line := run.stderr.readline()):
             assert line, "tether run ended before the controller matched"
@@ -202,12 +205,16 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
 
     domain = os.environ["ROS_DOMAIN_ID"]
     cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
-    t_end = {"a": "300", "b": "20"}  # b runs while a steps (a: ~15 s of lock-step)
+    # b runs while a steps: a is paced (--pace 5: its 100 s take at least 20 s of wall time, more
+    # than the ~15 s its former unpaced 300 s took on a quiet machine), so b's start-up and its
+    # 20 s fall within a's run on any machine, at a third of a's former lock-step work
+    t_end = {"a": "100", "b": "20"}
+    pace = {"a": ["--pace", "5"], "b": []}
     base = [sys.executable, "-m", "tether_cli.main"]
 
     def start(n):
         return subprocess.Popen(base + ["run", "backswing", "--t-end", t_end[n], "--no-progress", "--domain", domain,
-                                        "-o", str(tmp_path / f"{n}_live.mcap"), *cases[n]],
+                                        "-o", str(tmp_path / f"{n}_live.mcap"), *pace[n], *cases[n]],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     procs, errs = {"a": start("a")}, {}

@@ -13,6 +13,8 @@ from msgs_conv import topics as T
 from msgs_conv.reader import read_recording
 
 pytestmark = pytest.mark.usefixtures("free_domain")
+#: s, the hand-release run's length
+T_END = 60.0
 
 CLIENT = r'''
 import sys, time
@@ -46,8 +48,11 @@ rclpy.shutdown()
 
 def test_hand_release_by_service_during_a_live_run(tmp_path):
     rec = tmp_path / "hand.mcap"
-    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "static_release", "--t-end", "150",
-                            "--law", "passive", "--release-rule", "never", "-o", str(rec), "--no-progress"],
+    # paced (--pace 2): the 60 s take at least 30 s of wall time, so the client's discovery and its
+    # call after t = 20 s fall within the run on any machine (an unpaced 150 s took ~8 s quiet)
+    run = subprocess.Popen([sys.executable, "-m", "tether_cli.main", "run", "static_release", "--t-end", str(T_END),
+                            "--pace", "2", "--law", "passive", "--release-rule", "never", "-o", str(rec),
+                            "--no-progress"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         cl = subprocess.run([sys.executable, "-c", CLIENT], capture_output=True, text=True, timeout=240)
@@ -69,7 +74,7 @@ def test_hand_release_by_service_during_a_live_run(tmp_path):
     t_r = cmd["t"][k]
     assert rel[k:].all() and not rel[:k].any()  # latched from that sample on
     assert t_r >= t_call - 1e-9  # the sample after the call (the bridge runs on meanwhile)
-    assert t_r < 150.0
+    assert t_r < T_END
     outs = r.series(T.PLANT_OUTPUTS)
     t_o, released, t_rel = outs["t"], outs["released"], outs["t_release"]
     assert not released[t_o <= t_r + 1e-9].any()  # the plant's output at that sample: still attached
