@@ -20,6 +20,7 @@ import ast
 import json
 import os
 import random
+import signal
 import sys
 from functools import lru_cache
 
@@ -41,6 +42,12 @@ else:
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 101)))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
+# a suite started as a background job of a non-interactive shell (`cmd &` in a script, nohup)
+# inherits SIGINT ignored, and so would every process a test starts: Python then installs no
+# KeyboardInterrupt handler in them and the Ctrl-C tests' SIGINT does nothing. Tests run as
+# from a terminal: SIGINT raises KeyboardInterrupt here, and children start with the default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def free_domain_for_this_worker() -> int:
