@@ -62,6 +62,9 @@ def report(folder: str, by_cpu: bool = False) -> None:
 
 
 if __name__ == "__main__":
+    import signal
+
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # | head
     if len(sys.argv) < 2:
         sys.exit(__doc__)
     report(sys.argv[1], by_cpu="--by-cpu" in sys.argv[2:])

@@ -7,6 +7,8 @@
 # pytest-xdist workers (default 3 on the 2 cores: with 2 the suite used 172 % of the 2 cores, the
 # rest waiting on processes and DDS discovery; 0 runs in this process). --dist loadfile: a test
 # file runs in one worker, so its module fixtures (a whole optimisation, two live rigs) run once.
+# The files are handed out costliest first (tests/conftest.py, tests/file_costs.json), so the long
+# ones start at once and the workers finish together.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # the set-up also compiles the plant's numba kernels once, before the workers start (SETUP_WARM)
