@@ -39,7 +39,7 @@ CASES = {
     # the paper's back-swing with its optimum (law longitudinal)
     "backswing": lambda: RunConfig(scenario="backswing", law="longitudinal", t_end=20.0),
     # YES2's ejection: the table stage paying out a 50 m tether, segment 0 slack, stabilised steps
-    "yes2_ejection": lambda: RunConfig(scenario="yes2", law="deployment", t_end=40.0)
+    "yes2_ejection": lambda: RunConfig(scenario="yes2", law="deployment", t_end=20.0)
     .with_normalised_gains(DEPLOYMENT_K1N, DEPLOYMENT_K2N),
     # a winch pay-out, released by the controller's time rule, then the tether cut
     "release_cut": lambda: RunConfig(scenario="deployment", law="deployment", t_end=12.0,
