@@ -117,17 +117,34 @@ def test_states_rewind_and_cross_the_engines():
         model.step(0.0, 0.01)
 
 
+#: a force far beyond anything the tether carries: the state becomes non-finite, the step is refused
+_DIVERGE = """
+import json, sys
+import numpy as np
+from cosim import plants
+from cosim.config import RunConfig
+cfg = RunConfig(scenario="backswing", law="passive", t_end=1.0, engine=sys.argv[1]).validate()
+with plants.checkout(cfg) as p:
+    ok = [p.step(1e300, 0.01), p.step(1e300, 0.01)]
+    print(json.dumps({"ok": ok, "t_ns": p.time_ns, "finite": bool(np.all(np.isfinite(p.outputs())))}))
+"""
+
+
 @pytest.mark.parametrize("engine", ["fmu", "model"])
 def test_a_bad_parameter_is_named_and_a_divergence_reported(engine):
     bad = RunConfig(scenario="backswing", t_end=1.0, overrides={"EA_T": -1.0}, engine=engine)
     with pytest.raises(ParameterError, match="EA_T"):
         plants.load_plant(bad)
-    # a force far beyond anything the tether carries: the state becomes non-finite
-    cfg = RunConfig(scenario="backswing", law="passive", t_end=1.0, engine=engine).validate()
-    with plants.checkout(cfg) as p:
-        ok = p.step(1e300, 0.01) and p.step(1e300, 0.01)
-        assert not ok and p.time_ns <= 10_000_000
-        assert np.all(np.isfinite(p.outputs()))  # the state was not committed
+    # the FMU's discard path runs in a fresh process: pythonfmu 0.7.0 has segfaulted there once
+    # in a process that had loaded many FMU instances (docs/fmu.md, Known issues)
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", _DIVERGE, engine], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["ok"][0] is False and got["t_ns"] <= 10_000_000
+    assert got["finite"]  # the refused state was not committed
 
 
 def test_the_engine_option_and_its_default():
