@@ -65,6 +65,54 @@ class PlantError(RuntimeError):
     """The FMU could not be loaded, or an FMI call returned fmi2Error / fmi2Fatal."""
 
 
+def pack_state(t_ns: int, blob: bytes) -> bytes:
+    """A plant state as bytes: the host's time [ns] in front of the FMU's raw serialisation
+    (:meth:`PlantFMU.serialize_state`; the in-process plant writes the same)."""
+    return struct.pack(_HOST_HEAD, _HOST_MAGIC, int(t_ns)) + blob
+
+
+def unpack_state(data: bytes, n: int) -> tuple[bytes, int]:
+    """(the FMU's raw serialisation, host time [ns]) of :func:`pack_state` bytes or of a raw
+    serialisation (time from its header). ValueError for bytes that are not a state of an
+    ``n``-bead plant."""
+    data = bytes(data)
+    hs = struct.calcsize(_HOST_HEAD)
+    if data[:4] == _HOST_MAGIC:
+        if len(data) < hs:
+            raise ValueError("state bytes too short")
+        _, t_ns = struct.unpack(_HOST_HEAD, data[:hs])
+        blob = data[hs:]
+    else:
+        blob, t_ns = data, None
+    n_blob, t, _F = snapshot_header(blob)  # ValueError on garbage
+    if n_blob != n:
+        raise ValueError(f"state of an n = {n_blob} plant, this plant has n = {n}")
+    return blob, (round(t * 1e9) if t_ns is None else t_ns)
+
+
+class PlantClock:
+    """A plant's time in integer nanoseconds and its communication step, shared by
+    :class:`PlantFMU` and :class:`fmu_tether.inprocess.ModelPlant` (``_t_ns``, ``_h``,
+    ``_h_ns``, ``_h_s`` are set by the plant)."""
+
+    @property
+    def time(self) -> float:
+        """Current simulation time [s]: ``time_ns / 1e9`` (correctly rounded), the FMU's
+        communication point."""
+        return self._t_ns / 1e9
+
+    @property
+    def time_ns(self) -> int:
+        """Current simulation time [ns] (an integer: the sum of whole-ns steps)."""
+        return self._t_ns
+
+    def _set_step(self, h: float) -> None:
+        h_ns = round(h * 1e9) if math.isfinite(h) else 0
+        if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
+            raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
+        self._h, self._h_ns, self._h_s = h, h_ns, h_ns / 1e9
+
+
 class PlantState:
     """An FMU state taken by :meth:`PlantFMU.get_state` (valid until the plant is closed)."""
 
@@ -102,7 +150,7 @@ def _status_text(st: int) -> str:
     return _STATUS[st] if 0 <= st < len(_STATUS) else f"illegal status {st}"
 
 
-class PlantFMU:
+class PlantFMU(PlantClock):
     """One TetherPlant FMU instance, initialised and ready to step. See the module doc."""
 
     #: what :func:`cosim.config.recording_metadata` calls this plant (see fmu_tether.inprocess)
@@ -253,25 +301,7 @@ class PlantFMU:
             self._alive = False
         raise PlantError(self._with_messages(f"{fname} returned {_status_text(st)} at t = {self.time:g} s"))
 
-    # ------------------------------------------------------------------ properties
-    @property
-    def time(self) -> float:
-        """Current simulation time [s]: ``time_ns / 1e9`` (correctly rounded), the FMU's
-        communication point."""
-        return self._t_ns / 1e9
-
-    @property
-    def time_ns(self) -> int:
-        """Current simulation time [ns] (an integer: the sum of whole-ns steps)."""
-        return self._t_ns
-
     # ------------------------------------------------------------------ stepping
-    def _set_step(self, h: float) -> None:
-        h_ns = round(h * 1e9) if math.isfinite(h) else 0
-        if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
-            raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
-        self._h, self._h_ns, self._h_s = h, h_ns, h_ns / 1e9
-
     def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False, cut: bool = False) -> bool:
         """Hold F_act [N] (and, if the FMU declares them, the pay-out rate ``v_reel`` [m/s], the
         ``release`` and the ``cut_tether`` inputs) over [t, t+h] and advance. False: fmi2Discard (diverged, state
@@ -386,25 +416,12 @@ class PlantFMU:
             raise PlantError(self._with_messages(f"fmi2SerializeFMUstate failed: {exc}")) from None
         finally:
             self._free_state(s)
-        return struct.pack(_HOST_HEAD, _HOST_MAGIC, self._t_ns) + blob
+        return pack_state(self._t_ns, blob)
 
     def deserialize_state(self, data: bytes) -> None:
         """Restore a state from :meth:`serialize_state` bytes (or a raw FMU serialisation).
         Raises ValueError for bytes that are not a state of this plant (nothing changes)."""
-        data = bytes(data)
-        hs = struct.calcsize(_HOST_HEAD)
-        if data[:4] == _HOST_MAGIC:
-            if len(data) < hs:
-                raise ValueError("state bytes too short")
-            _, t_ns = struct.unpack(_HOST_HEAD, data[:hs])
-            blob = data[hs:]
-        else:
-            blob, t_ns = data, None
-        n, t, _F = snapshot_header(blob)  # ValueError on garbage
-        if n != self.n:
-            raise ValueError(f"state of an n = {n} plant, this FMU has n = {self.n}")
-        if t_ns is None:
-            t_ns = round(t * 1e9)
+        blob, t_ns = unpack_state(data, self.n)
         try:
             handle = self._fmu.deSerializeFMUstate(blob)
         except Exception as exc:

@@ -29,8 +29,6 @@ What the FMU glue does, done here the same way (see :mod:`fmu_tether.slave` and
 from __future__ import annotations
 
 import collections
-import math
-import struct
 
 import numpy as np
 
@@ -38,13 +36,14 @@ from . import dynamics as dyn
 from . import layout as L
 from . import params as P
 from .build import fmu_guid
-from .host import _HOST_HEAD, _HOST_MAGIC, MISSION_SENSOR_NAMES, SENSOR_NAMES, PlantError, PlantState
-from .model import TetherModel, snapshot_header
+from .host import (MISSION_SENSOR_NAMES, SENSOR_NAMES, PlantClock, PlantError, PlantState, pack_state,
+                   unpack_state)
+from .model import TetherModel
 
 __all__ = ["ModelPlant"]
 
 
-class ModelPlant:
+class ModelPlant(PlantClock):
     """The tether plant in this process, stepped like a :class:`fmu_tether.host.PlantFMU` (module doc)."""
 
     #: what :func:`cosim.config.recording_metadata` and the tools call this plant
@@ -76,24 +75,7 @@ class ModelPlant:
         self.orbital_rate = float(sc[L.O["Omega_orb"]])
         self.l_S_eq = float(sc[L.O["l_S_eq"]])
 
-    # ------------------------------------------------------------------ time
-    @property
-    def time(self) -> float:
-        """Current simulation time [s]: ``time_ns / 1e9``."""
-        return self._t_ns / 1e9
-
-    @property
-    def time_ns(self) -> int:
-        """Current simulation time [ns] (the sum of whole-ns steps)."""
-        return self._t_ns
-
     # ------------------------------------------------------------------ stepping
-    def _set_step(self, h: float) -> None:
-        h_ns = round(h * 1e9) if math.isfinite(h) else 0
-        if h_ns <= 0 or abs(h * 1e9 - h_ns) > 1e-3:
-            raise ValueError(f"communication step h = {h!r} s is not a positive whole number of nanoseconds")
-        self._h, self._h_ns, self._h_s = h, h_ns, h_ns / 1e9
-
     def step(self, F_act: float, h: float, v_reel: float = 0.0, release: bool = False, cut: bool = False) -> bool:
         """Hold F_act [N], v_reel [m/s] and the ``release``/``cut_tether`` inputs over [t, t+h]
         and advance (:meth:`fmu_tether.host.PlantFMU.step`). False: the step diverged (the
@@ -102,10 +84,7 @@ class ModelPlant:
             raise PlantError("the plant is closed")
         if h != self._h:
             self._set_step(h)
-        if release != self._release:
-            self._release = bool(release)
-        if cut != self._cut:
-            self._cut = bool(cut)
+        self._release, self._cut = bool(release), bool(cut)
         m = self._m
         t_ns = self._t_ns
         # the slave's doStep: the model steps from its own time, then takes the host's
@@ -165,24 +144,12 @@ class ModelPlant:
 
     def serialize_state(self) -> bytes:
         """The state as bytes, in the host's format (host time + the FMU's serialisation)."""
-        return struct.pack(_HOST_HEAD, _HOST_MAGIC, self._t_ns) + self._m.snapshot()
+        return pack_state(self._t_ns, self._m.snapshot())
 
     def deserialize_state(self, data: bytes) -> None:
         """Restore :meth:`serialize_state` bytes (or a raw FMU serialisation; the FMU's own
         format). ValueError for bytes that are not a state of this plant (nothing changes)."""
-        data = bytes(data)
-        hs = struct.calcsize(_HOST_HEAD)
-        if data[:4] == _HOST_MAGIC:
-            if len(data) < hs:
-                raise ValueError("state bytes too short")
-            _, t_ns = struct.unpack(_HOST_HEAD, data[:hs])
-            blob = data[hs:]
-        else:
-            blob, t_ns = data, None
-        n, t, _F = snapshot_header(blob)  # ValueError on garbage
-        if n != self.n:
-            raise ValueError(f"state of an n = {n} plant, this plant has n = {self.n}")
-        self.set_state(PlantState(blob, round(t * 1e9) if t_ns is None else t_ns))
+        self.set_state(PlantState(*unpack_state(data, self.n)))
 
     # ------------------------------------------------------------------ life cycle
     @property
