@@ -84,6 +84,7 @@ def free_domain():
 PROC_NAMES = frozenset({
     "subprocess", "Popen", "executable", "run_live", "free_domain", "free_domain_id", "make_executor",
     "ProcessPoolExecutor", "multiprocessing", "LocalCluster", "Client", "fork", "spawn",
+    "tether",  # tests/cli_helpers.py: the command in a fresh interpreter (tether_here: in this one)
 })
 #: conftest fixtures that start processes
 PROC_FIXTURES = frozenset({"free_domain"})

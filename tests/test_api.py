@@ -1,17 +1,17 @@
 """The Python API (tether_sim) against the ``tether`` command: the same run gives the same
 recording bit for bit (read back by the independent ``mcap`` reader), the same analysis, entry,
 Monte Carlo rows and optimum; bad input raises the project's errors with the command's stderr
-line and exit code. Real FMU, real MCAP files, the command run as a subprocess."""
+line and exit code. Real runs, real MCAP files; the command runs in a fresh interpreter, its
+refusals mostly in this process (tests/cli_helpers.py)."""
 from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import tether, tether_here
 
 import tether_sim as ts
 from msgs_conv import topics as T
@@ -20,9 +20,6 @@ PAPER = {"k1n": -0.275, "k2n": 101.08}
 CLI_PAPER = ["--k1n", "-0.275", "--k2n", "101.08"]
 
 
-def tether(*args, timeout=300):
-    cmd = [sys.executable, "-m", "tether_cli.main", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
 def read_mcap(path):
@@ -142,8 +139,10 @@ def test_errors_are_the_commands_lines_and_exit_codes(tmp_path):
         (["animate", str(existing), "-o", str(tmp_path / "a.gif"), "--dpi", "5"],
          lambda: ts.animate(existing, tmp_path / "a.gif", dpi=5)),
     ]
-    for argv, call in cases:
-        r = tether(*argv, "--no-progress") if argv[0] in ("simulate",) else tether(*argv)
+    for i, (argv, call) in enumerate(cases):
+        extra = ["--no-progress"] if argv[0] == "simulate" else []
+        # the first in a fresh interpreter, the others in this process (the same main())
+        r = (tether if i == 0 else tether_here)(*argv, *extra)
         line = r.stderr.strip().splitlines()[-1]
         with pytest.raises(ts.TetherError) as ei:
             call()
@@ -176,7 +175,7 @@ def test_live_is_passed_through_or_refused_clearly(tmp_path):
             ts.simulate("backswing", t_end=1, live=True, record=False)
         assert isinstance(ei.value, NotImplementedError) and ei.value.exit_code == 2
         return
-    r = tether("simulate", "backswing", "--t-end", "1", "--pace", "-1", "--no-progress")
+    r = tether_here("simulate", "backswing", "--t-end", "1", "--pace", "-1", "--no-progress")
     with pytest.raises(ts.UsageError) as ei:
         ts.simulate("backswing", t_end=1, live={"pace": -1.0})
     assert (ei.value.line, ei.value.exit_code) == (r.stderr.strip().splitlines()[-1], r.returncode)

@@ -182,8 +182,10 @@ def test_parameter_change_during_a_live_lockstep_acts_at_the_next_sample(tmp_pat
     ctl = subprocess.Popen([sys.executable, "-m", "ros_nodes.controller", "--ros-args", "--params-file",
                             str(EXAMPLE)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
-    br = subprocess.Popen(bridge_cmd("backswing", "--t-end", "80", "--k1n", "-0.275", "--k2n", "101.08",
-                                     "--beads-every", "1000", "-o", str(rec), "--progress"),
+    # 4000 steps at 10 times real time (at least 4 s of wall time): the change is made after
+    # step 1000 and has at least 3 s to arrive, at half the lock-step work of an unpaced 80 s
+    br = subprocess.Popen(bridge_cmd("backswing", "--t-end", "40", "--pace", "10", "--k1n", "-0.275", "--k2n",
+                                     "101.08", "--beads-every", "1000", "-o", str(rec), "--progress"),
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

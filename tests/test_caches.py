@@ -112,9 +112,11 @@ def test_the_warm_up_covers_the_environment_variant(warm_cache, tmp_path):
 
 
 def test_corrupt_entries_are_rebuilt_not_fatal(warm_cache, tmp_path):
+    # the two small kernels the host loads directly (the step choice), so that the rebuild
+    # compiles seconds less than the stepping kernel would; the locator is the same for all
     cache, numba_dir = fresh_copy(warm_cache, tmp_path)
-    data = sorted(numba_dir.glob("dynamics.advance_step-*.nbc"))
-    index = sorted(numba_dir.glob("dynamics.compute_outputs_work-*.nbi"))
+    data = sorted(numba_dir.glob("dynamics._auto_max_step-*.nbc"))
+    index = sorted(numba_dir.glob("dynamics._highest_rate-*.nbi"))
     assert len(data) in (1, 2) and len(index) == 1  # one data file per variant (vacuum, environment)
     for f in data:
         blob = f.read_bytes()
@@ -123,7 +125,8 @@ def test_corrupt_entries_are_rebuilt_not_fatal(warm_cache, tmp_path):
     raw[-20] ^= 0xFF  # one flipped byte in an index
     index[0].write_bytes(bytes(raw))
     stats, err = probe(cache)
-    assert stats["dynamics.advance_step"][1] == 1 and stats["dynamics.compute_outputs_work"][1] >= 1, stats
+    assert stats["dynamics._auto_max_step"][1] == 1 and stats["dynamics._highest_rate"][1] >= 1, stats
+    assert stats["dynamics.advance_step"][1] == 0, stats  # the intact entries still load
     assert len(err.strip().splitlines()) == 1 and "numba cache entry" in err and "recompiling" in err, err
     # rebuilt and signed again: the next fresh process compiles nothing
     stats, err = probe(cache)

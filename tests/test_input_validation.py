@@ -3,21 +3,25 @@ parameter files of the wrong shape or types, unknown keys, oversized tables; Mon
 options; animation frame options; sweep grids out of the controller's ranges; --scheduler
 addresses that are no Dask scheduler (an HTTP server, one that never answers, a refused port)."""
 import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
+import cli_helpers
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
 
 
 def tether(*argv, timeout=300):
-    return subprocess.run([sys.executable, "-m", "tether_cli.main", *map(str, argv)],
-                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    """In a fresh interpreter (tests/cli_helpers.py)."""
+    return cli_helpers.tether(*argv, timeout=timeout, cwd=ROOT)
+
+
+def tether_here(*argv):
+    """In this process (tests/cli_helpers.py): the cases refused before any work."""
+    return cli_helpers.tether_here(*argv, cwd=ROOT)
 
 
 def one_line(r):
@@ -67,7 +71,7 @@ def test_deploy_params_hostile_shapes_cli(tmp_path, cmd, case):
     f.write_text(text)
     extra = {"simulate": ["--no-progress"], "run": ["--no-progress", "--no-record"],
              "optimise": ["--workers", "0", "--maxiter", "1", "-q", "-o", tmp_path / "opt"]}[cmd]
-    r = tether(cmd, "deployment", "--t-end", "2", "--deploy-params", f, *extra, timeout=120)
+    r = (tether if cmd == "run" else tether_here)(cmd, "deployment", "--t-end", "2", "--deploy-params", f, *extra)
     assert r.returncode == 2 if cmd != "run" else r.returncode != 0
     assert word in one_line(r)
     assert not (tmp_path / "opt").exists() or not any((tmp_path / "opt").iterdir())
@@ -91,13 +95,14 @@ def test_profile_size_bounded_with_the_reason(tmp_path):
     f.write_text("profile_t: [" + ", ".join(f"{i}.0" for i in range(n)) + "]\n"
                  "profile_L: [" + ", ".join(f"{500 + i}.0" for i in range(n)) + "]\n")
     for cmd, extra in (("simulate", ["--no-progress"]), ("run", ["--no-progress", "--no-record"])):
-        r = tether(cmd, "deployment", "--t-end", "2", "--deploy-params", f, *extra, timeout=120)
+        r = (tether if cmd == "run" else tether_here)(cmd, "deployment", "--t-end", "2", "--deploy-params", f,
+                                                      *extra)
         assert r.returncode != 0
         err = one_line(r)
         assert str(MAX_PROFILE_POINTS) in err and "points" in err and "discover" not in err, err
     huge = tmp_path / "huge.yaml"
     huge.write_text("profile_t: [" + "0.0, " * 400_000 + "1.0]\n")
-    r = tether("simulate", "deployment", "--t-end", "2", "--deploy-params", huge, "--no-progress", timeout=120)
+    r = tether_here("simulate", "deployment", "--t-end", "2", "--deploy-params", huge, "--no-progress")
     assert r.returncode == 2 and "KiB" in one_line(r)
 
 
@@ -119,8 +124,8 @@ def test_profile_at_the_bound_flies(tmp_path):
 ])
 def test_montecarlo_entry_options_validated_up_front(tmp_path, opt, value, word):
     out = tmp_path / "mc"
-    r = tether("montecarlo", "static_release", "--t-end", "12", "--runs", "2", "--workers", "0",
-               "--no-progress", opt, value, "-o", out, timeout=120)
+    r = tether_here("montecarlo", "static_release", "--t-end", "12", "--runs", "2", "--workers", "0",
+                    "--no-progress", opt, value, "-o", out)
     assert r.returncode == 2
     assert word in one_line(r)
     assert not out.exists()  # refused before the output folder and any run
@@ -129,7 +134,7 @@ def test_montecarlo_entry_options_validated_up_front(tmp_path, opt, value, word)
 def test_entry_refuses_the_same_values():
     """The same values `tether entry` refuses (the reference for montecarlo's checks)."""
     for opt, value in (("--beta", "0"), ("--max-days", "-1"), ("--atmosphere", "bogus")):
-        r = tether("entry", "--state", "6778137,0,0,0,7668.6,0", opt, value, timeout=60)
+        r = tether_here("entry", "--state", "6778137,0,0,0,7668.6,0", opt, value)
         assert r.returncode == 2  # (--atmosphere by argparse's choices: usage, then the error line)
         last = r.stderr.strip().splitlines()[-1]
         assert "Traceback" not in r.stderr and opt.strip("-").replace("-", "_")[:4] in last.replace("-", "_"), last
@@ -143,7 +148,7 @@ def test_entry_refuses_the_same_values():
 ])
 def test_animate_frame_options_bounded(tmp_path, extra, word):
     out = tmp_path / "a.gif"
-    r = tether("animate", REC, "-o", out, "--no-progress", *extra, timeout=120)
+    r = tether_here("animate", REC, "-o", out, "--no-progress", *extra)
     assert r.returncode == 2
     assert word in one_line(r)
     assert not out.exists()
@@ -160,8 +165,8 @@ def test_animate_largest_frame_draws(tmp_path):
 # ---------------------------------------------------------------- sweep grids
 def test_sweep_gains_out_of_range_refused_before_the_sweep(tmp_path):
     out = tmp_path / "sw"
-    r = tether("sweep", "backswing", "--k1n", "0,0.1", "--k2n", "-5,2", "--t-end", "1", "--workers", "0",
-               "-o", out, timeout=120)
+    r = tether_here("sweep", "backswing", "--k1n", "0,0.1", "--k2n", "-5,2", "--t-end", "1", "--workers", "0",
+                    "-o", out)
     assert r.returncode == 2
     err = one_line(r)
     assert "k2" in err and "-5" in err and "range" in err, err

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import tether_here
 
 from graph_helpers import wait_for_graph
 from msgs_conv import cdr
@@ -58,15 +59,16 @@ def test_stray_command_publisher_is_ignored(tmp_path):
         assert junk.stdout.readline().strip() == "up"
         wait_for_graph(1, subscribers=0)  # the junk publisher is announced: on the graph, not a sleep
         live = tmp_path / "live.mcap"
-        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "60",
-                            "--no-progress", "-o", str(live)], capture_output=True, text=True, timeout=240)
+        # 20 s at 5 times real time (at least 4 s of wall time: some 200 junk messages)
+        r = subprocess.run([sys.executable, "-m", "tether_cli.main", "run", "backswing", "--t-end", "20",
+                            "--pace", "5", "--no-progress", "-o", str(live)], capture_output=True, text=True,
+                           timeout=240)
         assert r.returncode == 0, r.stderr
     finally:
         junk.kill()
         junk.wait()
     off = tmp_path / "off.mcap"
-    s = subprocess.run([sys.executable, "-m", "tether_cli.main", "simulate", "backswing", "--t-end", "60",
-                        "--no-progress", "-o", str(off)], capture_output=True, text=True, timeout=240)
+    s = tether_here("simulate", "backswing", "--t-end", "20", "--no-progress", "-o", off)  # offline, in this process
     assert s.returncode == 0, s.stderr
     from msgs_conv import topics as T
     from msgs_conv.reader import read_recording
@@ -74,7 +76,7 @@ def test_stray_command_publisher_is_ignored(tmp_path):
     ra, rb = read_recording(live), read_recording(off)
     for topic in (T.EFFORT_COMMAND, T.PLANT_OUTPUTS):  # every command and criterion, bit for bit
         ma, mb = ra.messages(topic), rb.messages(topic)
-        assert len(ma) == len(mb) == (6000 if topic == T.EFFORT_COMMAND else 6001)
+        assert len(ma) == len(mb) == (2000 if topic == T.EFFORT_COMMAND else 2001)
         assert [bytes(d) for _, d in ma] == [bytes(d) for _, d in mb], topic
     assert "ignored" in r.stderr  # the junk was counted
 
@@ -207,9 +209,11 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
     cases = {"a": ["--k1n", "-0.275", "--k2n", "101.08"], "b": ["--k1n", "0", "--k2n", "10"]}
     # b runs while a steps: a is paced (--pace 5: its 100 s take at least 20 s of wall time, more
     # than the ~15 s its former unpaced 300 s took on a quiet machine), so b's start-up and its
-    # 20 s fall within a's run on any machine, at a third of a's former lock-step work
+    # 20 s fall within a's run on any machine, at a third of a's former lock-step work. b is paced
+    # too (its 20 s take at least 4 s): unpaced, b once stepped its 2000 steps in 1.4 s under the
+    # suite's load before its bridge had discovered a's controller, and saw none of its commands
     t_end = {"a": "100", "b": "20"}
-    pace = {"a": ["--pace", "5"], "b": []}
+    pace = {"a": ["--pace", "5"], "b": ["--pace", "5"]}
     base = [sys.executable, "-m", "tether_cli.main"]
 
     def start(n):
@@ -235,8 +239,7 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
             p.wait()
     for n, g in cases.items():
         off = tmp_path / f"{n}_off.mcap"
-        s = subprocess.run(base + ["simulate", "backswing", "--t-end", t_end[n], "--no-progress", "-o", str(off), *g],
-                           capture_output=True, text=True, timeout=300)
+        s = tether_here("simulate", "backswing", "--t-end", t_end[n], "--no-progress", "-o", off, *g)  # offline
         assert s.returncode == 0, s.stderr
         live, ref = read_recording(tmp_path / f"{n}_live.mcap"), read_recording(off)
         assert live.complete

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from cli_helpers import tether_here
 from proc_helpers import PGRP, pids_where
 import yaml
 
@@ -184,7 +185,7 @@ def test_missing_or_invalid_fmu_is_a_clear_error(tmp_path):
 def test_bad_options_are_clear_errors(tmp_path):
     for args, word in [(["--start", "20", "10"], "outside the bounds"), (["--k1n", "0.1"], "--start"),
                        (["--law", "lateral"], "longitudinal")]:
-        p = tether("optimise", *ARGS, "--workers", "0", *args, "-o", str(tmp_path / "y"))
+        p = tether_here("optimise", *ARGS, "--workers", "0", *args, "-o", str(tmp_path / "y"))
         assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
 
 

@@ -9,18 +9,15 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import tether, tether_here
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
 
 
-def tether(*argv, timeout=300, prefix=(), **kw):
-    return subprocess.run([*prefix, sys.executable, "-m", "tether_cli.main", *map(str, argv)],
-                          capture_output=True, text=True, timeout=timeout, **kw)
 
 
 def one_line(r):
@@ -101,7 +98,7 @@ def test_recording_onto_a_non_regular_file_is_refused(tmp_path, kind, overwrite)
     else:
         node.symlink_to(tmp_path / "nowhere.mcap")
     before = os.lstat(node)
-    r = tether(*_sim(node, "1", *(["--overwrite"] if overwrite else [])), timeout=120)
+    r = tether_here(*_sim(node, "1", *(["--overwrite"] if overwrite else [])))
     assert r.returncode == 2
     err = one_line(r)
     assert str(node) in err, err
@@ -120,7 +117,7 @@ def test_planted_partial_link_is_never_written_through(tmp_path):
     victim.write_bytes(b"precious")
     out = tmp_path / "r.mcap"
     Path(str(out) + ".partial").symlink_to(victim)
-    r = tether(*_sim(out, "1", "--overwrite"), timeout=120)
+    r = tether_here(*_sim(out, "1", "--overwrite"))
     assert r.returncode == 2
     assert "symbolic link" in one_line(r)
     assert victim.read_bytes() == b"precious"
@@ -141,13 +138,13 @@ def test_animate_never_writes_through_a_link_nor_over_a_file(tmp_path, still):
     link = tmp_path / f"link{ext}"
     link.symlink_to(victim)
     for extra in ([], ["--overwrite"]):
-        r = tether("animate", REC, "-o", link, *opts, *extra, "--dpi", "20", "--size", "4x4")
+        r = tether_here("animate", REC, "-o", link, *opts, *extra, "--dpi", "20", "--size", "4x4")
         assert r.returncode == 2 and "symbolic link" in one_line(r), r.stderr
     assert victim.read_bytes() == b"precious" and link.is_symlink()
     # an existing file: only with --overwrite
     out = tmp_path / f"out{ext}"
     out.write_bytes(b"old")
-    r = tether("animate", REC, "-o", out, *opts, "--dpi", "20", "--size", "4x4")
+    r = tether_here("animate", REC, "-o", out, *opts, "--dpi", "20", "--size", "4x4")
     assert r.returncode == 2 and "exists" in one_line(r)
     assert out.read_bytes() == b"old"
     r = tether("animate", REC, "-o", out, *opts, "--dpi", "20", "--size", "4x4", "--overwrite")
@@ -160,7 +157,7 @@ def test_animate_dangling_link_refused_before_reading(tmp_path):
     """Refused up front: the recording given does not even exist, the error is about -o."""
     link = tmp_path / "x.gif"
     link.symlink_to(tmp_path / "nowhere.gif")
-    r = tether("animate", tmp_path / "no_such.mcap", "-o", link)
+    r = tether_here("animate", tmp_path / "no_such.mcap", "-o", link)
     assert r.returncode == 2
     err = one_line(r)
     assert "symbolic link" in err and "no_such" not in err, err
@@ -175,7 +172,7 @@ def test_analyse_plots_never_write_through_a_link_nor_over_files(tmp_path):
     planted = figs / "backswing_initial_energy.png"
     planted.symlink_to(victim)
     for extra in ([], ["--overwrite"]):
-        r = tether("analyse", REC, "--plots", figs, *extra)
+        r = tether_here("analyse", REC, "--plots", figs, *extra)
         assert r.returncode == 2 and "symbolic link" in one_line(r), r.stderr
     assert victim.read_bytes() == b"precious"
     assert sorted(p.name for p in figs.iterdir()) == [planted.name]  # nothing drawn before the refusal
@@ -184,7 +181,7 @@ def test_analyse_plots_never_write_through_a_link_nor_over_files(tmp_path):
     swing = figs / "backswing_initial_swing.png"
     first = swing.read_bytes()
     swing.write_bytes(b"mine")
-    r = tether("analyse", REC, "--plots", figs)  # existing figures: only with --overwrite
+    r = tether_here("analyse", REC, "--plots", figs)  # existing figures: only with --overwrite
     assert r.returncode == 2 and "exists" in one_line(r) and "--overwrite" in r.stderr
     assert swing.read_bytes() == b"mine"
     r = tether("analyse", REC, "--plots", figs, "--overwrite")
@@ -259,7 +256,7 @@ LONG = "r" * 246  # + ".mcap" = 251 bytes: fits the file system, its ".partial" 
 ], ids=["simulate", "run", "still", "gif-256", "folder-300", "analyse-256", "sweep-256"])
 def test_too_long_names_one_line(tmp_path, argv):
     argv = [a.replace("{d}", str(tmp_path)) for a in argv]
-    r = tether(*argv, timeout=120)
+    r = (tether if argv[0] == "run" else tether_here)(*argv, timeout=120)  # run: in a real process
     assert r.returncode != 0
     err = one_line(r)
     assert "long" in err, err
@@ -271,7 +268,7 @@ def test_long_recording_name_analysed_with_figures(tmp_path):
     not; analyse --plots says so in one line before drawing."""
     rec = tmp_path / ("x" * 245 + ".mcap")
     shutil.copy(REC, rec)
-    r = tether("analyse", rec, "--plots", tmp_path / "figs")
+    r = tether_here("analyse", rec, "--plots", tmp_path / "figs")
     assert r.returncode == 2
     assert "long" in one_line(r)
 

@@ -1,21 +1,19 @@
 """Recordings that are not what they say: cut short, metadata claiming another run, NaN outputs,
 a release during the pay-out; analyse and entry say so in words (never "complete yes", never
-"nan", never a silent "never released"); animate draws no more frames than the source has."""
+"nan", never a silent "never released"); animate draws no more frames than the source has. The recordings are made by the command in a
+fresh interpreter; the analyses of them run its main() in this process (tests/cli_helpers.py)."""
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import tether, tether_here
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
 
 
-def tether(*argv, timeout=300, cwd=None):
-    return subprocess.run([sys.executable, "-m", "tether_cli.main", *map(str, argv)],
-                          capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +55,7 @@ def _cut(src, dst, fraction):
 # ---------------------------------------------------------------- truncated
 def test_entry_of_a_truncated_recording_says_truncated(release_rec, tmp_path):
     cut = _cut(release_rec, tmp_path / "half.mcap", 0.5)  # before the release at t = 10 s
-    r = tether("entry", cut, "--max-days", "0.01")
+    r = tether_here("entry", cut, "--max-days", "0.01")
     assert r.returncode == 2
     err = r.stderr.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -66,7 +64,7 @@ def test_entry_of_a_truncated_recording_says_truncated(release_rec, tmp_path):
 
 def test_entry_of_a_mostly_complete_recording_warns(release_rec, tmp_path):
     cut = _cut(release_rec, tmp_path / "most.mcap", 0.9)  # after the release: the entry flies, with a warning
-    r = tether("entry", cut, "--max-days", "0.01")
+    r = tether_here("entry", cut, "--max-days", "0.01")
     assert r.returncode == 0, r.stderr
     assert "warning" in r.stderr and "truncated" in r.stderr, r.stderr
     assert "release:" in r.stdout
@@ -74,7 +72,7 @@ def test_entry_of_a_mostly_complete_recording_warns(release_rec, tmp_path):
 
 def test_analyse_of_a_truncated_recording_says_truncated(release_rec, tmp_path):
     cut = _cut(release_rec, tmp_path / "cut.mcap", 0.75)
-    r = tether("analyse", cut, "--json")
+    r = tether_here("analyse", cut, "--json")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)["recordings"][0]
     assert doc["complete"] is False
@@ -89,7 +87,7 @@ def test_analyse_of_a_truncated_recording_says_truncated(release_rec, tmp_path):
 ])
 def test_metadata_claiming_another_run_is_not_complete(tmp_path, change, word):
     bad = _rewrite(REC, tmp_path / "lies.mcap", metadata=change)
-    r = tether("analyse", bad)
+    r = tether_here("analyse", bad)
     assert r.returncode == 0, r.stderr
     assert "warning" in r.stderr and word in r.stderr, r.stderr
     complete = [ln for ln in r.stdout.splitlines() if ln.startswith("complete")]
@@ -104,7 +102,7 @@ def test_nan_outputs_warned_and_never_printed(tmp_path):
         return v
 
     bad = _rewrite(REC, tmp_path / "poisoned.mcap", outputs=poison)
-    r = tether("analyse", bad)
+    r = tether_here("analyse", bad)
     assert r.returncode == 0, r.stderr
     assert "non-finite" in r.stderr and "W_T" in r.stderr and "T_S" in r.stderr, r.stderr
     complete = [ln for ln in r.stdout.splitlines() if ln.startswith("complete")]
@@ -114,7 +112,7 @@ def test_nan_outputs_warned_and_never_printed(tmp_path):
 
 def test_the_untouched_reference_stays_complete():
     """The checks do not fire on a good recording."""
-    r = tether("analyse", REC)
+    r = tether_here("analyse", REC)
     assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
     complete = [ln for ln in r.stdout.splitlines() if ln.startswith("complete")]
     assert complete[0].split()[-1] == "yes"
@@ -137,7 +135,7 @@ def test_release_during_payout_stops_the_payout_and_is_reported(tmp_path):
     assert float(np.ptp(L[i + 2:])) < 1e-6, (L[i], L[-1])
     cmd = read_recording(out).series("/tether/winch/effort_command")
     assert cmd is not None
-    a = tether("analyse", out)
+    a = tether_here("analyse", out)
     assert a.returncode == 0, a.stderr
     assert "released at t = 20" in a.stderr and "paying out" in a.stderr, a.stderr
     assert "nan" not in a.stdout, a.stdout
@@ -181,7 +179,7 @@ def test_animate_draws_no_more_frames_than_the_source(tmp_path):
             for _ in range(37):
                 w.write("/tether/beads", d, t)
     gif = tmp_path / "a.gif"
-    r = tether("animate", bad, "-o", gif, "--no-progress", "--dpi", "20", "--size", "4x4")
+    r = tether_here("animate", bad, "-o", gif, "--no-progress", "--dpi", "20", "--size", "4x4")
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("21 frames"), r.stdout
     assert "warning" in r.stderr and "repeated" in r.stderr, r.stderr

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from cli_helpers import tether_here
 from matplotlib.colors import LogNorm
 
 from optimisation.sweep import best_cell, plot_heatmap
@@ -90,7 +91,7 @@ def test_diverged_runs_are_marked_not_fatal(tmp_path):
                                         (["--k1n", "0:1:2", "--k2n", "0:10:3", "--k1", "3"], "--k1n A:B:N"),
                                         (["--k1n", "0:1:2", "--k2n", "0:10:3", "--set", "M_P=-1"], "M_P")])
 def test_bad_sweep_options(tmp_path, args, word):
-    p = tether("sweep", "backswing", *args, "--workers", "0", "-o", str(tmp_path))
+    p = tether_here("sweep", "backswing", *args, "--workers", "0", "-o", str(tmp_path))
     assert p.returncode == 2 and word in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 
