@@ -1,12 +1,13 @@
 """The ``tether`` command in the tests, two ways.
 
-:func:`tether` runs it in a fresh interpreter (``python -m tether_cli.main``), as a user's shell
+:func:`tether_process` runs it in a fresh interpreter (``python -m tether_cli.main``), as a user's shell
 does: exit code, stdout and stderr of a real process. :func:`tether_here` runs the same
 :func:`tether_cli.main.main` in this process, with stdout and stderr captured and argparse's
 ``SystemExit`` turned into the exit code: the same code path without the ~0.4 CPU-s of an
 interpreter start with its imports. The suite uses it for the many cases a command refuses
 before any work (bad options, unsafe output places, hostile files); each such test file keeps
-real-process cases too, so the console path itself stays checked.
+real-process cases too, so the console path itself stays checked. (Test files import
+``tether_process as tether``; ``tests/conftest.py`` follows the alias to mark their tests ``proc``.)
 """
 from __future__ import annotations
 
@@ -19,14 +20,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def tether(*argv, timeout: float = 300, prefix=(), **kw) -> subprocess.CompletedProcess:
+def tether_process(*argv, timeout: float = 300, prefix=(), **kw) -> subprocess.CompletedProcess:
     """``tether ARGV`` in a fresh interpreter (``prefix``: a wrapper such as setpriv)."""
     return subprocess.run([*prefix, sys.executable, "-m", "tether_cli.main", *map(str, argv)],
                           capture_output=True, text=True, timeout=timeout, **kw)
 
 
 def tether_here(*argv, cwd=None, timeout: float | None = None) -> subprocess.CompletedProcess:
-    """``tether ARGV`` in this process: a CompletedProcess like :func:`tether`'s (``timeout`` is
+    """``tether ARGV`` in this process: a CompletedProcess like :func:`tether_process`'s (``timeout`` is
     accepted for the same call shape and not enforced)."""
     from tether_cli.main import main
 
@@ -46,3 +47,11 @@ def tether_here(*argv, cwd=None, timeout: float | None = None) -> subprocess.Com
                 print(e.code, file=sys.stderr)
                 rc = 1
     return subprocess.CompletedProcess(["tether", *args], rc, out.getvalue(), err.getvalue())
+
+
+def one_line(r: subprocess.CompletedProcess) -> str:
+    """The stderr of a refusal, asserted to be one line and no traceback."""
+    err = r.stderr.strip()
+    assert "Traceback" not in err, err
+    assert len(err.splitlines()) == 1, err
+    return err

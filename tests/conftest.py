@@ -84,7 +84,7 @@ def free_domain():
 PROC_NAMES = frozenset({
     "subprocess", "Popen", "executable", "run_live", "free_domain", "free_domain_id", "make_executor",
     "ProcessPoolExecutor", "multiprocessing", "LocalCluster", "Client", "fork", "spawn",
-    "tether",  # tests/cli_helpers.py: the command in a fresh interpreter (tether_here: in this one)
+    "tether_process",  # tests/cli_helpers.py: the command in a fresh interpreter (tether_here: in this one)
 })
 #: conftest fixtures that start processes
 PROC_FIXTURES = frozenset({"free_domain"})
@@ -102,6 +102,11 @@ def _proc_functions(path: str) -> frozenset:
             funcs[node.name] = node
         elif isinstance(node, ast.ClassDef):
             funcs.update({f"{node.name}.{n.name}": n for n in node.body if isinstance(n, ast.FunctionDef)})
+    # names imported under another name keep their kind: ``from cli_helpers import tether_process as tether``
+    starts = set(PROC_NAMES)
+    for node in tree.body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            starts.update(a.asname for a in node.names if a.asname and a.name.split(".")[-1] in PROC_NAMES)
     used = {}
     for name, node in funcs.items():
         names = set()
@@ -115,7 +120,7 @@ def _proc_functions(path: str) -> frozenset:
             elif isinstance(sub, ast.Constant) and isinstance(sub.value, str) and sub.value in PROC_FIXTURES:
                 names.add(sub.value)  # usefixtures("free_domain")
         used[name] = names | {a.arg for a in node.args.args}  # fixtures as arguments
-    proc = {n for n, names in used.items() if names & PROC_NAMES}
+    proc = {n for n, names in used.items() if names & starts}
     grew = True
     while grew:  # helpers and fixtures of the module that start processes
         new = {n for n, names in used.items() if n not in proc and names & proc}

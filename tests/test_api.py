@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import tether, tether_here
+from cli_helpers import tether_process as tether, tether_here
 
 import tether_sim as ts
 from msgs_conv import topics as T

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import cli_helpers
+from cli_helpers import one_line
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
@@ -16,19 +17,12 @@ REC = ROOT / "recordings" / "backswing_initial.mcap"
 
 def tether(*argv, timeout=300):
     """In a fresh interpreter (tests/cli_helpers.py)."""
-    return cli_helpers.tether(*argv, timeout=timeout, cwd=ROOT)
+    return cli_helpers.tether_process(*argv, timeout=timeout, cwd=ROOT)
 
 
 def tether_here(*argv):
     """In this process (tests/cli_helpers.py): the cases refused before any work."""
     return cli_helpers.tether_here(*argv, cwd=ROOT)
-
-
-def one_line(r):
-    err = r.stderr.strip()
-    assert "Traceback" not in err, err
-    assert len(err.splitlines()) == 1, err
-    return err
 
 
 # ---------------------------------------------------------------- --deploy-params

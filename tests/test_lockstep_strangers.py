@@ -213,12 +213,12 @@ def test_two_runs_on_one_domain_each_driven_by_its_own_controller(tmp_path):
     # too (its 20 s take at least 4 s): unpaced, b once stepped its 2000 steps in 1.4 s under the
     # suite's load before its bridge had discovered a's controller, and saw none of its commands
     t_end = {"a": "100", "b": "20"}
-    pace = {"a": ["--pace", "5"], "b": ["--pace", "5"]}
+    pace = ["--pace", "5"]  # both runs
     base = [sys.executable, "-m", "tether_cli.main"]
 
     def start(n):
         return subprocess.Popen(base + ["run", "backswing", "--t-end", t_end[n], "--no-progress", "--domain", domain,
-                                        "-o", str(tmp_path / f"{n}_live.mcap"), *pace[n], *cases[n]],
+                                        "-o", str(tmp_path / f"{n}_live.mcap"), *pace, *cases[n]],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     procs, errs = {"a": start("a")}, {}

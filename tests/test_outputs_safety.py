@@ -12,19 +12,12 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from cli_helpers import tether, tether_here
+from cli_helpers import one_line, tether_process as tether, tether_here
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
 
 
-
-
-def one_line(r):
-    err = r.stderr.strip()
-    assert "Traceback" not in err, err
-    assert len(err.splitlines()) == 1, err
-    return err
 
 
 def _sim(out, t_end, *extra):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import tether, tether_here
+from cli_helpers import tether_process as tether, tether_here
 
 ROOT = Path(__file__).resolve().parents[1]
 REC = ROOT / "recordings" / "backswing_initial.mcap"
